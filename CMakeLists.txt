@@ -1,0 +1,61 @@
+cmake_minimum_required(VERSION 3.22)
+project(natmo VERSION 0.1.0 LANGUAGES CXX)
+
+# ---- options ---------------------------------------------------------------
+option(NATMO_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(NATMO_BUILD_BENCHMARKS "Build the Google Benchmark targets" ON)
+option(NATMO_BUILD_SERVER "Build natmo-server (gRPC daemon)" OFF)
+option(NATMO_BUILD_FUZZERS "Build libFuzzer targets (needs clang)" OFF)
+option(NATMO_WERROR "Treat warnings as errors (CI)" OFF)
+set(NATMO_SANITIZE "" CACHE STRING "Sanitizers to enable, e.g. address,undefined")
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+
+include(cmake/NatmoWarnings.cmake)
+include(cmake/NatmoEmbed.cmake)
+
+# ---- dependencies: all from Debian packages ----------------------------------
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(spdlog REQUIRED)
+find_package(fmt REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(Protobuf REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(GRPCPP REQUIRED IMPORTED_TARGET grpc++)
+find_program(GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
+
+if(NATMO_SANITIZE)
+  add_compile_options(-fsanitize=${NATMO_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=${NATMO_SANITIZE})
+endif()
+
+if(NATMO_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "NATMO_BUILD_FUZZERS needs clang (CXX=clang++)")
+  endif()
+  # Instrument the libraries for coverage; the fuzz targets add the libFuzzer main.
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+
+enable_testing()
+
+# proto added with the model bundle (issue 3)
+# add_subdirectory(proto)
+add_subdirectory(core)
+add_subdirectory(client)
+if(NATMO_BUILD_SERVER)
+  add_subdirectory(server)
+endif()
+if(NATMO_BUILD_TESTS)
+  add_subdirectory(tests)
+endif()
+

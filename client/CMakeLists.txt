@@ -1,0 +1,3 @@
+add_executable(natmo cli/natmo_main.cc cli/inspect_command.cc)
+target_link_libraries(natmo PRIVATE natmo_runtime CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog)
+natmo_warnings(natmo)

@@ -1,0 +1,27 @@
+# natmo's core, split the way STYLE.md asks:
+#   natmo_runtime  - everything the daemon needs: motion I/O, features, model scoring,
+#                    ensembles, model-file reading. Never links training code.
+#   natmo_offline  - training, checkpoints, evaluation; links natmo_runtime.
+natmo_embed_files(${CMAKE_CURRENT_BINARY_DIR}/embedded_profiles.cc EmbeddedProfiles
+  ${PROJECT_SOURCE_DIR}/profiles/cmu-asf.json
+  ${PROJECT_SOURCE_DIR}/profiles/cmu-bvh.json
+  ${PROJECT_SOURCE_DIR}/profiles/bandai-namco.json)
+
+add_library(natmo_runtime
+  common/status.cc
+  common/rotation.cc
+  common/text_scanner.cc
+  common/file_util.cc
+  motion/motion.cc
+  motion/bvh.cc
+  motion/asf_amc.cc
+  motion/profile.cc
+  motion/resample.cc
+  motion/motion_file.cc
+  features/features.cc
+  features/groups.cc
+  ${CMAKE_CURRENT_BINARY_DIR}/embedded_profiles.cc
+)
+target_include_directories(natmo_runtime PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(natmo_runtime PUBLIC Eigen3::Eigen fmt::fmt spdlog::spdlog PRIVATE nlohmann_json::nlohmann_json)
+natmo_warnings(natmo_runtime)

@@ -1,0 +1,115 @@
+#include "core/features/features.h"
+
+#include <cmath>
+
+#include "core/common/rotation.h"
+#include "core/motion/resample.h"
+
+namespace natmo {
+namespace {
+
+void PutQuat(const Eigen::Quaterniond& q, FeatureRow* out, int at) {
+  const Eigen::Quaterniond h = ToUpperHemisphere(q);
+  (*out)[at] = h.w();
+  (*out)[at + 1] = h.x();
+  (*out)[at + 2] = h.y();
+  (*out)[at + 3] = h.z();
+}
+
+// Relative rotation over two frames: central a^-1 b, or one-sided (a^-1 b)^2 at an edge.
+Eigen::Quaterniond Delta(const Eigen::Quaterniond* prev, const Eigen::Quaterniond& cur, const Eigen::Quaterniond* next) {
+  if (prev && next) return (prev->conjugate() * *next).normalized();
+  if (next) {
+    const Eigen::Quaterniond d = cur.conjugate() * *next;
+    return (d * d).normalized();
+  }
+  if (prev) {
+    const Eigen::Quaterniond d = prev->conjugate() * cur;
+    return (d * d).normalized();
+  }
+  return Eigen::Quaterniond::Identity();
+}
+
+}  // namespace
+
+CanonicalFrame ToCanonicalFrame(const Motion& motion, int frame, const ProfileMatch& match) {
+  CanonicalFrame cf;
+  for (int c = 0; c < kNumCanonicalJoints; ++c)
+    cf.local[c] = match.joints[c] >= 0 ? (match.reference[c].conjugate() * motion.rotation(frame, match.joints[c]))
+                                       : Eigen::Quaterniond::Identity();
+  // World pose of the root: walk its ancestor chain (usually just itself).
+  const Skeleton& sk = motion.skeleton;
+  std::vector<int> chain;
+  for (int j = match.root; j >= 0; j = sk.joints[j].parent) chain.push_back(j);
+  Eigen::Quaterniond r = Eigen::Quaterniond::Identity();
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();
+  for (auto it = chain.rbegin(); it != chain.rend(); ++it) {
+    p = p + r * motion.translation(frame, *it);
+    r = r * motion.rotation(frame, *it);
+  }
+  cf.root_rotation = r.normalized();
+  cf.root_position = p * match.meters_per_unit;
+  return cf;
+}
+
+void ComputeFeatureRow(const CanonicalFrame* prev, const CanonicalFrame& cur, const CanonicalFrame* next,
+                       double frame_rate, FeatureRow* out) {
+  for (int c = 0; c < kNumCanonicalJoints; ++c) {
+    PutQuat(cur.local[c], out, kRotationOffset + 4 * c);
+    PutQuat(Delta(prev ? &prev->local[c] : nullptr, cur.local[c], next ? &next->local[c] : nullptr), out,
+            kVelocityOffset + 4 * c);
+  }
+  // Linear velocity: (p[t+1] - p[t-1]) / (2 dt) in the root frame of t; one-sided at edges.
+  Eigen::Vector3d v = Eigen::Vector3d::Zero();
+  if (prev && next) v = (next->root_position - prev->root_position) * (frame_rate / 2.0);
+  else if (next) v = (next->root_position - cur.root_position) * frame_rate;
+  else if (prev) v = (cur.root_position - prev->root_position) * frame_rate;
+  out->segment<3>(kRootLinearOffset) = cur.root_rotation.conjugate() * v;
+  PutQuat(Delta(prev ? &prev->root_rotation : nullptr, cur.root_rotation, next ? &next->root_rotation : nullptr), out,
+          kRootAngularOffset);
+}
+
+bool CrossesHemisphere(const CanonicalFrame& prev, const CanonicalFrame& cur) {
+  for (int c = 0; c < kNumCanonicalJoints; ++c)
+    if (ToUpperHemisphere(prev.local[c]).dot(ToUpperHemisphere(cur.local[c])) < 0) return true;
+  return false;
+}
+
+Result<FeatureSequence> ExtractFeatures(const Motion& motion, const ProfileMatch& match) {
+  FeatureSequence seq;
+  seq.frame_rate = motion.frame_rate;
+  seq.num_frames = motion.num_frames;
+  const int n = motion.num_frames;
+  if (n == 0) return seq;
+  std::vector<CanonicalFrame> frames(n);
+  for (int f = 0; f < n; ++f) frames[f] = ToCanonicalFrame(motion, f, match);
+  std::vector<int> starts = {0};
+  for (int f = 1; f < n; ++f)
+    if (CrossesHemisphere(frames[f - 1], frames[f])) {
+      starts.push_back(f);
+      seq.splits.push_back(f);
+    }
+  starts.push_back(n);
+  FeatureRow row;
+  for (size_t p = 0; p + 1 < starts.size(); ++p) {
+    FeaturePiece piece;
+    piece.start_frame = starts[p];
+    piece.data.resize(starts[p + 1] - starts[p], kFeatureDims);
+    for (int f = starts[p]; f < starts[p + 1]; ++f) {
+      // Velocities are representation-free, so they use neighbours across a split.
+      ComputeFeatureRow(f > 0 ? &frames[f - 1] : nullptr, frames[f], f + 1 < n ? &frames[f + 1] : nullptr,
+                        motion.frame_rate, &row);
+      if (!row.allFinite()) return InvalidArgument("frame " + std::to_string(f) + ": features are not finite");
+      piece.data.row(f - starts[p]) = row;
+    }
+    seq.pieces.push_back(std::move(piece));
+  }
+  return seq;
+}
+
+Result<FeatureSequence> ExtractFeaturesAtModelRate(const Motion& motion, const ProfileMatch& match) {
+  NATMO_ASSIGN_OR_RETURN(Motion at_rate, Resample(motion, kFeatureRate));
+  return ExtractFeatures(at_rate, match);
+}
+
+}  // namespace natmo

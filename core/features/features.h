@@ -1,0 +1,80 @@
+// The paper's per-frame features (§3.1): for each of the 18 canonical joints its local
+// rotation and its angular velocity (central difference, t-1 -> t+1), both as unit
+// quaternions on the w >= 0 half-sphere; the root's angular velocity (quaternion) and
+// linear velocity in the root's own frame. 18*4 + 18*4 + 3 + 4 = 151 dimensions.
+//
+// Layout of a feature row (never reorder: model files depend on it):
+//   [0, 72)    rotation of canonical joint j at 4j .. 4j+3   (w, x, y, z)
+//   [72, 144)  velocity of canonical joint j at 72+4j ..     (w, x, y, z)
+//   [144, 147) root linear velocity, m/s, in the root frame
+//   [147, 151) root angular velocity quaternion (w, x, y, z), root frame
+//
+// The same per-frame function serves offline extraction and streaming
+// (FeatureStream), so streamed features equal offline ones by construction.
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <array>
+#include <optional>
+#include <vector>
+
+#include "core/common/status.h"
+#include "core/motion/motion.h"
+#include "core/motion/profile.h"
+
+namespace natmo {
+
+constexpr int kFeatureDims = 151;
+constexpr int kRotationOffset = 0;
+constexpr int kVelocityOffset = 72;
+constexpr int kRootLinearOffset = 144;
+constexpr int kRootAngularOffset = 147;
+// The rate the paper's features are defined at; models are trained at it.
+constexpr double kFeatureRate = 30.0;
+
+using FeatureRow = Eigen::Matrix<double, 1, kFeatureDims>;
+
+// One frame reduced to what the features need: canonical local rotations (identity for
+// joints the skeleton lacks) and the root's world pose in meters.
+struct CanonicalFrame {
+  std::array<Eigen::Quaterniond, kNumCanonicalJoints> local;
+  Eigen::Quaterniond root_rotation = Eigen::Quaterniond::Identity();
+  Eigen::Vector3d root_position = Eigen::Vector3d::Zero();  // meters
+};
+
+// Reduces one frame of `motion` (any rate) with the profile binding.
+CanonicalFrame ToCanonicalFrame(const Motion& motion, int frame, const ProfileMatch& match);
+
+// The feature row of frame `cur` given its neighbours; a missing neighbour (clip edge)
+// makes the difference one-sided over one frame, squared to span two frames like the
+// central one. `frame_rate` scales the root's linear velocity to m/s.
+void ComputeFeatureRow(const CanonicalFrame* prev, const CanonicalFrame& cur, const CanonicalFrame* next,
+                       double frame_rate, FeatureRow* out);
+
+// True where a joint's rotation crosses between half-spheres from `prev` to `cur`: the
+// w >= 0 representatives of the two frames point apart, so the sequence splits there.
+bool CrossesHemisphere(const CanonicalFrame& prev, const CanonicalFrame& cur);
+
+// A continuous run of frames: rows [0, data.rows()) are frames start .. start+rows-1.
+struct FeaturePiece {
+  int start_frame = 0;
+  Eigen::MatrixXd data;  // T x 151
+};
+
+struct FeatureSequence {
+  double frame_rate = kFeatureRate;
+  int num_frames = 0;
+  std::vector<FeaturePiece> pieces;
+  // Frames at which a new piece starts because of a hemisphere crossing.
+  std::vector<int> splits;
+};
+
+// Features of a whole clip at its own rate (callers resample to kFeatureRate first).
+// Rejects non-finite results with the frame that produced them.
+Result<FeatureSequence> ExtractFeatures(const Motion& motion, const ProfileMatch& match);
+
+// Loads nothing and decides nothing: resamples to kFeatureRate when needed, then extracts.
+Result<FeatureSequence> ExtractFeaturesAtModelRate(const Motion& motion, const ProfileMatch& match);
+
+}  // namespace natmo

@@ -1,0 +1,94 @@
+#include "core/motion/motion_file.h"
+
+#include <algorithm>
+#include <filesystem>
+
+#include "core/common/file_util.h"
+#include "core/common/text_scanner.h"
+#include "core/motion/asf_amc.h"
+#include "core/motion/bvh.h"
+
+namespace fs = std::filesystem;
+
+namespace natmo {
+namespace {
+
+std::string Extension(const std::string& path) { return ToLower(fs::path(path).extension().string()); }
+
+Result<std::string> FindAsfBeside(const std::string& amc_path) {
+  const fs::path dir = fs::path(amc_path).parent_path().empty() ? fs::path(".") : fs::path(amc_path).parent_path();
+  std::vector<std::string> found;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec))
+    if (e.is_regular_file() && ToLower(e.path().extension().string()) == ".asf") found.push_back(e.path().string());
+  if (ec) return Unavailable(dir.string() + ": " + ec.message());
+  if (found.empty()) return NotFound(amc_path + ": no .asf skeleton in " + dir.string() + " (give one with --asf)");
+  if (found.size() > 1) {
+    std::sort(found.begin(), found.end());
+    return InvalidArgument(amc_path + ": several .asf files in " + dir.string() + " (" + found[0] + ", " + found[1] +
+                           ", ...); choose one with --asf");
+  }
+  return found[0];
+}
+
+}  // namespace
+
+bool IsMotionFile(const std::string& path) {
+  const std::string ext = Extension(path);
+  return ext == ".bvh" || ext == ".amc";
+}
+
+Result<Motion> ParseMotionText(const std::string& format, std::string_view text, std::string_view asf_text,
+                               double amc_frame_rate, const std::string& source) {
+  const std::string f = ToLower(format);
+  if (f == "bvh") return ParseBvh(text, source);
+  if (f == "amc") {
+    if (asf_text.empty()) return InvalidArgument(source + ": AMC motion needs its ASF skeleton text");
+    NATMO_ASSIGN_OR_RETURN(Skeleton sk, ParseAsf(asf_text, source + " (asf)"));
+    return ParseAmc(text, source, sk, amc_frame_rate);
+  }
+  return InvalidArgument(source + ": unknown motion format '" + format + "' (bvh or amc)");
+}
+
+Result<Motion> LoadMotionFile(const std::string& path, const MotionFileOptions& options) {
+  const std::string ext = Extension(path);
+  if (ext == ".bvh") {
+    NATMO_ASSIGN_OR_RETURN(std::string text, ReadFile(path, options.max_bytes));
+    return ParseBvh(text, path);
+  }
+  if (ext == ".amc") {
+    std::string asf = options.asf_path;
+    if (asf.empty()) {
+      NATMO_ASSIGN_OR_RETURN(asf, FindAsfBeside(path));
+    }
+    NATMO_ASSIGN_OR_RETURN(std::string asf_text, ReadFile(asf, options.max_bytes));
+    NATMO_ASSIGN_OR_RETURN(Skeleton sk, ParseAsf(asf_text, asf));
+    NATMO_ASSIGN_OR_RETURN(std::string text, ReadFile(path, options.max_bytes));
+    return ParseAmc(text, path, sk, options.amc_frame_rate);
+  }
+  return InvalidArgument(path + ": unknown motion file type '" + ext + "' (natmo reads .bvh and .amc)");
+}
+
+Result<std::vector<std::string>> FindMotionFiles(const std::vector<std::string>& paths) {
+  std::vector<std::string> out;
+  for (const auto& p : paths) {
+    std::error_code ec;
+    if (fs::is_directory(p, ec)) {
+      for (auto it = fs::recursive_directory_iterator(p, fs::directory_options::follow_directory_symlink, ec);
+           it != fs::recursive_directory_iterator(); it.increment(ec)) {
+        if (ec) break;
+        if (it->is_regular_file() && IsMotionFile(it->path().string())) out.push_back(it->path().string());
+      }
+      if (ec) return Unavailable(p + ": " + ec.message());
+    } else if (fs::exists(p, ec)) {
+      out.push_back(p);
+    } else {
+      return NotFound(p + ": no such file or directory");
+    }
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+}  // namespace natmo

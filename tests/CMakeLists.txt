@@ -1,0 +1,41 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Real data lives beside the repository (../shared/data); tests that need it skip with a
+# message when it is absent.
+set(NATMO_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "Shared motion-capture data")
+
+# natmo_test(NAME SOURCES... [LIBS ...]) - one executable per unit, registered with ctest.
+function(natmo_test name)
+  cmake_parse_arguments(T "" "" "LIBS;LABELS" ${ARGN})
+  add_executable(${name} ${T_UNPARSED_ARGUMENTS})
+  target_link_libraries(${name} PRIVATE natmo_runtime GTest::gtest GTest::gmock GTest::gtest_main ${T_LIBS})
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+  target_compile_definitions(${name} PRIVATE
+    NATMO_SHARED_DATA_DIR="${NATMO_SHARED_DATA_DIR}"
+    NATMO_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  natmo_warnings(${name})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${T_LABELS}")
+endfunction()
+
+natmo_test(rotation_test common/rotation_test.cc)
+natmo_test(text_scanner_test common/text_scanner_test.cc)
+natmo_test(bvh_test motion/bvh_test.cc)
+natmo_test(asf_amc_test motion/asf_amc_test.cc)
+natmo_test(profile_test motion/profile_test.cc)
+natmo_test(resample_test motion/resample_test.cc)
+natmo_test(real_data_test motion/real_data_test.cc LABELS real_data)
+natmo_test(features_test features/features_test.cc)
+natmo_test(cli_inspect_test client/cli_inspect_test.cc)
+add_dependencies(cli_inspect_test natmo)
+
+# libFuzzer targets (clang only): scripts/fuzz builds them in their own tree and runs
+# each for a bounded time.
+if(NATMO_BUILD_FUZZERS)
+  foreach(f fuzz_bvh fuzz_asf_amc fuzz_profile)
+    add_executable(${f} fuzz/${f}.cc)
+    target_link_libraries(${f} PRIVATE natmo_runtime)
+    target_compile_options(${f} PRIVATE -fsanitize=fuzzer)
+    target_link_options(${f} PRIVATE -fsanitize=fuzzer)
+  endforeach()
+endif()

@@ -1,0 +1,165 @@
+#include "core/features/features.h"
+
+#include <gtest/gtest.h>
+
+#include "core/features/groups.h"
+#include "core/motion/bvh.h"
+
+namespace natmo {
+namespace {
+
+// A skeleton with CMU's names so the cmu-asf profile binds it; joint 0 is the root.
+Skeleton CmuNamedSkeleton() {
+  Skeleton sk;
+  sk.source_format = SourceFormat::kBvh;
+  sk.meters_per_unit = 1.0;
+  std::vector<std::string> names = {"root"};
+  for (int c = 0; c < kNumCanonicalJoints; ++c) names.emplace_back(CanonicalJointName(c));
+  for (auto& n : names) {
+    if (n == "lmetatarsal") n = "lfoot";
+    if (n == "rmetatarsal") n = "rfoot";
+  }
+  for (size_t i = 0; i < names.size(); ++i) {
+    Joint j;
+    j.name = names[i];
+    j.parent = i == 0 ? -1 : 0;
+    j.offset = Eigen::Vector3d(0, i == 0 ? 0 : 1, 0);
+    sk.joints.push_back(j);
+  }
+  return sk;
+}
+
+ProfileMatch Bind(const Skeleton& sk) {
+  auto p = FindProfile("cmu-asf");
+  EXPECT_TRUE(p.ok());
+  auto m = MatchProfile(*p, sk);
+  EXPECT_TRUE(m.ok()) << m.status().ToString();
+  return *m;
+}
+
+Eigen::Quaterniond RowQuat(const Eigen::MatrixXd& d, int row, int col) {
+  return Eigen::Quaterniond(d(row, col), d(row, col + 1), d(row, col + 2), d(row, col + 3));
+}
+
+TEST(FeaturesTest, GroupDimensionsAreThePapers) {
+  const auto& g = FeatureGroups();
+  ASSERT_EQ(g.size(), 26u);
+  for (int i = 0; i < 18; ++i) EXPECT_EQ(g[i].columns.size(), 8u) << g[i].name;
+  EXPECT_EQ(g[18].name, "root");
+  EXPECT_EQ(g[18].columns.size(), 7u);
+  EXPECT_EQ(g[FindGroup("left_arm")].columns.size(), 24u);
+  EXPECT_EQ(g[FindGroup("right_arm")].columns.size(), 24u);
+  EXPECT_EQ(g[FindGroup("left_leg")].columns.size(), 24u);
+  EXPECT_EQ(g[FindGroup("right_leg")].columns.size(), 24u);
+  EXPECT_EQ(g[FindGroup("head_neck")].columns.size(), 24u);
+  EXPECT_EQ(g[FindGroup("torso_root")].columns.size(), 31u);
+  EXPECT_EQ(g[FindGroup("full_body")].columns.size(), 72u);
+  // Every column is in range and the full body takes rotations only.
+  for (const auto& grp : g)
+    for (int c : grp.columns) {
+      EXPECT_GE(c, 0);
+      EXPECT_LT(c, kFeatureDims);
+    }
+  for (int c : g[FindGroup("full_body")].columns) EXPECT_LT(c, kVelocityOffset);
+}
+
+TEST(FeaturesTest, KnownPoseGivesKnownQuaternions) {
+  const Skeleton sk = CmuNamedSkeleton();
+  Motion m = MakeRestMotion(sk, 30.0, 3);
+  const int lhumerus = sk.FindJoint("lhumerus");
+  const Eigen::Quaterniond q(Eigen::AngleAxisd(0.8, Eigen::Vector3d(1, 2, 3).normalized()));
+  for (int f = 0; f < 3; ++f) m.rotation(f, lhumerus) = Eigen::Quaterniond(-q.w(), -q.x(), -q.y(), -q.z());
+  auto fs = ExtractFeatures(m, Bind(sk));
+  ASSERT_TRUE(fs.ok());
+  ASSERT_EQ(fs->pieces.size(), 1u);
+  const auto& d = fs->pieces[0].data;
+  ASSERT_EQ(d.rows(), 3);
+  ASSERT_EQ(d.cols(), 151);
+  // Stored on the w >= 0 half even though the motion holds -q.
+  const Eigen::Quaterniond got = RowQuat(d, 1, kRotationOffset + 4 * kLHumerus);
+  EXPECT_NEAR(got.w(), q.w(), 1e-12);
+  EXPECT_NEAR(got.x(), q.x(), 1e-12);
+  EXPECT_NEAR(got.z(), q.z(), 1e-12);
+  // A still pose has identity velocities; other joints identity rotations.
+  EXPECT_NEAR(d(1, kVelocityOffset + 4 * kLHumerus), 1.0, 1e-12);
+  EXPECT_NEAR(d(1, kRotationOffset + 4 * kHead), 1.0, 1e-12);
+}
+
+TEST(FeaturesTest, ConstantRateRotationHasConstantVelocityQuaternion) {
+  const Skeleton sk = CmuNamedSkeleton();
+  const int n = 20;
+  Motion m = MakeRestMotion(sk, 30.0, n);
+  const int ltibia = sk.FindJoint("ltibia");
+  const double step = 0.05;  // radians per frame about x
+  for (int f = 0; f < n; ++f) {
+    m.rotation(f, ltibia) = Eigen::Quaterniond(Eigen::AngleAxisd(step * f, Eigen::Vector3d::UnitX()));
+    // Root walks 0.1 m per frame along world x while turning about y at a constant rate.
+    m.translation(f, 0) = Eigen::Vector3d(0.1 * f, 0, 0);
+    m.rotation(f, 0) = Eigen::Quaterniond(Eigen::AngleAxisd(0.02 * f, Eigen::Vector3d::UnitY()));
+  }
+  auto fs = ExtractFeatures(m, Bind(sk));
+  ASSERT_TRUE(fs.ok());
+  const auto& d = fs->pieces[0].data;
+  const Eigen::Quaterniond expected(Eigen::AngleAxisd(2 * step, Eigen::Vector3d::UnitX()));
+  const Eigen::Quaterniond root_expected(Eigen::AngleAxisd(0.04, Eigen::Vector3d::UnitY()));
+  for (int f = 0; f < n; ++f) {  // edges too: the one-sided difference is squared
+    const Eigen::Quaterniond v = RowQuat(d, f, kVelocityOffset + 4 * kLTibia);
+    EXPECT_LT((v.coeffs() - expected.coeffs()).norm(), 1e-12) << "frame " << f;
+    const Eigen::Quaterniond rv = RowQuat(d, f, kRootAngularOffset);
+    EXPECT_LT((rv.coeffs() - root_expected.coeffs()).norm(), 1e-12) << "frame " << f;
+    // Linear velocity 3 m/s along world x, seen from the turning root frame.
+    const Eigen::Vector3d world_v(3.0, 0, 0);
+    const Eigen::Vector3d local = m.rotation(f, 0).conjugate() * world_v;
+    EXPECT_LT((d.row(f).segment<3>(kRootLinearOffset).transpose() - local).norm(), 1e-9) << "frame " << f;
+  }
+}
+
+TEST(FeaturesTest, HemisphereCrossingSplitsTheSequence) {
+  const Skeleton sk = CmuNamedSkeleton();
+  const int n = 12;
+  Motion m = MakeRestMotion(sk, 30.0, n);
+  const int head = sk.FindJoint("head");
+  // Rotate from 150 to 260 degrees about z: w crosses zero at 180 degrees, between
+  // frame 3 (180 - 30/1 ...) and the next.
+  for (int f = 0; f < n; ++f)
+    m.rotation(f, head) = Eigen::Quaterniond(Eigen::AngleAxisd((150.0 + 10.0 * f) * M_PI / 180, Eigen::Vector3d::UnitZ()));
+  auto fs = ExtractFeatures(m, Bind(sk));
+  ASSERT_TRUE(fs.ok());
+  // 150,160,170,180 | 190,...: w = cos(angle/2) changes sign after 180 (frame 3 has w = 0).
+  ASSERT_EQ(fs->pieces.size(), 2u);
+  EXPECT_EQ(fs->splits, std::vector<int>{4});
+  EXPECT_EQ(fs->pieces[0].data.rows(), 4);
+  EXPECT_EQ(fs->pieces[1].start_frame, 4);
+  EXPECT_EQ(fs->pieces[1].data.rows(), 8);
+  for (const auto& p : fs->pieces)
+    for (int r = 0; r < p.data.rows(); ++r) EXPECT_GE(p.data(r, kRotationOffset + 4 * kHead), 0.0);
+  // Velocities stay continuous across the split: 20 degrees per two frames everywhere.
+  for (const auto& p : fs->pieces)
+    for (int r = 0; r < p.data.rows(); ++r)
+      EXPECT_NEAR(p.data(r, kVelocityOffset + 4 * kHead), std::cos(10.0 * M_PI / 180), 1e-12);
+}
+
+TEST(FeaturesTest, AbsentJointsAreIdentityAndTheirGroupsInactive) {
+  const Skeleton sk = CmuNamedSkeleton();
+  ProfileMatch match = Bind(sk);
+  match.joints[kThorax] = -1;
+  Motion m = MakeRestMotion(sk, 30.0, 2);
+  m.rotation(0, sk.FindJoint("thorax")) = Eigen::Quaterniond(Eigen::AngleAxisd(1.0, Eigen::Vector3d::UnitX()));
+  auto fs = ExtractFeatures(m, match);
+  ASSERT_TRUE(fs.ok());
+  EXPECT_DOUBLE_EQ(fs->pieces[0].data(0, kRotationOffset + 4 * kThorax), 1.0);
+  EXPECT_FALSE(GroupIsActive(FeatureGroups()[kThorax], match));
+  EXPECT_TRUE(GroupIsActive(FeatureGroups()[FindGroup("torso_root")], match));
+}
+
+TEST(FeaturesTest, ResamplesToTheModelRate) {
+  const Skeleton sk = CmuNamedSkeleton();
+  Motion m = MakeRestMotion(sk, 120.0, 121);
+  auto fs = ExtractFeaturesAtModelRate(m, Bind(sk));
+  ASSERT_TRUE(fs.ok());
+  EXPECT_EQ(fs->num_frames, 31);
+  EXPECT_DOUBLE_EQ(fs->frame_rate, 30.0);
+}
+
+}  // namespace
+}  // namespace natmo

@@ -1,0 +1,190 @@
+#include "core/motion/bvh.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "tests/test_util.h"
+
+namespace natmo {
+namespace {
+
+// Root with 6 channels, a joint with a different rotation order, a joint with position
+// channels of its own, an End Site. Two frames.
+constexpr const char* kSmallBvh = R"(HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT Chest
+  {
+    OFFSET 0 10 0
+    CHANNELS 3 Xrotation Yrotation Zrotation
+    JOINT Head
+    {
+      OFFSET 0 5 0
+      CHANNELS 6 Xposition Yposition Zposition Yrotation Zrotation Xrotation
+      End Site
+      {
+        OFFSET 0 2 0
+      }
+    }
+  }
+  JOINT Leg
+  {
+    OFFSET 1 0 0
+    CHANNELS 1 Zrotation
+    End Site
+    {
+      OFFSET 0 -8 0
+    }
+  }
+}
+MOTION
+Frames: 2
+Frame Time: 0.0333333
+1 2 3 90 0 0 0 0 0 0 5 0 0 0 0 45
+1.5 2 3 10 20 30 -40 50 60 0.5 5.5 -0.5 15 25 35 -45
+)";
+
+double QuatDistance(const Eigen::Quaterniond& a, const Eigen::Quaterniond& b) {
+  return std::min((a.coeffs() - b.coeffs()).norm(), (a.coeffs() + b.coeffs()).norm());
+}
+
+TEST(BvhTest, ParsesHierarchyChannelsAndFrames) {
+  auto m = ParseBvh(kSmallBvh, "small.bvh");
+  ASSERT_TRUE(m.ok()) << m.status().ToString();
+  EXPECT_EQ(m->num_frames, 2);
+  EXPECT_DOUBLE_EQ(m->frame_rate, 30.0);  // 1/0.0333333 snapped
+  ASSERT_EQ(m->skeleton.num_joints(), 4);
+  EXPECT_EQ(m->skeleton.joints[2].name, "Head");
+  EXPECT_EQ(m->skeleton.joints[2].parent, 1);
+  EXPECT_EQ(m->skeleton.joints[3].parent, 0);
+  ASSERT_TRUE(m->skeleton.joints[2].end_offset.has_value());
+  EXPECT_TRUE(m->skeleton.joints[2].end_offset->isApprox(Eigen::Vector3d(0, 2, 0)));
+  EXPECT_FALSE(m->skeleton.joints[1].end_offset.has_value());
+  EXPECT_TRUE(m->translation(0, 0).isApprox(Eigen::Vector3d(1, 2, 3)));
+  // Joints without position channels keep their OFFSET; Head's position channels replace it.
+  EXPECT_TRUE(m->translation(0, 1).isApprox(Eigen::Vector3d(0, 10, 0)));
+  EXPECT_TRUE(m->translation(1, 2).isApprox(Eigen::Vector3d(0.5, 5.5, -0.5)));
+}
+
+TEST(BvhTest, KnownPoseGivesKnownQuaternionsAndPositions) {
+  auto m = ParseBvh(kSmallBvh, "small.bvh");
+  ASSERT_TRUE(m.ok());
+  // Frame 0: root Zrotation 90 -> q = (cos 45, 0, 0, sin 45).
+  const double h = std::sqrt(0.5);
+  EXPECT_LT(QuatDistance(m->rotation(0, 0), Eigen::Quaterniond(h, 0, 0, h)), 1e-12);
+  // Leg Zrotation 45.
+  EXPECT_LT(QuatDistance(m->rotation(0, 3), Eigen::Quaterniond(std::cos(M_PI / 8), 0, 0, std::sin(M_PI / 8))), 1e-12);
+  // FK: Chest at root + Rz(90)*(0,10,0) = (1,2,3) + (-10,0,0).
+  std::vector<Eigen::Vector3d> pos;
+  std::vector<Eigen::Quaterniond> rot;
+  ForwardKinematics(*m, 0, &pos, &rot);
+  EXPECT_TRUE(pos[1].isApprox(Eigen::Vector3d(-9, 2, 3), 1e-12));
+  EXPECT_TRUE(pos[3].isApprox(Eigen::Vector3d(1, 3, 3), 1e-12));
+}
+
+TEST(BvhTest, RotationChannelsComposeInListedOrder) {
+  auto m = ParseBvh(kSmallBvh, "small.bvh");
+  ASSERT_TRUE(m.ok());
+  auto deg = [](double d) { return d * M_PI / 180.0; };
+  // Frame 1, root "Zrotation Xrotation Yrotation" = 10 20 30 -> Rz(10) Rx(20) Ry(30).
+  const Eigen::Quaterniond root = Eigen::AngleAxisd(deg(10), Eigen::Vector3d::UnitZ()) *
+                                  Eigen::AngleAxisd(deg(20), Eigen::Vector3d::UnitX()) *
+                                  Eigen::AngleAxisd(deg(30), Eigen::Vector3d::UnitY());
+  EXPECT_LT(QuatDistance(m->rotation(1, 0), root), 1e-12);
+  // Chest "Xrotation Yrotation Zrotation" = -40 50 60 -> Rx Ry Rz.
+  const Eigen::Quaterniond chest = Eigen::AngleAxisd(deg(-40), Eigen::Vector3d::UnitX()) *
+                                   Eigen::AngleAxisd(deg(50), Eigen::Vector3d::UnitY()) *
+                                   Eigen::AngleAxisd(deg(60), Eigen::Vector3d::UnitZ());
+  EXPECT_LT(QuatDistance(m->rotation(1, 1), chest), 1e-12);
+  // Head "Yrotation Zrotation Xrotation" = 15 25 35.
+  const Eigen::Quaterniond head = Eigen::AngleAxisd(deg(15), Eigen::Vector3d::UnitY()) *
+                                  Eigen::AngleAxisd(deg(25), Eigen::Vector3d::UnitZ()) *
+                                  Eigen::AngleAxisd(deg(35), Eigen::Vector3d::UnitX());
+  EXPECT_LT(QuatDistance(m->rotation(1, 2), head), 1e-12);
+}
+
+void ExpectSameMotion(const Motion& a, const Motion& b, double tol) {
+  ASSERT_EQ(a.num_frames, b.num_frames);
+  ASSERT_EQ(a.skeleton.num_joints(), b.skeleton.num_joints());
+  EXPECT_NEAR(a.frame_rate, b.frame_rate, 1e-9);
+  for (int j = 0; j < a.skeleton.num_joints(); ++j) {
+    EXPECT_EQ(a.skeleton.joints[j].name, b.skeleton.joints[j].name);
+    EXPECT_EQ(a.skeleton.joints[j].parent, b.skeleton.joints[j].parent);
+    EXPECT_LT((a.skeleton.joints[j].offset - b.skeleton.joints[j].offset).norm(), tol);
+  }
+  for (int f = 0; f < a.num_frames; ++f)
+    for (int j = 0; j < a.skeleton.num_joints(); ++j) {
+      EXPECT_LT(QuatDistance(a.rotation(f, j), b.rotation(f, j)), tol) << "frame " << f << " joint " << j;
+      EXPECT_LT((a.translation(f, j) - b.translation(f, j)).norm(), tol) << "frame " << f << " joint " << j;
+    }
+}
+
+TEST(BvhTest, RoundTripPreservesEveryValue) {
+  auto m = ParseBvh(kSmallBvh, "small.bvh");
+  ASSERT_TRUE(m.ok());
+  const std::string written = WriteBvh(*m);
+  auto again = ParseBvh(written, "written.bvh");
+  ASSERT_TRUE(again.ok()) << again.status().ToString() << "\n" << written;
+  ExpectSameMotion(*m, *again, 1e-6);
+  // Channel values in their canonical range come back as written.
+  EXPECT_NE(written.find("1.5 2 3 10 20 30 -40 50 60 0.5 5.5 -0.5 15 25 35 -45"), std::string::npos) << written;
+  // And the writer is a fixed point.
+  EXPECT_EQ(WriteBvh(*again), written);
+}
+
+struct BadCase {
+  const char* name;
+  std::string text;
+  const char* expect;  // substring of the error
+};
+
+std::string Replace(std::string s, const std::string& from, const std::string& to) {
+  const size_t p = s.find(from);
+  EXPECT_NE(p, std::string::npos) << from;
+  return s.replace(p, from.size(), to);
+}
+
+TEST(BvhTest, BadInputIsAClearErrorWithLine) {
+  const std::string good = kSmallBvh;
+  const std::vector<BadCase> cases = {
+      {"truncated hierarchy", good.substr(0, good.find("JOINT Leg")), "truncated"},
+      {"truncated frames", good.substr(0, good.rfind("1.5 2 3")), "small.bvh:33: truncated: the header declares 2 frames, the data holds 1"},
+      {"wrong channel count", Replace(good, " 0 0 0 45\n", " 0 0 0\n"), "small.bvh:33: frame 0 has 15 values; the hierarchy declares 16"},
+      {"non-number", Replace(good, "1.5 2 3", "1.5 abc 3"), "small.bvh:34: frame 1, value 2: 'abc' is not a finite number"},
+      {"nan", Replace(good, "1.5 2 3", "1.5 nan 3"), "'nan' is not a finite number"},
+      {"inf", Replace(good, "1.5 2 3", "1.5 2 -inf"), "'-inf' is not a finite number"},
+      {"too many frames", Replace(good, "Frames: 2", "Frames: 1"), "small.bvh:34: more frame data than the 1 frames"},
+      {"bad channel", Replace(good, "Zrotation Xrotation Yrotation\n  JOINT", "Zrotation Xrotation Wrotation\n  JOINT"), "small.bvh:5:"},
+      {"bad offset", Replace(good, "OFFSET 0 10 0", "OFFSET 0 ten 0"), "small.bvh:8: OFFSET value 'ten'"},
+      {"duplicate channel", Replace(good, "CHANNELS 3 Xrotation Yrotation Zrotation", "CHANNELS 3 Xrotation Xrotation Zrotation"), "lists a channel twice"},
+      {"no motion", good.substr(0, good.find("MOTION")), "no MOTION section"},
+      {"zero frame time", Replace(good, "Frame Time: 0.0333333", "Frame Time: 0"), "Frame Time must be a positive"},
+      {"empty", "", "empty file"},
+      {"not bvh", "hello\n", "small.bvh:1: expected HIERARCHY"},
+      {"two roots", Replace(good, "MOTION", "ROOT X\n{\nOFFSET 0 0 0\n}\nMOTION"), "a second ROOT"},
+  };
+  for (const auto& c : cases) {
+    auto r = ParseBvh(c.text, "small.bvh");
+    ASSERT_FALSE(r.ok()) << c.name;
+    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument) << c.name;
+    EXPECT_NE(r.status().message().find(c.expect), std::string::npos)
+        << c.name << ": got '" << r.status().message() << "'";
+  }
+}
+
+TEST(BvhTest, CrLfFilesParse) {
+  std::string crlf;
+  for (char ch : std::string(kSmallBvh)) {
+    if (ch == '\n') crlf += '\r';
+    crlf += ch;
+  }
+  auto m = ParseBvh(crlf, "crlf.bvh");
+  ASSERT_TRUE(m.ok()) << m.status().ToString();
+  EXPECT_EQ(m->num_frames, 2);
+}
+
+}  // namespace
+}  // namespace natmo
