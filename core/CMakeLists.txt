@@ -20,8 +20,30 @@ add_library(natmo_runtime
   motion/motion_file.cc
   features/features.cc
   features/groups.cc
+  models/model.cc
+  models/gaussian.cc
+  models/pca.cc
+  models/naive_bayes.cc
+  models/mixture.cc
+  models/hmm.cc
+  models/slds.cc
+  ensemble/ensemble.cc
+  bundle/bundle_io.cc
   ${CMAKE_CURRENT_BINARY_DIR}/embedded_profiles.cc
 )
 target_include_directories(natmo_runtime PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(natmo_runtime PUBLIC Eigen3::Eigen fmt::fmt spdlog::spdlog PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(natmo_runtime PUBLIC Eigen3::Eigen fmt::fmt spdlog::spdlog natmo_bundle_proto
+  PRIVATE nlohmann_json::nlohmann_json OpenSSL::Crypto)
 natmo_warnings(natmo_runtime)
+
+add_library(natmo_offline
+  train/fit_common.cc
+  train/fit_pca_nb.cc
+  train/fit_mixture.cc
+  train/fit_hmm.cc
+  train/fit_slds.cc
+  train/trainer.cc
+)
+target_link_libraries(natmo_offline PUBLIC natmo_runtime Threads::Threads)
+target_compile_definitions(natmo_offline PRIVATE NATMO_VERSION="${PROJECT_VERSION}")
+natmo_warnings(natmo_offline)

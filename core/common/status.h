@@ -88,11 +88,12 @@ class [[nodiscard]] Result {
 #define NATMO_CONCAT_INNER_(a, b) a##b
 #define NATMO_CONCAT_(a, b) NATMO_CONCAT_INNER_(a, b)
 
-#define NATMO_RETURN_IF_ERROR(expr)               \
-  do {                                            \
-    ::natmo::Status natmo_status_ = (expr);       \
-    if (!natmo_status_.ok()) return natmo_status_; \
+#define NATMO_RETURN_IF_ERROR_IMPL_(tmp, expr) \
+  do {                                         \
+    ::natmo::Status tmp = (expr);              \
+    if (!tmp.ok()) return tmp;                 \
   } while (0)
+#define NATMO_RETURN_IF_ERROR(expr) NATMO_RETURN_IF_ERROR_IMPL_(NATMO_CONCAT_(natmo_status_, __LINE__), expr)
 
 #define NATMO_ASSIGN_OR_RETURN_IMPL_(tmp, lhs, expr) \
   auto tmp = (expr);                                 \

@@ -1,0 +1,136 @@
+// natmo-train: the offline training job. Reads natural motion, fits an ensemble (or a
+// single full-feature model) of one family and writes a model bundle atomically.
+//   natmo-train --data DIR... --method hmm --out model.natmo
+//   natmo-train --data DIR... --method hmm --member 7 --out part-7.natmo   (one member)
+//   natmo-train merge --data DIR... --out model.natmo part-*.natmo
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "core/bundle/bundle_io.h"
+#include "core/features/groups.h"
+#include "core/train/trainer.h"
+
+namespace {
+
+constexpr int kExitOk = 0;
+constexpr int kExitError = 2;
+
+int Fail(const natmo::Status& s) {
+  spdlog::error("{}", s.ToString());
+  return kExitError;
+}
+
+nlohmann::json Summary(const natmo::v1::ModelBundle& b, const std::string& out) {
+  nlohmann::json j;
+  j["out"] = out;
+  j["name"] = b.name();
+  j["version"] = b.version();
+  j["method"] = b.method();
+  j["ensemble"] = b.ensemble();
+  j["threshold"] = b.threshold();
+  j["frames"] = b.provenance().frames();
+  j["files"] = b.provenance().files();
+  j["wall_seconds"] = b.provenance().wall_seconds();
+  j["data_digest"] = b.provenance().data_digest();
+  nlohmann::json members = nlohmann::json::array();
+  for (const auto& m : b.members())
+    members.push_back({{"group", m.group_name()},
+                       {"active", m.active()},
+                       {"iterations", m.training().iterations()},
+                       {"converged", m.training().converged()},
+                       {"log_likelihood_per_frame", m.training().final_log_likelihood_per_frame()},
+                       {"seconds", m.training().seconds()},
+                       {"parameters", m.num_parameters()},
+                       {"pca_dims", m.pca().components().cols()}});
+  j["members"] = members;
+  return j;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"natmo-train - fit naturalness models on natural motion capture (offline job)"};
+  std::vector<std::string> data;
+  natmo::LoadOptions load;
+  natmo::TrainOptions train;
+  std::string out;
+  int member = -2;
+  bool single = false, json = false, quiet = false;
+  app.add_option("--data", data, "Directories or files of natural motion (.bvh, .amc; recursive)")->required();
+  app.add_option("--profile", load.profile, "Skeleton profile name or file (default: detect from the first file)");
+  app.add_option("--asf", load.motion.asf_path, "Skeleton for .amc files (default: the .asf beside each)");
+  app.add_option("--amc-rate", load.motion.amc_frame_rate, "Capture rate of .amc files in Hz")->capture_default_str();
+  app.add_option("--method", train.method, "Model family")->check(CLI::IsMember({"nb", "mog", "hmm", "slds"}))->capture_default_str();
+  app.add_flag("--single", single, "One full-feature (151-D) model instead of the 26-member ensemble");
+  app.add_option("--states", train.states, "HMM/SLDS states for every member (default: paper's 180/60, 50/5)");
+  app.add_option("--components", train.components, "MoG components (default 500)");
+  app.add_option("--buckets", train.buckets, "Naive Bayes buckets")->capture_default_str();
+  app.add_option("--threads", train.threads, "Members trained in parallel")->capture_default_str();
+  app.add_option("--seed", train.seed, "Random seed; equal seeds give equal models")->capture_default_str();
+  app.add_option("--max-iterations", train.fit.max_iterations, "EM iterations at most")->capture_default_str();
+  app.add_option("--tolerance", train.fit.tolerance, "Stop when log-likelihood/frame gains less")->capture_default_str();
+  app.add_option("--checkpoint-dir", train.checkpoint_dir, "Save each finished member here; a rerun resumes");
+  app.add_option("--member", member, "Train only this member (0-25, or -1 for the single model) into --out");
+  app.add_option("--name", train.name, "Bundle name (default <profile>-<method>-<ensemble|single>)");
+  app.add_option("--model-version", train.version, "Bundle version (default: training start, UTC seconds)");
+  app.add_option("--out", out, "Model file to write (atomically)")->required();
+  app.add_flag("--json", json, "Print a JSON summary on stdout");
+  app.add_flag("-q,--quiet", quiet, "Only warnings and errors on stderr");
+  std::vector<std::string> parts;
+  CLI::App* merge = app.add_subcommand("merge", "Assemble a bundle from member files trained separately");
+  merge->add_option("parts", parts, "Member files written with --member")->required();
+  CLI11_PARSE(app, argc, argv);
+  spdlog::set_default_logger(spdlog::stderr_color_mt("natmo-train"));
+  if (quiet) spdlog::set_level(spdlog::level::warn);
+  for (int i = 0; i < argc; ++i) train.command_line += (i ? " " : "") + std::string(argv[i]);
+  train.ensemble = !single;
+  load.threads = train.threads;
+
+  auto data_or = natmo::LoadTrainingData(data, load);
+  if (!data_or.ok()) return Fail(data_or.status());
+  const natmo::TrainingData& td = *data_or;
+  spdlog::info("training data: {} clips, {} pieces, {} frames at 30 Hz ({:.1f} min), profile {}", td.clips.size(),
+               td.pieces, td.frames, td.frames / 30.0 / 60.0, td.profile.name);
+
+  natmo::v1::ModelBundle bundle;
+  if (merge->parsed()) {
+    std::vector<natmo::v1::ModelBundle> loaded;
+    for (const auto& p : parts) {
+      auto b = natmo::ReadBundleFile(p);
+      if (!b.ok()) return Fail(b.status());
+      loaded.push_back(std::move(b).value());
+    }
+    auto merged = natmo::MergeMemberBundles(loaded);
+    if (!merged.ok()) return Fail(merged.status());
+    if (merged->provenance().data_digest() != td.digest)
+      return Fail(natmo::FailedPrecondition("--data differs from the data the members were trained on (digest)"));
+    bundle = std::move(merged).value();
+    if (auto s = natmo::SetTrainingThreshold(td, 0.05, &bundle); !s.ok()) return Fail(s);
+  } else if (member != -2) {
+    const auto ids = natmo::MemberIds(train);
+    if (std::find(ids.begin(), ids.end(), member) == ids.end())
+      return Fail(natmo::InvalidArgument("--member " + std::to_string(member) + " is not a member of this model (" +
+                                         (train.ensemble ? "0-25" : "-1") + ")"));
+    const auto start = std::chrono::steady_clock::now();
+    auto m = natmo::TrainMember(td, member, train);
+    if (!m.ok()) return Fail(m.status());
+    bundle = natmo::BundleSkeleton(td, train);
+    *bundle.add_members() = std::move(m).value();
+    bundle.mutable_provenance()->set_wall_seconds(
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  } else {
+    auto b = natmo::TrainBundle(td, train);
+    if (!b.ok()) return Fail(b.status());
+    bundle = std::move(b).value();
+  }
+  if (auto s = natmo::WriteBundleFile(bundle, out); !s.ok()) return Fail(s);
+  spdlog::info("wrote {} ({} members, threshold {:.3f}, {:.1f}s)", out, bundle.members_size(), bundle.threshold(),
+               bundle.provenance().wall_seconds());
+  if (json) std::cout << Summary(bundle, out).dump(2) << "\n";
+  return kExitOk;
+}

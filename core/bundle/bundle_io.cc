@@ -1,0 +1,279 @@
+#include "core/bundle/bundle_io.h"
+
+#include <openssl/sha.h>
+
+#include <cstring>
+
+#include "core/common/file_util.h"
+#include "core/features/groups.h"
+#include "core/models/hmm.h"
+#include "core/models/mixture.h"
+#include "core/models/naive_bayes.h"
+#include "core/models/slds.h"
+
+namespace natmo {
+namespace {
+
+constexpr char kMagic[8] = {'N', 'A', 'T', 'M', 'O', 'M', 'D', 'L'};
+
+void PutLe(std::string* s, uint64_t v, int bytes) {
+  for (int i = 0; i < bytes; ++i) s->push_back(static_cast<char>((v >> (8 * i)) & 0xff));
+}
+uint64_t GetLe(const char* p, int bytes) {
+  uint64_t v = 0;
+  for (int i = 0; i < bytes; ++i) v |= static_cast<uint64_t>(static_cast<unsigned char>(p[i])) << (8 * i);
+  return v;
+}
+
+std::string Sha256Raw(std::string_view bytes) {
+  unsigned char md[SHA256_DIGEST_LENGTH];
+  SHA256(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size(), md);
+  return std::string(reinterpret_cast<char*>(md), SHA256_DIGEST_LENGTH);
+}
+
+Eigen::VectorXd ToVector(const google::protobuf::RepeatedField<double>& r) {
+  Eigen::VectorXd v(r.size());
+  for (int i = 0; i < r.size(); ++i) v[i] = r.Get(i);
+  return v;
+}
+void FromVector(const Eigen::VectorXd& v, google::protobuf::RepeatedField<double>* r) {
+  r->Clear();
+  r->Reserve(static_cast<int>(v.size()));
+  for (Eigen::Index i = 0; i < v.size(); ++i) r->Add(v[i]);
+}
+
+Result<std::shared_ptr<const SequenceModel>> BuildModel(const v1::Member& m, const std::string& where) {
+  switch (m.model_case()) {
+    case v1::Member::kNaiveBayes: {
+      NaiveBayesParams p;
+      p.lo = ToVector(m.naive_bayes().lo());
+      p.hi = ToVector(m.naive_bayes().hi());
+      NATMO_ASSIGN_OR_RETURN(p.log_density, FromProto(m.naive_bayes().log_density(), where + " log_density"));
+      p.log_floor = ToVector(m.naive_bayes().log_floor());
+      NATMO_RETURN_IF_ERROR(p.Validate().WithContext(where));
+      return std::shared_ptr<const SequenceModel>(std::make_shared<NaiveBayesModel>(std::move(p)));
+    }
+    case v1::Member::kMixture: {
+      MixtureParams p;
+      p.weights = ToVector(m.mixture().weights());
+      NATMO_ASSIGN_OR_RETURN(p.means, FromProto(m.mixture().means(), where + " means"));
+      p.variances = ToVector(m.mixture().variances());
+      NATMO_RETURN_IF_ERROR(p.Validate().WithContext(where));
+      return std::shared_ptr<const SequenceModel>(std::make_shared<MixtureModel>(std::move(p)));
+    }
+    case v1::Member::kHmm: {
+      HmmParams p;
+      p.initial = ToVector(m.hmm().initial());
+      NATMO_ASSIGN_OR_RETURN(p.transition, FromProto(m.hmm().transition(), where + " transition"));
+      NATMO_ASSIGN_OR_RETURN(p.means, FromProto(m.hmm().means(), where + " means"));
+      NATMO_ASSIGN_OR_RETURN(p.variances, FromProto(m.hmm().variances(), where + " variances"));
+      NATMO_RETURN_IF_ERROR(p.Validate().WithContext(where));
+      return std::shared_ptr<const SequenceModel>(std::make_shared<HmmModel>(std::move(p)));
+    }
+    case v1::Member::kSlds: {
+      SldsParams p;
+      const auto& s = m.slds();
+      p.initial = ToVector(s.initial());
+      NATMO_ASSIGN_OR_RETURN(p.transition, FromProto(s.transition(), where + " transition"));
+      NATMO_ASSIGN_OR_RETURN(p.init_means, FromProto(s.init_means(), where + " init_means"));
+      NATMO_ASSIGN_OR_RETURN(p.init_variances, FromProto(s.init_variances(), where + " init_variances"));
+      NATMO_ASSIGN_OR_RETURN(p.noise_variances, FromProto(s.noise_variances(), where + " noise_variances"));
+      for (const auto& d : s.dynamics()) {
+        NATMO_ASSIGN_OR_RETURN(Eigen::MatrixXd a, FromProto(d, where + " dynamics"));
+        p.dynamics.push_back(std::move(a));
+      }
+      NATMO_RETURN_IF_ERROR(p.Validate().WithContext(where));
+      return std::shared_ptr<const SequenceModel>(std::make_shared<SldsModel>(std::move(p)));
+    }
+    case v1::Member::MODEL_NOT_SET:
+      break;
+  }
+  return DataLoss(where + ": active member has no model parameters");
+}
+
+}  // namespace
+
+void ToProto(const Eigen::MatrixXd& m, v1::Matrix* out) {
+  out->set_rows(static_cast<int32_t>(m.rows()));
+  out->set_cols(static_cast<int32_t>(m.cols()));
+  auto* d = out->mutable_data();
+  d->Clear();
+  d->Reserve(static_cast<int>(m.size()));
+  for (Eigen::Index r = 0; r < m.rows(); ++r)
+    for (Eigen::Index c = 0; c < m.cols(); ++c) d->Add(m(r, c));
+}
+
+Result<Eigen::MatrixXd> FromProto(const v1::Matrix& m, const std::string& what) {
+  if (m.rows() < 0 || m.cols() < 0 || static_cast<int64_t>(m.rows()) * m.cols() != m.data_size())
+    return DataLoss(what + ": matrix says " + std::to_string(m.rows()) + "x" + std::to_string(m.cols()) + " but holds " +
+                    std::to_string(m.data_size()) + " values");
+  Eigen::MatrixXd out(m.rows(), m.cols());
+  for (int r = 0; r < m.rows(); ++r)
+    for (int c = 0; c < m.cols(); ++c) out(r, c) = m.data(r * m.cols() + c);
+  return out;
+}
+
+void PcaToProto(const Pca& pca, v1::Pca* out) {
+  out->Clear();
+  if (pca.is_identity()) return;
+  FromVector(pca.mean.transpose(), out->mutable_mean());
+  ToProto(pca.components, out->mutable_components());
+  out->set_kept_variance(pca.kept_variance);
+}
+
+void ModelToProto(const SequenceModel& model, v1::Member* out) {
+  switch (model.family()) {
+    case ModelFamily::kNaiveBayes: {
+      const auto& p = static_cast<const NaiveBayesModel&>(model).params();
+      auto* nb = out->mutable_naive_bayes();
+      FromVector(p.lo, nb->mutable_lo());
+      FromVector(p.hi, nb->mutable_hi());
+      ToProto(p.log_density, nb->mutable_log_density());
+      FromVector(p.log_floor, nb->mutable_log_floor());
+      break;
+    }
+    case ModelFamily::kMixture: {
+      const auto& p = static_cast<const MixtureModel&>(model).params();
+      auto* mo = out->mutable_mixture();
+      FromVector(p.weights, mo->mutable_weights());
+      ToProto(p.means, mo->mutable_means());
+      FromVector(p.variances, mo->mutable_variances());
+      break;
+    }
+    case ModelFamily::kHmm: {
+      const auto& p = static_cast<const HmmModel&>(model).params();
+      auto* h = out->mutable_hmm();
+      FromVector(p.initial, h->mutable_initial());
+      ToProto(p.transition, h->mutable_transition());
+      ToProto(p.means, h->mutable_means());
+      ToProto(p.variances, h->mutable_variances());
+      break;
+    }
+    case ModelFamily::kSlds: {
+      const auto& p = static_cast<const SldsModel&>(model).params();
+      auto* s = out->mutable_slds();
+      FromVector(p.initial, s->mutable_initial());
+      ToProto(p.transition, s->mutable_transition());
+      ToProto(p.init_means, s->mutable_init_means());
+      ToProto(p.init_variances, s->mutable_init_variances());
+      ToProto(p.noise_variances, s->mutable_noise_variances());
+      s->clear_dynamics();
+      for (const auto& a : p.dynamics) ToProto(a, s->add_dynamics());
+      break;
+    }
+  }
+  out->set_num_parameters(model.num_parameters());
+}
+
+std::string Sha256Hex(std::string_view bytes) {
+  const std::string raw = Sha256Raw(bytes);
+  static const char* hex = "0123456789abcdef";
+  std::string out;
+  for (unsigned char c : raw) {
+    out.push_back(hex[c >> 4]);
+    out.push_back(hex[c & 15]);
+  }
+  return out;
+}
+
+std::string SerializeBundle(const v1::ModelBundle& bundle) {
+  std::string payload;
+  bundle.SerializeToString(&payload);
+  std::string out(kMagic, sizeof kMagic);
+  PutLe(&out, kBundleFormatLatest, 4);
+  PutLe(&out, 0, 4);
+  PutLe(&out, payload.size(), 8);
+  out += Sha256Raw(payload);
+  out += payload;
+  return out;
+}
+
+Result<v1::ModelBundle> ParseBundle(std::string_view bytes, const std::string& source) {
+  if (bytes.size() < sizeof kMagic || std::memcmp(bytes.data(), kMagic, sizeof kMagic) != 0)
+    return InvalidArgument(source + ": not a natmo model file (no NATMOMDL header)");
+  if (bytes.size() < kBundleHeaderBytes)
+    return DataLoss(source + ": truncated: " + std::to_string(bytes.size()) + " bytes, shorter than the header");
+  const uint32_t version = static_cast<uint32_t>(GetLe(bytes.data() + 8, 4));
+  if (version > kBundleFormatLatest)
+    return Unimplemented(source + ": model format version " + std::to_string(version) +
+                         " is newer than this natmo reads (up to " + std::to_string(kBundleFormatLatest) +
+                         "); upgrade natmo");
+  if (version == 0) return DataLoss(source + ": model format version 0 is invalid");
+  const uint64_t size = GetLe(bytes.data() + 16, 8);
+  const std::string_view payload = bytes.substr(kBundleHeaderBytes);
+  if (payload.size() != size)
+    return DataLoss(source + ": truncated or padded: the header promises " + std::to_string(size) +
+                    " payload bytes, the file holds " + std::to_string(payload.size()));
+  if (Sha256Raw(payload) != bytes.substr(24, 32)) return DataLoss(source + ": checksum mismatch: the file is corrupt");
+  v1::ModelBundle bundle;
+  if (!bundle.ParseFromArray(payload.data(), static_cast<int>(payload.size())))
+    return DataLoss(source + ": payload is not a valid model bundle");
+  return bundle;
+}
+
+Status WriteBundleFile(const v1::ModelBundle& bundle, const std::string& path) {
+  return WriteFileAtomic(path, SerializeBundle(bundle));
+}
+
+Result<v1::ModelBundle> ReadBundleFile(const std::string& path) {
+  NATMO_ASSIGN_OR_RETURN(std::string bytes, ReadFile(path, size_t{4} << 30));
+  return ParseBundle(bytes, path);
+}
+
+Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, const std::string& source) {
+  NATMO_ASSIGN_OR_RETURN(SkeletonProfile profile, ParseProfile(b.profile_json(), source + " (profile)"));
+  if (b.feature_dims() != kFeatureDims || b.feature_layout_version() != 1)
+    return FailedPrecondition(source + ": model uses feature layout " + std::to_string(b.feature_layout_version()) +
+                              " with " + std::to_string(b.feature_dims()) + " dims; natmo computes layout 1 (151)");
+  if (std::abs(b.frame_rate() - kFeatureRate) > 1e-9)
+    return FailedPrecondition(source + ": model rate " + std::to_string(b.frame_rate()) + " Hz is not natmo's 30 Hz");
+  if (b.members_size() == 0) return DataLoss(source + ": bundle has no members");
+  std::vector<Member> members;
+  for (int i = 0; i < b.members_size(); ++i) {
+    const v1::Member& pm = b.members(i);
+    const std::string where = source + ": member " + std::to_string(i) + " (" + pm.group_name() + ")";
+    Member m;
+    m.group_id = pm.group_id();
+    m.name = pm.group_name();
+    m.active = pm.active();
+    for (int c : pm.columns()) {
+      if (c < 0 || c >= kFeatureDims) return DataLoss(where + ": feature column " + std::to_string(c) + " out of range");
+      m.columns.push_back(c);
+    }
+    if (m.columns.empty()) return DataLoss(where + ": reads no feature column");
+    if (m.group_id >= kNumGroups || m.group_id < -1) return DataLoss(where + ": unknown group id");
+    if (m.group_id >= 0 && FeatureGroups()[m.group_id].columns != m.columns)
+      return FailedPrecondition(where + ": columns differ from natmo's definition of group " + m.name);
+    if (pm.has_pca() && pm.pca().components().rows() > 0) {
+      m.pca.mean = ToVector(pm.pca().mean()).transpose();
+      NATMO_ASSIGN_OR_RETURN(m.pca.components, FromProto(pm.pca().components(), where + " PCA"));
+      m.pca.kept_variance = pm.pca().kept_variance();
+      NATMO_RETURN_IF_ERROR(m.pca.Validate().WithContext(where));
+      if (m.pca.input_dims() != static_cast<int>(m.columns.size()))
+        return DataLoss(where + ": PCA input is " + std::to_string(m.pca.input_dims()) + "-D for " +
+                        std::to_string(m.columns.size()) + " columns");
+    }
+    const auto& n = pm.normalization();
+    m.norm = {n.mean(), n.stddev(), n.window_frames(), n.window_mean(), n.window_stddev()};
+    if (m.active) {
+      NATMO_ASSIGN_OR_RETURN(m.model, BuildModel(pm, where));
+      const int want = m.pca.is_identity() ? static_cast<int>(m.columns.size()) : m.pca.output_dims();
+      if (m.model->dims() != want)
+        return DataLoss(where + ": model reads " + std::to_string(m.model->dims()) + "-D vectors, its input is " +
+                        std::to_string(want) + "-D");
+      if (!std::isfinite(n.mean()) || !(n.stddev() > 0) || !std::isfinite(n.stddev()) || !(n.window_stddev() > 0) ||
+          n.window_frames() < 1)
+        return DataLoss(where + ": normalization statistics are invalid");
+    }
+    members.push_back(std::move(m));
+  }
+  EnsembleInfo info{b.name(), b.version(), b.method(), b.ensemble(), b.threshold(), b.threshold_source()};
+  return std::shared_ptr<const Ensemble>(std::make_shared<Ensemble>(std::move(info), std::move(profile), std::move(members)));
+}
+
+Result<std::shared_ptr<const Ensemble>> LoadEnsembleFile(const std::string& path) {
+  NATMO_ASSIGN_OR_RETURN(v1::ModelBundle b, ReadBundleFile(path));
+  return BuildEnsemble(b, path);
+}
+
+}  // namespace natmo

@@ -1,0 +1,81 @@
+#include "core/ensemble/ensemble.h"
+
+#include <limits>
+
+#include "core/features/groups.h"
+
+namespace natmo {
+
+int64_t Ensemble::num_parameters() const {
+  int64_t n = 0;
+  for (const Member& m : members_) {
+    if (!m.active || !m.model) continue;
+    n += m.model->num_parameters();
+    if (!m.pca.is_identity()) n += m.pca.components.size() + m.pca.mean.size();
+  }
+  return n;
+}
+
+Result<SequenceScore> ScoreFeatures(const Ensemble& ensemble, const FeatureSequence& features) {
+  const auto& members = ensemble.members();
+  SequenceScore out;
+  out.frames = features.num_frames;
+  if (features.num_frames <= 0) return InvalidArgument("no frames to score");
+  out.members.resize(members.size());
+  out.frame_log_likelihood = Eigen::MatrixXd::Zero(features.num_frames, static_cast<Eigen::Index>(members.size()));
+  Eigen::VectorXd per_frame;
+  for (size_t i = 0; i < members.size(); ++i) {
+    const Member& m = members[i];
+    MemberScore& ms = out.members[i];
+    if (!m.active || !m.model) {
+      ms.normalized = std::numeric_limits<double>::infinity();
+      continue;
+    }
+    for (const FeaturePiece& piece : features.pieces) {
+      const Eigen::MatrixXd x = m.pca.Project(SelectColumns(piece.data, m.columns));
+      ms.log_likelihood += m.model->LogLikelihood(x, &per_frame);
+      out.frame_log_likelihood.col(static_cast<Eigen::Index>(i)).segment(piece.start_frame, per_frame.size()) =
+          per_frame;
+    }
+    if (!std::isfinite(ms.log_likelihood)) ms.log_likelihood = -1e300;  // impossible under the model: worst score
+    ms.per_frame = ms.log_likelihood / out.frames;
+    ms.normalized = Normalize(m.norm, ms.log_likelihood, out.frames);
+  }
+  out.score = std::numeric_limits<double>::infinity();
+  for (size_t i = 0; i < members.size(); ++i)
+    if (members[i].active && out.members[i].normalized < out.score) {
+      out.score = out.members[i].normalized;
+      out.worst_member = static_cast<int>(i);
+    }
+  if (out.worst_member < 0) return FailedPrecondition("ensemble has no active member");
+  return out;
+}
+
+Eigen::MatrixXd WindowedScores(const Ensemble& ensemble, const SequenceScore& score) {
+  const auto& members = ensemble.members();
+  const Eigen::Index t_len = score.frame_log_likelihood.rows();
+  Eigen::MatrixXd out(t_len, static_cast<Eigen::Index>(members.size()));
+  for (size_t i = 0; i < members.size(); ++i) {
+    const Member& m = members[i];
+    if (!m.active || !m.model) {
+      out.col(static_cast<Eigen::Index>(i)).setConstant(std::numeric_limits<double>::infinity());
+      continue;
+    }
+    const Eigen::VectorXd col = score.frame_log_likelihood.col(static_cast<Eigen::Index>(i));
+    // Prefix sums give every centered window's mean in O(T).
+    Eigen::VectorXd prefix(t_len + 1);
+    prefix[0] = 0;
+    for (Eigen::Index t = 0; t < t_len; ++t) prefix[t + 1] = prefix[t] + col[t];
+    const Eigen::Index half = std::max(1, m.norm.window_frames) / 2;
+    for (Eigen::Index t = 0; t < t_len; ++t) {
+      const Eigen::Index a = std::max<Eigen::Index>(0, t - half);
+      const Eigen::Index b = std::min<Eigen::Index>(t_len, a + std::max(1, m.norm.window_frames));
+      const Eigen::Index a2 = std::max<Eigen::Index>(0, b - std::max(1, m.norm.window_frames));
+      const double mean = (prefix[b] - prefix[a2]) / static_cast<double>(b - a2);
+      out(t, static_cast<Eigen::Index>(i)) = (mean - m.norm.window_mean) / m.norm.window_stddev;
+    }
+  }
+  return out;
+}
+
+}  // namespace natmo

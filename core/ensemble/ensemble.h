@@ -1,0 +1,93 @@
+// An ensemble (§4): members, each a model over one feature group, combined by the
+// paper's rule s = min_i (s_i - mu_i) / sigma_i with s_i = log p(D | theta_i) / T.
+// A "single" model is an ensemble with one member over all 151 features. An Ensemble is
+// immutable once built and is one servable (STYLE.md §5): it loads and swaps whole.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/common/status.h"
+#include "core/features/features.h"
+#include "core/models/model.h"
+#include "core/models/pca.h"
+#include "core/motion/profile.h"
+
+namespace natmo {
+
+struct Normalization {
+  double mean = 0.0;
+  double stddev = 1.0;
+  // Windowed per-frame means (window_frames long) on the training data: the scale for
+  // per-frame (time-localized) scores.
+  int window_frames = 30;
+  double window_mean = 0.0;
+  double window_stddev = 1.0;
+};
+
+struct Member {
+  int group_id = -1;         // FeatureGroups() index, -1 = all features
+  std::string name;          // group name, "all" for the single model
+  std::vector<int> columns;  // feature columns read
+  bool active = true;
+  Pca pca;
+  std::shared_ptr<const SequenceModel> model;  // null when inactive
+  Normalization norm;
+};
+
+struct EnsembleInfo {
+  std::string name;
+  int64_t version = 0;
+  std::string method;  // nb | mog | hmm | slds
+  bool ensemble = true;
+  double threshold = 0.0;
+  std::string threshold_source;
+};
+
+class Ensemble {
+ public:
+  Ensemble(EnsembleInfo info, SkeletonProfile profile, std::vector<Member> members)
+      : info_(std::move(info)), profile_(std::move(profile)), members_(std::move(members)) {}
+  const EnsembleInfo& info() const { return info_; }
+  const SkeletonProfile& profile() const { return profile_; }
+  const std::vector<Member>& members() const { return members_; }
+  int64_t num_parameters() const;
+
+ private:
+  EnsembleInfo info_;
+  SkeletonProfile profile_;
+  std::vector<Member> members_;
+};
+
+struct MemberScore {
+  double log_likelihood = 0.0;  // sum over pieces
+  double per_frame = 0.0;       // s_i = log_likelihood / T
+  double normalized = 0.0;      // (s_i - mu_i) / sigma_i; +inf for inactive members
+};
+
+struct SequenceScore {
+  int frames = 0;                    // T, at the feature rate
+  double score = 0.0;                // min over active members of normalized
+  int worst_member = -1;             // index into members()
+  std::vector<MemberScore> members;  // one per member (inactive: normalized = +inf)
+  // Per-frame log p(x_t | past) for each member: frames x members (inactive: 0).
+  Eigen::MatrixXd frame_log_likelihood;
+};
+
+// Scores a clip's features. Pieces (hemisphere splits) are scored independently and
+// summed. Cost O(T * members * model cost). Thread-safe on a shared const Ensemble.
+Result<SequenceScore> ScoreFeatures(const Ensemble& ensemble, const FeatureSequence& features);
+
+// Per-frame, time-localized normalized scores: for each member, the mean of its frame
+// log-likelihoods over a centered window of norm.window_frames, normalized with the
+// window statistics; frames x members (inactive: +inf). The ensemble's per-frame score
+// is the row minimum.
+Eigen::MatrixXd WindowedScores(const Ensemble& ensemble, const SequenceScore& score);
+
+// Member normalized score from a member's total log-likelihood over T frames.
+inline double Normalize(const Normalization& n, double log_likelihood, int frames) {
+  return (log_likelihood / std::max(frames, 1) - n.mean) / n.stddev;
+}
+
+}  // namespace natmo

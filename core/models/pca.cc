@@ -1,0 +1,27 @@
+#include "core/models/pca.h"
+
+namespace natmo {
+
+Eigen::MatrixXd Pca::Project(const Eigen::Ref<const Eigen::MatrixXd>& x) const {
+  if (is_identity()) return x;
+  return (x.rowwise() - mean) * components;
+}
+
+void Pca::ProjectRow(const Eigen::Ref<const Eigen::RowVectorXd>& x, Eigen::VectorXd* out) const {
+  if (is_identity()) {
+    *out = x.transpose();
+    return;
+  }
+  out->noalias() = components.transpose() * (x - mean).transpose();
+}
+
+Status Pca::Validate() const {
+  if (is_identity()) return Status::Ok();
+  if (components.rows() != mean.size()) return DataLoss("PCA components have " + std::to_string(components.rows()) +
+                                                        " rows for a " + std::to_string(mean.size()) + "-D mean");
+  if (components.cols() < 1) return DataLoss("PCA keeps no component");
+  if (!components.allFinite() || !mean.allFinite()) return DataLoss("PCA holds non-finite numbers");
+  return Status::Ok();
+}
+
+}  // namespace natmo

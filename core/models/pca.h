@@ -1,0 +1,25 @@
+// A linear projection fitted per feature group (§4: 99% of variance kept for the full
+// body, 99.9% for the other groups) before HMM and SLDS. Empty = identity.
+#pragma once
+
+#include <Eigen/Core>
+
+#include "core/common/status.h"
+
+namespace natmo {
+
+struct Pca {
+  Eigen::RowVectorXd mean;    // 1 x d_in
+  Eigen::MatrixXd components;  // d_in x d_out, orthonormal columns, by decreasing variance
+  double kept_variance = 1.0;  // fraction of the training variance the components hold
+
+  bool is_identity() const { return components.size() == 0; }
+  int input_dims() const { return static_cast<int>(mean.size()); }
+  int output_dims() const { return static_cast<int>(components.cols()); }
+  // (x - mean) * components, rows are frames. Identity returns x.
+  Eigen::MatrixXd Project(const Eigen::Ref<const Eigen::MatrixXd>& x) const;
+  void ProjectRow(const Eigen::Ref<const Eigen::RowVectorXd>& x, Eigen::VectorXd* out) const;
+  Status Validate() const;
+};
+
+}  // namespace natmo

@@ -1,0 +1,154 @@
+#include <cmath>
+#include <limits>
+
+#include "core/train/fit.h"
+
+namespace natmo {
+namespace {
+
+constexpr double kTransitionFloor = 1e-8;
+
+// Row-normalise with a floor; an all-zero row becomes uniform.
+void NormalizeRows(Eigen::MatrixXd* m, double floor) {
+  for (Eigen::Index r = 0; r < m->rows(); ++r) {
+    const double s = m->row(r).sum();
+    if (!(s > 0)) m->row(r).setConstant(1.0 / static_cast<double>(m->cols()));
+    else m->row(r) /= s;
+    m->row(r) = m->row(r).cwiseMax(floor);
+    m->row(r) /= m->row(r).sum();
+  }
+}
+
+void NormalizeVector(Eigen::VectorXd* v, double floor) {
+  const double s = v->sum();
+  if (!(s > 0)) v->setConstant(1.0 / static_cast<double>(v->size()));
+  else *v /= s;
+  *v = v->cwiseMax(floor);
+  *v /= v->sum();
+}
+
+// Initial parameters from k-means labels: state = nearest centroid; transitions and the
+// initial distribution from the label sequences.
+HmmParams InitialHmm(const Sequences& seqs, int k, const FitOptions& o, const Eigen::RowVectorXd& floor, Rng* rng) {
+  const Eigen::MatrixXd all = Stack(seqs);
+  const Eigen::MatrixXd centroids = KMeans(SampleRows(all, o.kmeans_max_frames, rng), k, o.kmeans_iterations, rng);
+  const Eigen::Index d = all.cols();
+  const Eigen::RowVectorXd global_var =
+      (all.rowwise() - all.colwise().mean()).array().square().colwise().mean().matrix().cwiseMax(floor);
+  HmmParams p;
+  p.initial = Eigen::VectorXd::Constant(k, 0.1);
+  p.transition = Eigen::MatrixXd::Constant(k, k, 0.1);
+  Eigen::MatrixXd sum = Eigen::MatrixXd::Zero(k, d), sq = Eigen::MatrixXd::Zero(k, d);
+  Eigen::VectorXd count = Eigen::VectorXd::Zero(k);
+  for (const auto& s : seqs) {
+    const std::vector<int> label = NearestCentroid(s, centroids);
+    p.initial[label[0]] += 1;
+    for (Eigen::Index t = 0; t < s.rows(); ++t) {
+      sum.row(label[t]) += s.row(t);
+      sq.row(label[t]) += s.row(t).cwiseAbs2();
+      count[label[t]] += 1;
+      if (t > 0) p.transition(label[t - 1], label[t]) += 1;
+    }
+  }
+  p.means = centroids;
+  p.variances = global_var.replicate(k, 1);
+  for (int j = 0; j < k; ++j) {
+    if (count[j] >= 2) {
+      p.means.row(j) = sum.row(j) / count[j];
+      p.variances.row(j) = (sq.row(j) / count[j] - p.means.row(j).cwiseAbs2()).cwiseMax(floor);
+    }
+  }
+  NormalizeVector(&p.initial, kTransitionFloor);
+  NormalizeRows(&p.transition, kTransitionFloor);
+  return p;
+}
+
+}  // namespace
+
+Result<HmmParams> FitHmm(const Sequences& seqs, int k, const FitOptions& o, FitReport* report) {
+  const int64_t n = TotalFrames(seqs);
+  if (seqs.empty() || n < k)
+    return InvalidArgument("HMM: " + std::to_string(k) + " states need at least as many frames, got " + std::to_string(n));
+  const Eigen::Index d = seqs[0].cols();
+  Rng rng(o.seed);
+  Eigen::RowVectorXd floor;
+  Eigen::RowVectorXd global_var;
+  {
+    const Eigen::MatrixXd all = Stack(seqs);
+    floor = VarianceFloor(all, o.variance_floor);
+    global_var = (all.rowwise() - all.colwise().mean()).array().square().colwise().mean().matrix().cwiseMax(floor);
+  }
+  HmmParams p = InitialHmm(seqs, k, o, floor, &rng);
+  double prev = -std::numeric_limits<double>::infinity();
+  Eigen::MatrixXd log_b, alpha, beta, bt, v;
+  Eigen::VectorXd log_c, ctil;
+  for (int it = 0; it < o.max_iterations; ++it) {
+    const HmmModel model(p);
+    Eigen::VectorXd g0 = Eigen::VectorXd::Zero(k), gsum = Eigen::VectorXd::Zero(k);
+    Eigen::MatrixXd xi = Eigen::MatrixXd::Zero(k, k), gx = Eigen::MatrixXd::Zero(k, d), gxx = Eigen::MatrixXd::Zero(k, d);
+    double ll = 0.0;
+    for (const auto& s : seqs) {
+      const Eigen::Index t_len = s.rows();
+      model.LogEmissions(s, &log_b);
+      ll += model.Forward(log_b, &alpha, &log_c);
+      // The forward pass scaled frame t by c~_t = exp(log c_t - max_k log b_t(k)); the
+      // backward pass uses the same scale so alpha .* beta is the posterior.
+      const Eigen::VectorXd m = log_b.rowwise().maxCoeff();
+      bt = (log_b.colwise() - m).array().exp();
+      ctil = (log_c - m).array().exp().max(1e-300);
+      beta.resize(t_len, k);
+      beta.row(t_len - 1).setOnes();
+      Eigen::VectorXd tmp(k);
+      for (Eigen::Index t = t_len - 2; t >= 0; --t) {
+        tmp = bt.row(t + 1).transpose().cwiseProduct(beta.row(t + 1).transpose()) / ctil[t + 1];
+        beta.row(t) = (p.transition * tmp).transpose();
+      }
+      Eigen::MatrixXd gamma = alpha.cwiseProduct(beta);
+      const Eigen::VectorXd rs = gamma.rowwise().sum();
+      gamma.array().colwise() /= rs.array().max(1e-300);
+      g0 += gamma.row(0).transpose();
+      gsum += gamma.colwise().sum().transpose();
+      gx.noalias() += gamma.transpose() * s;
+      gxx.noalias() += gamma.transpose() * s.cwiseAbs2();
+      if (t_len > 1) {
+        v = bt.bottomRows(t_len - 1).cwiseProduct(beta.bottomRows(t_len - 1));
+        v.array().colwise() /= ctil.tail(t_len - 1).array();
+        xi.noalias() += alpha.topRows(t_len - 1).transpose() * v;  // times A below
+      }
+    }
+    if (!std::isfinite(ll)) return Internal("HMM Baum-Welch: log-likelihood became non-finite at iteration " + std::to_string(it));
+    report->log_likelihood_trace.push_back(ll);
+    report->iterations = it + 1;
+    if (o.on_iteration) o.on_iteration(it + 1, ll, n);
+    // M-step.
+    p.initial = g0;
+    NormalizeVector(&p.initial, kTransitionFloor);
+    xi = xi.cwiseProduct(p.transition);
+    for (int j = 0; j < k; ++j) {
+      if (gsum[j] < 1e-3) {
+        // A state that explains no frame restarts at a random frame with the global spread.
+        const auto& seq = seqs[rng.Index(seqs.size())];
+        p.means.row(j) = seq.row(static_cast<Eigen::Index>(rng.Index(seq.rows())));
+        p.variances.row(j) = global_var;
+        xi.row(j).setConstant(1.0);
+        ++report->reseeded;
+        continue;
+      }
+      p.means.row(j) = gx.row(j) / gsum[j];
+      p.variances.row(j) = (gxx.row(j) / gsum[j] - p.means.row(j).cwiseAbs2()).cwiseMax(floor);
+    }
+    p.transition = xi;
+    NormalizeRows(&p.transition, kTransitionFloor);
+    NATMO_RETURN_IF_ERROR(CheckFinite(p.means, "HMM means"));
+    NATMO_RETURN_IF_ERROR(CheckFinite(p.variances, "HMM variances"));
+    NATMO_RETURN_IF_ERROR(CheckFinite(p.transition, "HMM transitions"));
+    if ((ll - prev) / static_cast<double>(n) < o.tolerance) {
+      report->converged = true;
+      break;
+    }
+    prev = ll;
+  }
+  return p;
+}
+
+}  // namespace natmo

@@ -1,0 +1,441 @@
+#include "core/train/trainer.h"
+
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <ctime>
+#include <filesystem>
+#include <mutex>
+#include <thread>
+
+#include "core/bundle/bundle_io.h"
+#include "core/common/file_util.h"
+#include "core/ensemble/ensemble.h"
+#include "core/features/groups.h"
+#include "core/models/hmm.h"
+#include "core/models/mixture.h"
+#include "core/models/naive_bayes.h"
+#include "core/models/slds.h"
+#include "core/train/fit.h"
+
+#ifndef NATMO_VERSION
+#define NATMO_VERSION "dev"
+#endif
+
+namespace natmo {
+namespace fs = std::filesystem;
+
+std::vector<const FeaturePiece*> TrainingData::AllPieces() const {
+  std::vector<const FeaturePiece*> out;
+  for (const auto& c : clips)
+    for (const auto& p : c.features.pieces) out.push_back(&p);
+  return out;
+}
+
+namespace {
+
+std::string FormatDuration(double seconds) {
+  if (!(seconds >= 0) || seconds > 1e7) return "?";
+  const int s = static_cast<int>(seconds + 0.5);
+  if (s >= 3600) return fmt::format("{}h{:02d}m", s / 3600, (s / 60) % 60);
+  if (s >= 60) return fmt::format("{}m{:02d}s", s / 60, s % 60);
+  return fmt::format("{}s", s);
+}
+
+// Runs fn(i) for i in [0, n) on `threads` threads; the first error wins.
+Status ParallelFor(int n, int threads, const std::function<Status(int)>& fn) {
+  std::atomic<int> next{0};
+  std::mutex mu;
+  Status first;
+  auto worker = [&] {
+    while (true) {
+      const int i = next.fetch_add(1);
+      if (i >= n) return;
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        if (!first.ok()) return;
+      }
+      Status s = fn(i);
+      if (!s.ok()) {
+        std::lock_guard<std::mutex> lock(mu);
+        if (first.ok()) first = s;
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 0; t < std::max(1, std::min(threads, n)); ++t) pool.emplace_back(worker);
+  for (auto& t : pool) t.join();
+  return first;
+}
+
+double TrimmedMeanStd(std::vector<double> v, double trim, double* stddev) {
+  std::sort(v.begin(), v.end());
+  const size_t cut = static_cast<size_t>(std::floor(trim * static_cast<double>(v.size())));
+  const size_t a = std::min(cut, v.size() / 2), b = v.size() - std::min(cut, v.size() / 2);
+  double mean = 0, sq = 0;
+  const double n = static_cast<double>(std::max<size_t>(1, b - a));
+  for (size_t i = a; i < b; ++i) mean += v[i];
+  mean /= n;
+  for (size_t i = a; i < b; ++i) sq += (v[i] - mean) * (v[i] - mean);
+  *stddev = std::sqrt(sq / std::max(1.0, n - 1.0));
+  return mean;
+}
+
+}  // namespace
+
+Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, const LoadOptions& options) {
+  NATMO_ASSIGN_OR_RETURN(std::vector<std::string> files, FindMotionFiles(roots));
+  if (files.empty()) return NotFound("no .bvh or .amc files under the --data paths");
+  TrainingData data;
+  data.roots = roots;
+  std::vector<Result<TrainingClip>> loaded(files.size(), Status(StatusCode::kInternal, "not loaded"));
+  std::vector<std::string> digests(files.size());
+  std::optional<SkeletonProfile> profile;
+  if (!options.profile.empty()) {
+    NATMO_ASSIGN_OR_RETURN(SkeletonProfile p, FindProfile(options.profile));
+    profile = p;
+  }
+  std::mutex mu;
+  std::atomic<int> done{0};
+  const auto start = std::chrono::steady_clock::now();
+  auto load_one = [&](int i) -> Status {
+    const std::string& path = files[i];
+    auto text = ReadFile(path, options.motion.max_bytes);
+    if (!text.ok()) {
+      loaded[i] = text.status();
+      return Status::Ok();
+    }
+    digests[i] = Sha256Hex(fs::path(path).filename().string() + '\n' + *text);
+    auto motion = LoadMotionFile(path, options.motion);
+    if (!motion.ok()) {
+      loaded[i] = motion.status();
+      return Status::Ok();
+    }
+    ProfileMatch match;
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      if (!profile) {
+        auto m = MatchAnyProfile(motion->skeleton);
+        if (!m.ok()) {
+          loaded[i] = m.status().WithContext(path);
+          return Status::Ok();
+        }
+        profile = *FindProfile(m->profile_name);
+      }
+    }
+    auto m = MatchProfile(*profile, motion->skeleton);
+    if (!m.ok()) {
+      loaded[i] = m.status().WithContext(path);
+      return Status::Ok();
+    }
+    auto feats = ExtractFeaturesAtModelRate(*motion, *m);
+    if (!feats.ok()) {
+      loaded[i] = feats.status().WithContext(path);
+      return Status::Ok();
+    }
+    loaded[i] = TrainingClip{path, std::move(feats).value()};
+    const int d = ++done;
+    if (d % 200 == 0 || d == static_cast<int>(files.size())) {
+      const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      spdlog::info("loading motion: {}/{} files, {:.1f}s elapsed, ETA {}", d, files.size(), el,
+                   FormatDuration(el / d * (static_cast<double>(files.size()) - d)));
+    }
+    return Status::Ok();
+  };
+  // The first file fixes the profile before threads race for it.
+  NATMO_RETURN_IF_ERROR(load_one(0));
+  NATMO_RETURN_IF_ERROR(ParallelFor(static_cast<int>(files.size()) - 1, options.threads,
+                                    [&](int i) { return load_one(i + 1); }));
+  std::string all_digests;
+  for (size_t i = 0; i < files.size(); ++i) {
+    if (!loaded[i].ok()) {
+      if (!options.skip_bad_files) return loaded[i].status();
+      spdlog::warn("skipping {}: {}", files[i], loaded[i].status().ToString());
+      continue;
+    }
+    all_digests += digests[i];
+    TrainingClip clip = std::move(loaded[i]).value();
+    data.frames += clip.features.num_frames;
+    data.pieces += static_cast<int>(clip.features.pieces.size());
+    data.clips.push_back(std::move(clip));
+  }
+  if (data.clips.empty()) return NotFound("no usable training clip");
+  data.profile = *profile;
+  data.digest = Sha256Hex(all_digests);
+  return data;
+}
+
+std::vector<int> MemberIds(const TrainOptions& options) {
+  if (!options.ensemble) return {-1};
+  std::vector<int> ids;
+  for (int g = 0; g < kNumGroups; ++g) ids.push_back(g);
+  return ids;
+}
+
+int MemberSize(const TrainOptions& o, int id) {
+  const bool big = id < 0 || FeatureGroups()[id].kind == GroupKind::kFullBody;
+  if (o.method == "hmm") return o.states > 0 ? o.states : (big ? 180 : 60);
+  if (o.method == "slds") return o.states > 0 ? o.states : (big ? 50 : 5);
+  if (o.method == "mog") return o.components > 0 ? o.components : 500;
+  return o.buckets;
+}
+
+namespace {
+
+std::vector<int> MemberColumns(int id) {
+  if (id >= 0) return FeatureGroups()[id].columns;
+  std::vector<int> all(kFeatureDims);
+  for (int i = 0; i < kFeatureDims; ++i) all[i] = i;
+  return all;
+}
+
+std::string MemberName(int id) { return id >= 0 ? FeatureGroups()[id].name : "all"; }
+
+bool MemberActive(const TrainingData& data, int id) {
+  if (id < 0) return true;
+  ProfileMatch m;
+  for (int c = 0; c < kNumCanonicalJoints; ++c) m.joints[c] = data.profile.joint_names[c].empty() ? -1 : c;
+  return GroupIsActive(FeatureGroups()[id], m);
+}
+
+// A cheap cost estimate (relative units) for ordering work and the ETA.
+double MemberCost(const TrainOptions& o, int id) {
+  const double k = MemberSize(o, id);
+  const double d = static_cast<double>(MemberColumns(id).size());
+  if (o.method == "hmm") return k * k + k * d;
+  if (o.method == "slds") return k * d * d;
+  if (o.method == "mog") return k * d;
+  return d;
+}
+
+}  // namespace
+
+Result<v1::Member> TrainMember(const TrainingData& data, int id, const TrainOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  v1::Member out;
+  out.set_group_id(id);
+  out.set_group_name(MemberName(id));
+  const std::vector<int> columns = MemberColumns(id);
+  for (int c : columns) out.add_columns(c);
+  out.set_active(MemberActive(data, id));
+  if (!out.active()) return out;
+
+  // Training sequences: this member's columns of every piece.
+  Sequences seqs;
+  for (const FeaturePiece* p : data.AllPieces()) seqs.push_back(SelectColumns(p->data, columns));
+  const bool use_pca = o.method == "hmm" || o.method == "slds";
+  Pca pca;
+  if (use_pca) {
+    const bool full = id < 0 || FeatureGroups()[id].kind == GroupKind::kFullBody;
+    pca = FitPca(Stack(seqs), full ? 0.99 : 0.999);
+    for (auto& s : seqs) s = pca.Project(s);
+    PcaToProto(pca, out.mutable_pca());
+  }
+  FitOptions fo = o.fit;
+  fo.seed = o.seed * 1000003ull + static_cast<uint64_t>(id + 1);
+  const int size = MemberSize(o, id);
+  const std::string label = fmt::format("{} {}", o.method, out.group_name());
+  fo.on_iteration = [&](int it, double ll, int64_t frames) {
+    spdlog::info("[{}] iteration {}/{}  log-likelihood/frame {:.4f}", label, it, fo.max_iterations,
+                 ll / static_cast<double>(frames));
+  };
+  FitReport report;
+  std::shared_ptr<const SequenceModel> model;
+  if (o.method == "nb") {
+    NATMO_ASSIGN_OR_RETURN(NaiveBayesParams p, FitNaiveBayes(Stack(seqs), size));
+    model = std::make_shared<NaiveBayesModel>(std::move(p));
+  } else if (o.method == "mog") {
+    NATMO_ASSIGN_OR_RETURN(MixtureParams p, FitMixture(Stack(seqs), size, fo, &report));
+    model = std::make_shared<MixtureModel>(std::move(p));
+  } else if (o.method == "hmm") {
+    NATMO_ASSIGN_OR_RETURN(HmmParams p, FitHmm(seqs, size, fo, &report));
+    model = std::make_shared<HmmModel>(std::move(p));
+  } else if (o.method == "slds") {
+    NATMO_ASSIGN_OR_RETURN(SldsParams p, FitSlds(seqs, size, fo, &report));
+    model = std::make_shared<SldsModel>(std::move(p));
+  } else {
+    return InvalidArgument("unknown method '" + o.method + "' (nb, mog, hmm, slds)");
+  }
+  ModelToProto(*model, &out);
+
+  // Normalization: scores of the training clips, trimmed.
+  std::vector<double> clip_scores, window_means;
+  double total_ll = 0;
+  const int w = std::max(1, o.window_frames);
+  Eigen::VectorXd per_frame;
+  size_t seq_index = 0;
+  for (const auto& clip : data.clips) {
+    double ll = 0;
+    Eigen::VectorXd frames(clip.features.num_frames);
+    for (const auto& piece : clip.features.pieces) {
+      ll += model->LogLikelihood(seqs[seq_index++], &per_frame);
+      frames.segment(piece.start_frame, per_frame.size()) = per_frame;
+    }
+    if (!std::isfinite(ll)) return Internal(label + ": a training clip scores non-finite: " + clip.path);
+    total_ll += ll;
+    clip_scores.push_back(ll / clip.features.num_frames);
+    for (Eigen::Index s = 0; s + w <= frames.size(); s += std::max(1, w / 2))
+      window_means.push_back(frames.segment(s, w).mean());
+    if (frames.size() < w) window_means.push_back(frames.mean());
+  }
+  auto* n = out.mutable_normalization();
+  double sd = 0, wsd = 0;
+  n->set_mean(TrimmedMeanStd(clip_scores, o.trim_fraction, &sd));
+  n->set_stddev(std::max(sd, 1e-6 * std::max(1.0, std::abs(n->mean()))));
+  n->set_trim_fraction(o.trim_fraction);
+  n->set_sequences(static_cast<int>(clip_scores.size()));
+  n->set_window_frames(w);
+  n->set_window_mean(TrimmedMeanStd(window_means, o.trim_fraction, &wsd));
+  n->set_window_stddev(std::max(wsd, 1e-6 * std::max(1.0, std::abs(n->window_mean()))));
+  auto* tr = out.mutable_training();
+  tr->set_iterations(report.iterations);
+  tr->set_converged(report.converged);
+  tr->set_final_log_likelihood(total_ll);
+  tr->set_final_log_likelihood_per_frame(total_ll / static_cast<double>(data.frames));
+  for (double v : report.log_likelihood_trace) tr->add_log_likelihood_trace(v);
+  tr->set_seconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  if (report.reseeded > 0) spdlog::info("[{}] re-seeded {} empty state(s)/component(s)", label, report.reseeded);
+  return out;
+}
+
+v1::ModelBundle BundleSkeleton(const TrainingData& data, const TrainOptions& o) {
+  v1::ModelBundle b;
+  b.set_name(o.name.empty() ? fmt::format("{}-{}-{}", data.profile.name, o.method, o.ensemble ? "ensemble" : "single")
+                            : o.name);
+  b.set_version(o.version > 0 ? o.version : static_cast<int64_t>(std::time(nullptr)));
+  b.set_method(o.method);
+  b.set_ensemble(o.ensemble);
+  b.set_profile_name(data.profile.name);
+  b.set_profile_json(data.profile.json);
+  b.set_frame_rate(kFeatureRate);
+  b.set_feature_dims(kFeatureDims);
+  b.set_feature_layout_version(1);
+  auto* p = b.mutable_provenance();
+  p->set_data_digest(data.digest);
+  p->set_frames(data.frames);
+  p->set_sequences(data.pieces);
+  p->set_files(static_cast<int>(data.clips.size()));
+  p->set_seed(o.seed);
+  p->set_code_version(NATMO_VERSION);
+  for (const auto& r : data.roots) p->add_data_roots(r);
+  p->set_command_line(o.command_line);
+  return b;
+}
+
+namespace {
+
+std::string CheckpointPath(const TrainOptions& o, int id) {
+  return (fs::path(o.checkpoint_dir) / fmt::format("member-{}-{}.natmo", o.method, id < 0 ? "all" : std::to_string(id)))
+      .string();
+}
+
+// A checkpoint is reused only if it came from the same data, method, seed and sizes.
+bool CheckpointMatches(const v1::ModelBundle& cp, const v1::ModelBundle& want, const TrainOptions& o, int id) {
+  return cp.members_size() == 1 && cp.members(0).group_id() == id && cp.method() == want.method() &&
+         cp.provenance().data_digest() == want.provenance().data_digest() && cp.provenance().seed() == o.seed &&
+         cp.profile_name() == want.profile_name() && cp.threshold_source() == fmt::format("size:{}", MemberSize(o, id));
+}
+
+}  // namespace
+
+Result<v1::ModelBundle> TrainBundle(const TrainingData& data, const TrainOptions& o) {
+  const auto start = std::chrono::steady_clock::now();
+  v1::ModelBundle bundle = BundleSkeleton(data, o);
+  std::vector<int> ids = MemberIds(o);
+  std::vector<v1::Member> members(ids.size());
+  if (!o.checkpoint_dir.empty()) fs::create_directories(o.checkpoint_dir);
+  // Largest members first so the two threads finish together.
+  std::vector<int> order(ids.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return MemberCost(o, ids[a]) > MemberCost(o, ids[b]); });
+  double total_cost = 0;
+  for (int id : ids) total_cost += MemberCost(o, id);
+  std::atomic<int> finished{0};
+  std::mutex mu;
+  double done_cost = 0;
+  NATMO_RETURN_IF_ERROR(ParallelFor(static_cast<int>(ids.size()), o.threads, [&](int j) -> Status {
+    const int slot = order[j];
+    const int id = ids[slot];
+    bool reused = false;
+    if (!o.checkpoint_dir.empty()) {
+      auto cp = ReadBundleFile(CheckpointPath(o, id));
+      if (cp.ok() && CheckpointMatches(*cp, bundle, o, id)) {
+        members[slot] = cp->members(0);
+        reused = true;
+        spdlog::info("[{} {}] resumed from checkpoint", o.method, MemberName(id));
+      }
+    }
+    if (!reused) {
+      NATMO_ASSIGN_OR_RETURN(members[slot], TrainMember(data, id, o));
+      if (!o.checkpoint_dir.empty()) {
+        v1::ModelBundle cp = bundle;
+        cp.set_threshold_source(fmt::format("size:{}", MemberSize(o, id)));
+        *cp.add_members() = members[slot];
+        NATMO_RETURN_IF_ERROR(WriteBundleFile(cp, CheckpointPath(o, id)));
+      }
+    }
+    std::lock_guard<std::mutex> lock(mu);
+    done_cost += MemberCost(o, id);
+    const int f = ++finished;
+    const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    spdlog::info("members {}/{} done ({} {}: {} iterations, {:.1f}s); elapsed {}, ETA {}", f, ids.size(), o.method,
+                 MemberName(id), members[slot].training().iterations(), members[slot].training().seconds(),
+                 FormatDuration(el), FormatDuration(el / done_cost * (total_cost - done_cost)));
+    return Status::Ok();
+  }));
+  for (auto& m : members) *bundle.add_members() = std::move(m);
+  bundle.mutable_provenance()->set_wall_seconds(
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  NATMO_RETURN_IF_ERROR(SetTrainingThreshold(data, 0.05, &bundle));
+  return bundle;
+}
+
+Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::ModelBundle* bundle) {
+  NATMO_ASSIGN_OR_RETURN(auto ensemble, BuildEnsemble(*bundle, bundle->name()));
+  std::vector<double> scores;
+  for (const auto& clip : data.clips) {
+    NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(*ensemble, clip.features));
+    scores.push_back(s.score);
+  }
+  std::sort(scores.begin(), scores.end());
+  const size_t at = std::min(scores.size() - 1, static_cast<size_t>(quantile * static_cast<double>(scores.size())));
+  bundle->set_threshold(scores[at]);
+  bundle->set_threshold_source(fmt::format("training-quantile:{}", quantile));
+  return Status::Ok();
+}
+
+Result<v1::ModelBundle> MergeMemberBundles(const std::vector<v1::ModelBundle>& parts) {
+  if (parts.empty()) return InvalidArgument("merge needs member files");
+  v1::ModelBundle out = parts[0];
+  out.clear_members();
+  std::map<int, v1::Member> by_id;
+  double wall = 0;
+  for (size_t i = 0; i < parts.size(); ++i) {
+    const auto& p = parts[i];
+    if (p.method() != out.method() || p.provenance().data_digest() != out.provenance().data_digest() ||
+        p.provenance().seed() != out.provenance().seed() || p.profile_name() != out.profile_name() ||
+        p.ensemble() != out.ensemble())
+      return FailedPrecondition("member file " + std::to_string(i) +
+                                " was trained with different data, method, seed or profile than the first");
+    for (const auto& m : p.members()) {
+      if (!by_id.emplace(m.group_id(), m).second)
+        return InvalidArgument("member " + m.group_name() + " appears in two member files");
+    }
+    wall = std::max(wall, p.provenance().wall_seconds());
+  }
+  TrainOptions o;
+  o.ensemble = out.ensemble();
+  for (int id : MemberIds(o)) {
+    auto it = by_id.find(id);
+    if (it == by_id.end()) return NotFound("member " + MemberName(id) + " is missing from the member files");
+    *out.add_members() = it->second;
+  }
+  out.mutable_provenance()->set_wall_seconds(wall);
+  out.clear_threshold();
+  out.clear_threshold_source();
+  return out;
+}
+
+}  // namespace natmo

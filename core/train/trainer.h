@@ -1,0 +1,84 @@
+// The offline trainer: loads natural motion, extracts features, fits every ensemble
+// member (in parallel, checkpointed, resumable) and assembles a model bundle.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "core/common/status.h"
+#include "core/features/features.h"
+#include "core/motion/motion_file.h"
+#include "core/motion/profile.h"
+#include "core/train/fit_common.h"
+#include "natmo/v1/model_bundle.pb.h"
+
+namespace natmo {
+
+struct TrainingClip {
+  std::string path;
+  FeatureSequence features;
+};
+
+struct TrainingData {
+  SkeletonProfile profile;
+  std::vector<TrainingClip> clips;
+  std::vector<std::string> roots;
+  std::string digest;  // SHA-256 over (relative path, bytes) of every file, in order
+  int64_t frames = 0;  // at the feature rate
+  int pieces = 0;
+  // Every piece of every clip, for fitting.
+  std::vector<const FeaturePiece*> AllPieces() const;
+};
+
+struct LoadOptions {
+  std::string profile;  // name or file; empty = detect from the first file
+  MotionFileOptions motion;
+  int threads = 2;
+  // Files that fail to parse are an error (default) or skipped with a warning.
+  bool skip_bad_files = false;
+};
+
+// Reads every .bvh/.amc under `roots` (recursive, sorted) with one profile.
+Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, const LoadOptions& options);
+
+struct TrainOptions {
+  std::string method = "hmm";  // nb | mog | hmm | slds
+  bool ensemble = true;
+  int states = 0;      // override (0 = the paper's: HMM 180 full body / 60 others, SLDS 50 / 5)
+  int components = 0;  // MoG override (0 = 500)
+  int buckets = 300;   // naive Bayes
+  int threads = 2;
+  uint64_t seed = 1;
+  FitOptions fit;
+  double trim_fraction = 0.05;  // of each tail, for the normalization statistics
+  int window_frames = 30;       // per-frame (time-localized) scores: 1 s at 30 Hz
+  std::string checkpoint_dir;   // finished members are saved here and reused on restart
+  std::string name;             // bundle name (default "<profile>-<method>-<ensemble|single>")
+  int64_t version = 0;          // bundle version (default: UTC seconds of training start)
+  std::string command_line;
+};
+
+// Member ids: 0..25 are FeatureGroups(); -1 is the single full-feature model.
+std::vector<int> MemberIds(const TrainOptions& options);
+// Number of states/components the member uses.
+int MemberSize(const TrainOptions& options, int member_id);
+
+// Fits one member: column selection, PCA (HMM, SLDS), the model, normalization.
+Result<v1::Member> TrainMember(const TrainingData& data, int member_id, const TrainOptions& options);
+
+// Trains every member (parallel over options.threads, checkpointed) and assembles the bundle.
+Result<v1::ModelBundle> TrainBundle(const TrainingData& data, const TrainOptions& options);
+
+// Assembles a bundle from members trained separately (e.g. one per cluster pod).
+// All must come from the same data digest, method, seed and profile.
+Result<v1::ModelBundle> MergeMemberBundles(const std::vector<v1::ModelBundle>& parts);
+
+// Bundle header fields (everything but members and their provenance) for this run.
+v1::ModelBundle BundleSkeleton(const TrainingData& data, const TrainOptions& options);
+
+// Sets the decision threshold from a quantile of the training clips' ensemble scores
+// (used until an evaluation sets the EER threshold).
+Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::ModelBundle* bundle);
+
+}  // namespace natmo
