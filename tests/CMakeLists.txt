@@ -13,7 +13,8 @@ function(natmo_test name)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_definitions(${name} PRIVATE
     NATMO_SHARED_DATA_DIR="${NATMO_SHARED_DATA_DIR}"
-    NATMO_BINARY_DIR="${PROJECT_BINARY_DIR}")
+    NATMO_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    NATMO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   natmo_warnings(${name})
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${T_LABELS}")
 endfunction()
@@ -28,6 +29,10 @@ natmo_test(real_data_test motion/real_data_test.cc LABELS real_data)
 natmo_test(features_test features/features_test.cc)
 natmo_test(cli_inspect_test client/cli_inspect_test.cc)
 add_dependencies(cli_inspect_test natmo)
+natmo_test(models_test models/models_test.cc LIBS natmo_offline)
+natmo_test(bundle_test bundle/bundle_test.cc LIBS natmo_offline)
+natmo_test(trainer_test train/trainer_test.cc LIBS natmo_offline)
+natmo_test(cmu_training_test train/cmu_training_test.cc LIBS natmo_offline LABELS "real_data;slow")
 
 # libFuzzer targets (clang only): scripts/fuzz builds them in their own tree and runs
 # each for a bounded time.

@@ -1,0 +1,144 @@
+// Model files: round trips with bit-identical scores, and every kind of bad file
+// (foreign, newer format, truncated, corrupt, inconsistent) is a clear error. The golden
+// file of each supported format version is loaded and must still score as recorded.
+#include "core/bundle/bundle_io.h"
+
+#include <gtest/gtest.h>
+
+#include <fmt/format.h>
+
+#include <fstream>
+
+#include "core/common/file_util.h"
+#include "core/train/trainer.h"
+#include "tests/fixtures.h"
+
+namespace natmo {
+namespace {
+
+using natmo::testing::TempDir;
+
+class BundleTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir();
+    auto d = LoadTrainingData({natmo::testing::WriteSyntheticClips(*dir_, "n", 4, 80, 7)}, LoadOptions{});
+    ASSERT_TRUE(d.ok()) << d.status().ToString();
+    data_ = new TrainingData(std::move(d).value());
+    TrainOptions o;
+    o.method = "hmm";
+    o.states = 3;
+    o.fit.max_iterations = 3;
+    o.version = 3;
+    auto b = TrainBundle(*data_, o);
+    ASSERT_TRUE(b.ok()) << b.status().ToString();
+    bundle_ = new v1::ModelBundle(std::move(b).value());
+  }
+  static void TearDownTestSuite() {
+    delete bundle_;
+    delete data_;
+    delete dir_;
+  }
+  static TempDir* dir_;
+  static TrainingData* data_;
+  static v1::ModelBundle* bundle_;
+};
+TempDir* BundleTest::dir_ = nullptr;
+TrainingData* BundleTest::data_ = nullptr;
+v1::ModelBundle* BundleTest::bundle_ = nullptr;
+
+TEST_F(BundleTest, SaveLoadGivesBitIdenticalScores) {
+  auto before = BuildEnsemble(*bundle_, "memory");
+  ASSERT_TRUE(before.ok()) << before.status().ToString();
+  const std::string path = dir_->File("m.natmo");
+  ASSERT_TRUE(WriteBundleFile(*bundle_, path).ok());
+  auto after = LoadEnsembleFile(path);
+  ASSERT_TRUE(after.ok()) << after.status().ToString();
+  for (const auto& clip : data_->clips) {
+    auto a = ScoreFeatures(**before, clip.features);
+    auto b = ScoreFeatures(**after, clip.features);
+    ASSERT_TRUE(a.ok() && b.ok());
+    EXPECT_EQ(a->score, b->score);
+    EXPECT_EQ(a->frame_log_likelihood, b->frame_log_likelihood);
+  }
+  EXPECT_EQ((*after)->info().version, 3);
+  EXPECT_EQ((*after)->profile().name, "cmu-bvh");
+  // No temporary files are left beside it.
+  int files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir_->path())) files += e.is_regular_file();
+  EXPECT_EQ(files, 1);
+}
+
+std::string Bytes(const v1::ModelBundle& b) { return SerializeBundle(b); }
+
+TEST_F(BundleTest, ForeignNewerTruncatedAndCorruptFilesAreClearErrors) {
+  const std::string good = Bytes(*bundle_);
+  auto expect = [](std::string_view bytes, StatusCode code, const std::string& text) {
+    auto r = ParseBundle(bytes, "x.natmo");
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.status().code(), code) << r.status().ToString();
+    EXPECT_NE(r.status().message().find(text), std::string::npos) << r.status().message();
+  };
+  expect("GIF89a....", StatusCode::kInvalidArgument, "x.natmo: not a natmo model file");
+  expect("", StatusCode::kInvalidArgument, "not a natmo model file");
+  expect(good.substr(0, 20), StatusCode::kDataLoss, "shorter than the header");
+  expect(good.substr(0, good.size() - 100), StatusCode::kDataLoss, "truncated or padded");
+  std::string newer = good;
+  newer[8] = 9;
+  expect(newer, StatusCode::kUnimplemented, "format version 9 is newer");
+  std::string flipped = good;
+  flipped[good.size() / 2] ^= 0x20;
+  expect(flipped, StatusCode::kDataLoss, "checksum mismatch");
+  // A well-formed file whose parameters do not fit together.
+  v1::ModelBundle bad = *bundle_;
+  bad.mutable_members(25)->mutable_hmm()->mutable_means()->set_rows(2);
+  auto e = BuildEnsemble(*ParseBundle(Bytes(bad), "bad.natmo"), "bad.natmo");
+  ASSERT_FALSE(e.ok());
+  EXPECT_EQ(e.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(e.status().message().find("member 25 (full_body)"), std::string::npos) << e.status().message();
+  v1::ModelBundle nan = *bundle_;
+  nan.mutable_members(0)->mutable_hmm()->mutable_variances()->set_data(0, std::nan(""));
+  EXPECT_EQ(BuildEnsemble(nan, "nan.natmo").status().code(), StatusCode::kDataLoss);
+  v1::ModelBundle wrong_cols = *bundle_;
+  wrong_cols.mutable_members(0)->set_columns(0, 5);
+  EXPECT_EQ(BuildEnsemble(wrong_cols, "c.natmo").status().code(), StatusCode::kFailedPrecondition);
+  // Missing file.
+  EXPECT_EQ(LoadEnsembleFile(dir_->File("absent.natmo")).status().code(), StatusCode::kNotFound);
+}
+
+// tests/golden/bundle-v1.natmo was written by natmo 0.1 (format 1) with
+// NATMO_WRITE_GOLDEN=1; its score of a fixed synthetic clip is recorded beside it.
+TEST(GoldenBundleTest, FormatV1StillLoadsAndScoresAsRecorded) {
+  const std::string dir = std::string(NATMO_SOURCE_DIR) + "/tests/golden";
+  const Motion clip = natmo::testing::SyntheticWalk(2024, 120);
+  if (std::getenv("NATMO_WRITE_GOLDEN")) {
+    TempDir tmp;
+    auto d = LoadTrainingData({natmo::testing::WriteSyntheticClips(tmp, "g", 3, 100, 11)}, LoadOptions{});
+    ASSERT_TRUE(d.ok());
+    TrainOptions o;
+    o.method = "hmm";
+    o.ensemble = false;
+    o.states = 3;
+    o.fit.max_iterations = 3;
+    o.version = 1;
+    o.name = "golden-v1";
+    auto b = TrainBundle(*d, o);
+    ASSERT_TRUE(b.ok());
+    ASSERT_TRUE(WriteBundleFile(*b, dir + "/bundle-v1.natmo").ok());
+    auto e = BuildEnsemble(*b, "golden");
+    auto s = ScoreFeatures(**e, *ExtractFeaturesAtModelRate(clip, *MatchAnyProfile(clip.skeleton)));
+    std::ofstream(dir + "/bundle-v1.score") << fmt::format("{:.17g}\n", s->score);
+  }
+  auto e = LoadEnsembleFile(dir + "/bundle-v1.natmo");
+  ASSERT_TRUE(e.ok()) << e.status().ToString();
+  EXPECT_EQ((*e)->info().name, "golden-v1");
+  auto s = ScoreFeatures(**e, *ExtractFeaturesAtModelRate(clip, *MatchAnyProfile(clip.skeleton)));
+  ASSERT_TRUE(s.ok());
+  std::ifstream in(dir + "/bundle-v1.score");
+  double expected = 0;
+  in >> expected;
+  EXPECT_NEAR(s->score, expected, 1e-9 * std::max(1.0, std::abs(expected)));
+}
+
+}  // namespace
+}  // namespace natmo
