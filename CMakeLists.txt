@@ -8,6 +8,9 @@ option(NATMO_BUILD_SERVER "Build natmo-server (gRPC daemon)" OFF)
 option(NATMO_BUILD_FUZZERS "Build libFuzzer targets (needs clang)" OFF)
 option(NATMO_WERROR "Treat warnings as errors (CI)" OFF)
 set(NATMO_SANITIZE "" CACHE STRING "Sanitizers to enable, e.g. address,undefined")
+# Vector ISA for the numeric kernels (AVX2 + FMA = x86-64-v3: every x86 server since
+# 2013). Set to "" for a generic x86-64 build.
+set(NATMO_ARCH "x86-64-v3" CACHE STRING "Value for -march (empty: compiler default)")
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -33,6 +36,10 @@ find_package(OpenSSL REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(GRPCPP REQUIRED IMPORTED_TARGET grpc++)
 find_program(GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
+
+if(NATMO_ARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  add_compile_options(-march=${NATMO_ARCH})
+endif()
 
 if(NATMO_SANITIZE)
   add_compile_options(-fsanitize=${NATMO_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)

@@ -36,12 +36,16 @@ int64_t HmmModel::num_parameters() const {
 }
 
 void HmmModel::LogEmissions(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::MatrixXd* out) const {
-  DiagonalGaussianLogDensity(x, p_.means, p_.variances, out);
+  // K x T = -0.5 * inv_var (x^2)^T + (mu .* inv_var) x^T + log_norm - 0.5 sum mu^2 inv_var
+  out->noalias() = -0.5 * inv_var_ * x.cwiseAbs2().transpose();
+  out->noalias() += p_.means.cwiseProduct(inv_var_) * x.transpose();
+  out->colwise() += log_norm_ - 0.5 * p_.means.cwiseAbs2().cwiseProduct(inv_var_).rowwise().sum();
 }
 
 double HmmModel::ForwardStep(const Eigen::VectorXd* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
-                             Eigen::Ref<Eigen::VectorXd> alpha, Eigen::VectorXd* scratch) const {
+                             Eigen::Ref<Eigen::VectorXd> alpha, Eigen::VectorXd* scratch, double* max_log_b) const {
   const double m = log_b.maxCoeff();
+  *max_log_b = m;
   if (!std::isfinite(m)) return -std::numeric_limits<double>::infinity();
   if (alpha_prev) alpha.noalias() = transition_t_ * *alpha_prev;
   else alpha = p_.initial;
@@ -75,20 +79,23 @@ double HmmModel::ForwardStep(const Eigen::VectorXd* alpha_prev, const Eigen::Ref
   return lc;
 }
 
-double HmmModel::Forward(const Eigen::MatrixXd& log_b, Eigen::MatrixXd* alpha, Eigen::VectorXd* log_c) const {
-  const Eigen::Index t_len = log_b.rows(), k = log_b.cols();
-  // Column-major K x T storage would be faster per step; rows of a T x K matrix are
-  // strided, so work in a contiguous K-vector and copy out.
-  alpha->resize(t_len, k);
+double HmmModel::Forward(const Eigen::MatrixXd& log_b, Eigen::MatrixXd* alpha, Eigen::VectorXd* log_c,
+                         Eigen::MatrixXd* scaled_b, Eigen::VectorXd* log_scale) const {
+  const Eigen::Index k = log_b.rows(), t_len = log_b.cols();
+  alpha->resize(k, t_len);
   log_c->resize(t_len);
-  Eigen::VectorXd prev(k), cur(k), scratch(k), lb(k);
-  double total = 0.0;
+  if (log_scale) log_scale->resize(t_len);
+  Eigen::VectorXd prev(k), scratch(k);
+  double total = 0.0, m = 0.0;
   for (Eigen::Index t = 0; t < t_len; ++t) {
-    lb = log_b.row(t).transpose();
-    (*log_c)[t] = ForwardStep(t == 0 ? nullptr : &prev, lb, cur, &scratch);
+    (*log_c)[t] = ForwardStep(t == 0 ? nullptr : &prev, log_b.col(t), alpha->col(t), &scratch, &m);
+    if (log_scale) (*log_scale)[t] = m;
     total += (*log_c)[t];
-    alpha->row(t) = cur.transpose();
-    std::swap(prev, cur);
+    prev = alpha->col(t);
+  }
+  if (scaled_b) {
+    const Eigen::RowVectorXd mx = log_b.colwise().maxCoeff();
+    *scaled_b = (log_b.rowwise() - mx).array().exp();
   }
   return total;
 }
@@ -119,7 +126,8 @@ std::unique_ptr<StreamState> HmmModel::NewStream() const {
 double HmmModel::Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd>& x) const {
   auto* s = static_cast<HmmStream*>(state);
   DiagonalGaussianLogDensityRow(x, p_.means, inv_var_, log_norm_, &s->log_b);
-  const double lc = ForwardStep(s->started ? &s->alpha : nullptr, s->log_b, s->next, &s->scratch);
+  double m;
+  const double lc = ForwardStep(s->started ? &s->alpha : nullptr, s->log_b, s->next, &s->scratch, &m);
   std::swap(s->alpha, s->next);
   s->started = true;
   return lc;

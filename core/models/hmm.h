@@ -28,16 +28,18 @@ class HmmModel final : public SequenceModel {
   double Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd>& x) const override;
   const HmmParams& params() const { return p_; }
 
-  // T x K log emission densities.
+  // K x T log emission densities (a column per frame: contiguous per time step).
   void LogEmissions(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::MatrixXd* out) const;
-  // Scaled forward pass over precomputed log emissions: alpha_hat (T x K, rows sum to 1)
-  // and per-frame log c_t. Returns log p(x). Shared by scoring and Baum-Welch.
-  double Forward(const Eigen::MatrixXd& log_b, Eigen::MatrixXd* alpha, Eigen::VectorXd* log_c) const;
+  // Scaled forward pass over precomputed K x T log emissions: alpha_hat (K x T, columns
+  // sum to 1), per-frame log c_t, and the scaled emissions b~ = exp(log_b - max_k log_b)
+  // it used (K x T; Baum-Welch needs them). Returns log p(x). Shared by scoring and training.
+  double Forward(const Eigen::MatrixXd& log_b, Eigen::MatrixXd* alpha, Eigen::VectorXd* log_c,
+                 Eigen::MatrixXd* scaled_b = nullptr, Eigen::VectorXd* log_scale = nullptr) const;
 
  private:
   // One forward step: alpha <- normalize((A^T alpha_prev) .* exp(log_b)), returns log c.
   double ForwardStep(const Eigen::VectorXd* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
-                     Eigen::Ref<Eigen::VectorXd> alpha, Eigen::VectorXd* scratch) const;
+                     Eigen::Ref<Eigen::VectorXd> alpha, Eigen::VectorXd* scratch, double* max_log_b) const;
   HmmParams p_;
   Eigen::MatrixXd transition_t_;   // A^T, for column-major matrix-vector products
   Eigen::MatrixXd log_transition_;  // for the log-space fallback

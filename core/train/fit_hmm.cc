@@ -87,34 +87,30 @@ Result<HmmParams> FitHmm(const Sequences& seqs, int k, const FitOptions& o, FitR
     Eigen::VectorXd g0 = Eigen::VectorXd::Zero(k), gsum = Eigen::VectorXd::Zero(k);
     Eigen::MatrixXd xi = Eigen::MatrixXd::Zero(k, k), gx = Eigen::MatrixXd::Zero(k, d), gxx = Eigen::MatrixXd::Zero(k, d);
     double ll = 0.0;
+    Eigen::VectorXd m;
     for (const auto& s : seqs) {
       const Eigen::Index t_len = s.rows();
-      model.LogEmissions(s, &log_b);
-      ll += model.Forward(log_b, &alpha, &log_c);
+      model.LogEmissions(s, &log_b);  // K x T
       // The forward pass scaled frame t by c~_t = exp(log c_t - max_k log b_t(k)); the
       // backward pass uses the same scale so alpha .* beta is the posterior.
-      const Eigen::VectorXd m = log_b.rowwise().maxCoeff();
-      bt = (log_b.colwise() - m).array().exp();
+      ll += model.Forward(log_b, &alpha, &log_c, &bt, &m);
       ctil = (log_c - m).array().exp().max(1e-300);
-      beta.resize(t_len, k);
-      beta.row(t_len - 1).setOnes();
-      Eigen::VectorXd tmp(k);
-      for (Eigen::Index t = t_len - 2; t >= 0; --t) {
-        tmp = bt.row(t + 1).transpose().cwiseProduct(beta.row(t + 1).transpose()) / ctil[t + 1];
-        beta.row(t) = (p.transition * tmp).transpose();
+      beta.resize(k, t_len);
+      beta.col(t_len - 1).setOnes();
+      // v_t = b~_t .* beta_t / c~_t, kept for the expected transitions.
+      v.resize(k, t_len);
+      for (Eigen::Index t = t_len - 1; t >= 1; --t) {
+        v.col(t) = bt.col(t).cwiseProduct(beta.col(t)) / ctil[t];
+        beta.col(t - 1).noalias() = p.transition * v.col(t);
       }
-      Eigen::MatrixXd gamma = alpha.cwiseProduct(beta);
-      const Eigen::VectorXd rs = gamma.rowwise().sum();
-      gamma.array().colwise() /= rs.array().max(1e-300);
-      g0 += gamma.row(0).transpose();
-      gsum += gamma.colwise().sum().transpose();
-      gx.noalias() += gamma.transpose() * s;
-      gxx.noalias() += gamma.transpose() * s.cwiseAbs2();
-      if (t_len > 1) {
-        v = bt.bottomRows(t_len - 1).cwiseProduct(beta.bottomRows(t_len - 1));
-        v.array().colwise() /= ctil.tail(t_len - 1).array();
-        xi.noalias() += alpha.topRows(t_len - 1).transpose() * v;  // times A below
-      }
+      Eigen::MatrixXd gamma = alpha.cwiseProduct(beta);  // K x T
+      const Eigen::RowVectorXd cs = gamma.colwise().sum();
+      gamma.array().rowwise() /= cs.array().max(1e-300);
+      g0 += gamma.col(0);
+      gsum += gamma.rowwise().sum();
+      gx.noalias() += gamma * s;
+      gxx.noalias() += gamma * s.cwiseAbs2();
+      if (t_len > 1) xi.noalias() += alpha.leftCols(t_len - 1) * v.rightCols(t_len - 1).transpose();  // times A below
     }
     if (!std::isfinite(ll)) return Internal("HMM Baum-Welch: log-likelihood became non-finite at iteration " + std::to_string(it));
     report->log_likelihood_trace.push_back(ll);
