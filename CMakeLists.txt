@@ -4,7 +4,7 @@ project(natmo VERSION 0.1.0 LANGUAGES CXX)
 # ---- options ---------------------------------------------------------------
 option(NATMO_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(NATMO_BUILD_BENCHMARKS "Build the Google Benchmark targets" ON)
-option(NATMO_BUILD_SERVER "Build natmo-server (gRPC daemon)" OFF)
+option(NATMO_BUILD_SERVER "Build natmo-server (gRPC daemon)" ON)
 option(NATMO_BUILD_FUZZERS "Build libFuzzer targets (needs clang)" OFF)
 option(NATMO_WERROR "Treat warnings as errors (CI)" OFF)
 set(NATMO_SANITIZE "" CACHE STRING "Sanitizers to enable, e.g. address,undefined")

@@ -18,6 +18,7 @@ add_library(natmo_runtime
   motion/profile.cc
   motion/resample.cc
   motion/motion_file.cc
+  motion/transition.cc
   features/features.cc
   features/groups.cc
   models/model.cc
@@ -28,6 +29,7 @@ add_library(natmo_runtime
   models/hmm.cc
   models/slds.cc
   ensemble/ensemble.cc
+  ensemble/clip_scoring.cc
   bundle/bundle_io.cc
   ${CMAKE_CURRENT_BINARY_DIR}/embedded_profiles.cc
 )

@@ -7,7 +7,10 @@
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <unistd.h>
+
 #include <chrono>
+#include <ctime>
 #include <iostream>
 #include <nlohmann/json.hpp>
 
@@ -74,11 +77,16 @@ int main(int argc, char** argv) {
   app.add_option("--seed", train.seed, "Random seed; equal seeds give equal models")->capture_default_str();
   app.add_option("--max-iterations", train.fit.max_iterations, "EM iterations at most")->capture_default_str();
   app.add_option("--tolerance", train.fit.tolerance, "Stop when log-likelihood/frame gains less")->capture_default_str();
+  bool raw_pca = false;
+  app.add_flag("--raw-pca", raw_pca, "PCA on raw features as in the paper (default: standardized features)");
   app.add_option("--checkpoint-dir", train.checkpoint_dir, "Save each finished member here; a rerun resumes");
   app.add_option("--member", member, "Train only this member (0-25, or -1 for the single model) into --out");
   app.add_option("--name", train.name, "Bundle name (default <profile>-<method>-<ensemble|single>)");
   app.add_option("--model-version", train.version, "Bundle version (default: training start, UTC seconds)");
   app.add_option("--out", out, "Model file to write (atomically)")->required();
+  bool reproducible = false;
+  app.add_flag("--reproducible", reproducible,
+               "Zero the wall-clock fields so that the same data, seed and flags give byte-identical files");
   app.add_flag("--json", json, "Print a JSON summary on stdout");
   app.add_flag("-q,--quiet", quiet, "Only warnings and errors on stderr");
   std::vector<std::string> parts;
@@ -89,6 +97,7 @@ int main(int argc, char** argv) {
   if (quiet) spdlog::set_level(spdlog::level::warn);
   for (int i = 0; i < argc; ++i) train.command_line += (i ? " " : "") + std::string(argv[i]);
   train.ensemble = !single;
+  train.standardize_pca = !raw_pca;
   load.threads = train.threads;
 
   auto data_or = natmo::LoadTrainingData(data, load);
@@ -127,6 +136,20 @@ int main(int argc, char** argv) {
     auto b = natmo::TrainBundle(td, train);
     if (!b.ok()) return Fail(b.status());
     bundle = std::move(b).value();
+  }
+  if (reproducible) {
+    bundle.mutable_provenance()->set_wall_seconds(0);
+    bundle.mutable_provenance()->clear_created_utc();
+    bundle.mutable_provenance()->clear_hostname();
+    for (auto& m : *bundle.mutable_members()) m.mutable_training()->set_seconds(0);
+  } else {
+    char host[256] = {0};
+    gethostname(host, sizeof host - 1);
+    bundle.mutable_provenance()->set_hostname(host);
+    const std::time_t now = std::time(nullptr);
+    char buf[32];
+    std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
+    bundle.mutable_provenance()->set_created_utc(buf);
   }
   if (auto s = natmo::WriteBundleFile(bundle, out); !s.ok()) return Fail(s);
   spdlog::info("wrote {} ({} members, threshold {:.3f}, {:.1f}s)", out, bundle.members_size(), bundle.threshold(),

@@ -117,6 +117,7 @@ void PcaToProto(const Pca& pca, v1::Pca* out) {
   out->Clear();
   if (pca.is_identity()) return;
   FromVector(pca.mean.transpose(), out->mutable_mean());
+  if (pca.scale.size()) FromVector(pca.scale.transpose(), out->mutable_scale());
   ToProto(pca.components, out->mutable_components());
   out->set_kept_variance(pca.kept_variance);
 }
@@ -246,6 +247,7 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
       return FailedPrecondition(where + ": columns differ from natmo's definition of group " + m.name);
     if (pm.has_pca() && pm.pca().components().rows() > 0) {
       m.pca.mean = ToVector(pm.pca().mean()).transpose();
+      if (pm.pca().scale_size()) m.pca.scale = ToVector(pm.pca().scale()).transpose();
       NATMO_ASSIGN_OR_RETURN(m.pca.components, FromProto(pm.pca().components(), where + " PCA"));
       m.pca.kept_variance = pm.pca().kept_variance();
       NATMO_RETURN_IF_ERROR(m.pca.Validate().WithContext(where));

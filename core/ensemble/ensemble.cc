@@ -51,31 +51,4 @@ Result<SequenceScore> ScoreFeatures(const Ensemble& ensemble, const FeatureSeque
   return out;
 }
 
-Eigen::MatrixXd WindowedScores(const Ensemble& ensemble, const SequenceScore& score) {
-  const auto& members = ensemble.members();
-  const Eigen::Index t_len = score.frame_log_likelihood.rows();
-  Eigen::MatrixXd out(t_len, static_cast<Eigen::Index>(members.size()));
-  for (size_t i = 0; i < members.size(); ++i) {
-    const Member& m = members[i];
-    if (!m.active || !m.model) {
-      out.col(static_cast<Eigen::Index>(i)).setConstant(std::numeric_limits<double>::infinity());
-      continue;
-    }
-    const Eigen::VectorXd col = score.frame_log_likelihood.col(static_cast<Eigen::Index>(i));
-    // Prefix sums give every centered window's mean in O(T).
-    Eigen::VectorXd prefix(t_len + 1);
-    prefix[0] = 0;
-    for (Eigen::Index t = 0; t < t_len; ++t) prefix[t + 1] = prefix[t] + col[t];
-    const Eigen::Index half = std::max(1, m.norm.window_frames) / 2;
-    for (Eigen::Index t = 0; t < t_len; ++t) {
-      const Eigen::Index a = std::max<Eigen::Index>(0, t - half);
-      const Eigen::Index b = std::min<Eigen::Index>(t_len, a + std::max(1, m.norm.window_frames));
-      const Eigen::Index a2 = std::max<Eigen::Index>(0, b - std::max(1, m.norm.window_frames));
-      const double mean = (prefix[b] - prefix[a2]) / static_cast<double>(b - a2);
-      out(t, static_cast<Eigen::Index>(i)) = (mean - m.norm.window_mean) / m.norm.window_stddev;
-    }
-  }
-  return out;
-}
-
 }  // namespace natmo

@@ -79,12 +79,6 @@ struct SequenceScore {
 // summed. Cost O(T * members * model cost). Thread-safe on a shared const Ensemble.
 Result<SequenceScore> ScoreFeatures(const Ensemble& ensemble, const FeatureSequence& features);
 
-// Per-frame, time-localized normalized scores: for each member, the mean of its frame
-// log-likelihoods over a centered window of norm.window_frames, normalized with the
-// window statistics; frames x members (inactive: +inf). The ensemble's per-frame score
-// is the row minimum.
-Eigen::MatrixXd WindowedScores(const Ensemble& ensemble, const SequenceScore& score);
-
 // Member normalized score from a member's total log-likelihood over T frames.
 inline double Normalize(const Normalization& n, double log_likelihood, int frames) {
   return (log_likelihood / std::max(frames, 1) - n.mean) / n.stddev;

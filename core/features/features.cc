@@ -75,14 +75,42 @@ bool CrossesHemisphere(const CanonicalFrame& prev, const CanonicalFrame& cur) {
   return false;
 }
 
-Result<FeatureSequence> ExtractFeatures(const Motion& motion, const ProfileMatch& match) {
+CanonicalFrame InterpolateCanonicalFrame(const CanonicalFrame& a, const CanonicalFrame& b, double t) {
+  CanonicalFrame out;
+  for (int c = 0; c < kNumCanonicalJoints; ++c) out.local[c] = a.local[c].slerp(t, b.local[c]).normalized();
+  out.root_rotation = a.root_rotation.slerp(t, b.root_rotation).normalized();
+  out.root_position = (1 - t) * a.root_position + t * b.root_position;
+  return out;
+}
+
+std::vector<CanonicalFrame> ResampleCanonicalFrames(const std::vector<CanonicalFrame>& in, double rate) {
+  if (in.empty() || std::abs(rate - kFeatureRate) < 1e-9 * kFeatureRate) return in;
+  const double ratio = rate / kFeatureRate;
+  const int n = static_cast<int>(std::floor((static_cast<double>(in.size()) - 1) / ratio + 1e-9)) + 1;
+  std::vector<CanonicalFrame> out(n);
+  const int last = static_cast<int>(in.size()) - 1;
+  for (int k = 0; k < n; ++k) {
+    const double s = k * ratio;
+    const int i0 = std::min(static_cast<int>(std::floor(s + 1e-9)), last);
+    const int i1 = std::min(i0 + 1, last);
+    const double a = std::clamp(s - i0, 0.0, 1.0);
+    out[k] = (a < 1e-9 || i0 == i1) ? in[i0] : InterpolateCanonicalFrame(in[i0], in[i1], a);
+  }
+  return out;
+}
+
+std::vector<CanonicalFrame> ToCanonicalFrames(const Motion& motion, const ProfileMatch& match) {
+  std::vector<CanonicalFrame> frames(motion.num_frames);
+  for (int f = 0; f < motion.num_frames; ++f) frames[f] = ToCanonicalFrame(motion, f, match);
+  return frames;
+}
+
+Result<FeatureSequence> ExtractFeaturesFromFrames(const std::vector<CanonicalFrame>& frames, double frame_rate) {
   FeatureSequence seq;
-  seq.frame_rate = motion.frame_rate;
-  seq.num_frames = motion.num_frames;
-  const int n = motion.num_frames;
+  seq.frame_rate = frame_rate;
+  const int n = static_cast<int>(frames.size());
+  seq.num_frames = n;
   if (n == 0) return seq;
-  std::vector<CanonicalFrame> frames(n);
-  for (int f = 0; f < n; ++f) frames[f] = ToCanonicalFrame(motion, f, match);
   std::vector<int> starts = {0};
   for (int f = 1; f < n; ++f)
     if (CrossesHemisphere(frames[f - 1], frames[f])) {
@@ -97,14 +125,18 @@ Result<FeatureSequence> ExtractFeatures(const Motion& motion, const ProfileMatch
     piece.data.resize(starts[p + 1] - starts[p], kFeatureDims);
     for (int f = starts[p]; f < starts[p + 1]; ++f) {
       // Velocities are representation-free, so they use neighbours across a split.
-      ComputeFeatureRow(f > 0 ? &frames[f - 1] : nullptr, frames[f], f + 1 < n ? &frames[f + 1] : nullptr,
-                        motion.frame_rate, &row);
+      ComputeFeatureRow(f > 0 ? &frames[f - 1] : nullptr, frames[f], f + 1 < n ? &frames[f + 1] : nullptr, frame_rate,
+                        &row);
       if (!row.allFinite()) return InvalidArgument("frame " + std::to_string(f) + ": features are not finite");
       piece.data.row(f - starts[p]) = row;
     }
     seq.pieces.push_back(std::move(piece));
   }
   return seq;
+}
+
+Result<FeatureSequence> ExtractFeatures(const Motion& motion, const ProfileMatch& match) {
+  return ExtractFeaturesFromFrames(ToCanonicalFrames(motion, match), motion.frame_rate);
 }
 
 Result<FeatureSequence> ExtractFeaturesAtModelRate(const Motion& motion, const ProfileMatch& match) {

@@ -70,6 +70,17 @@ struct FeatureSequence {
   std::vector<int> splits;
 };
 
+// Features of canonical frames sampled at `frame_rate`. The one place pieces are cut.
+Result<FeatureSequence> ExtractFeaturesFromFrames(const std::vector<CanonicalFrame>& frames, double frame_rate);
+
+// Slerp/lerp between two canonical frames (t = 0 gives a).
+CanonicalFrame InterpolateCanonicalFrame(const CanonicalFrame& a, const CanonicalFrame& b, double t);
+// Frames at times k / kFeatureRate from frames at `rate` (same sampling as Resample()).
+std::vector<CanonicalFrame> ResampleCanonicalFrames(const std::vector<CanonicalFrame>& frames, double rate);
+
+// Every frame of `motion` reduced with the binding.
+std::vector<CanonicalFrame> ToCanonicalFrames(const Motion& motion, const ProfileMatch& match);
+
 // Features of a whole clip at its own rate (callers resample to kFeatureRate first).
 // Rejects non-finite results with the frame that produced them.
 Result<FeatureSequence> ExtractFeatures(const Motion& motion, const ProfileMatch& match);

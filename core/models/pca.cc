@@ -4,7 +4,8 @@ namespace natmo {
 
 Eigen::MatrixXd Pca::Project(const Eigen::Ref<const Eigen::MatrixXd>& x) const {
   if (is_identity()) return x;
-  return (x.rowwise() - mean) * components;
+  if (scale.size() == 0) return (x.rowwise() - mean) * components;
+  return ((x.rowwise() - mean).array().rowwise() * scale.array()).matrix() * components;
 }
 
 void Pca::ProjectRow(const Eigen::Ref<const Eigen::RowVectorXd>& x, Eigen::VectorXd* out) const {
@@ -12,7 +13,8 @@ void Pca::ProjectRow(const Eigen::Ref<const Eigen::RowVectorXd>& x, Eigen::Vecto
     *out = x.transpose();
     return;
   }
-  out->noalias() = components.transpose() * (x - mean).transpose();
+  if (scale.size() == 0) out->noalias() = components.transpose() * (x - mean).transpose();
+  else out->noalias() = components.transpose() * (x - mean).cwiseProduct(scale).transpose();
 }
 
 Status Pca::Validate() const {
@@ -20,7 +22,8 @@ Status Pca::Validate() const {
   if (components.rows() != mean.size()) return DataLoss("PCA components have " + std::to_string(components.rows()) +
                                                         " rows for a " + std::to_string(mean.size()) + "-D mean");
   if (components.cols() < 1) return DataLoss("PCA keeps no component");
-  if (!components.allFinite() || !mean.allFinite()) return DataLoss("PCA holds non-finite numbers");
+  if (!components.allFinite() || !mean.allFinite() || !scale.allFinite()) return DataLoss("PCA holds non-finite numbers");
+  if (scale.size() != 0 && scale.size() != mean.size()) return DataLoss("PCA scale has the wrong size");
   return Status::Ok();
 }
 

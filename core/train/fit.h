@@ -13,7 +13,9 @@
 namespace natmo {
 
 // PCA keeping the fewest components that hold `keep` of the variance (at least one).
-Pca FitPca(const Eigen::MatrixXd& x, double keep);
+// `standardize`: on z-scored inputs (the correlation matrix); dimensions with (near) zero
+// spread keep scale 1 so that constant features stay constant.
+Pca FitPca(const Eigen::MatrixXd& x, double keep, bool standardize = false);
 
 // 1-D histograms with `buckets` buckets over each feature's range; a bucket's density
 // is (count + 0.5) / (N + 0.5 B) / width, and outside the range a floor of a tenth of

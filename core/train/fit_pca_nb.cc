@@ -5,10 +5,15 @@
 
 namespace natmo {
 
-Pca FitPca(const Eigen::MatrixXd& x, double keep) {
+Pca FitPca(const Eigen::MatrixXd& x, double keep, bool standardize) {
   Pca p;
   p.mean = x.colwise().mean();
-  const Eigen::MatrixXd centered = x.rowwise() - p.mean;
+  Eigen::MatrixXd centered = x.rowwise() - p.mean;
+  if (standardize) {
+    const Eigen::RowVectorXd sd = (centered.array().square().colwise().mean()).sqrt();
+    p.scale = (sd.array() > 1e-9).select(sd.array().inverse(), 1.0);
+    centered.array().rowwise() *= p.scale.array();
+  }
   const Eigen::MatrixXd cov = (centered.transpose() * centered) / std::max<double>(1.0, static_cast<double>(x.rows()));
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(cov);
   const Eigen::VectorXd ev = es.eigenvalues().reverse().cwiseMax(0.0);

@@ -229,7 +229,7 @@ Result<v1::Member> TrainMember(const TrainingData& data, int id, const TrainOpti
   Pca pca;
   if (use_pca) {
     const bool full = id < 0 || FeatureGroups()[id].kind == GroupKind::kFullBody;
-    pca = FitPca(Stack(seqs), full ? 0.99 : 0.999);
+    pca = FitPca(Stack(seqs), full ? 0.99 : 0.999, o.standardize_pca);
     for (auto& s : seqs) s = pca.Project(s);
     PcaToProto(pca, out.mutable_pca());
   }

@@ -51,6 +51,8 @@ struct TrainOptions {
   int threads = 2;
   uint64_t seed = 1;
   FitOptions fit;
+  // PCA on standardized features (natmo's default) or on raw ones (the paper's literal setup).
+  bool standardize_pca = true;
   double trim_fraction = 0.05;  // of each tail, for the normalization statistics
   int window_frames = 30;       // per-frame (time-localized) scores: 1 s at 30 Hz
   std::string checkpoint_dir;   // finished members are saved here and reused on restart

@@ -1,0 +1,165 @@
+#include "client/lib/natmo_client.h"
+
+#include <filesystem>
+
+#include "core/common/file_util.h"
+#include "core/common/text_scanner.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+
+namespace natmo::client {
+namespace fs = std::filesystem;
+
+Status FromGrpcStatus(const grpc::Status& s) {
+  if (s.ok()) return Status::Ok();
+  StatusCode c = StatusCode::kUnavailable;
+  switch (s.error_code()) {
+    case grpc::StatusCode::INVALID_ARGUMENT: c = StatusCode::kInvalidArgument; break;
+    case grpc::StatusCode::NOT_FOUND: c = StatusCode::kNotFound; break;
+    case grpc::StatusCode::FAILED_PRECONDITION: c = StatusCode::kFailedPrecondition; break;
+    case grpc::StatusCode::RESOURCE_EXHAUSTED: c = StatusCode::kResourceExhausted; break;
+    case grpc::StatusCode::DATA_LOSS: c = StatusCode::kDataLoss; break;
+    case grpc::StatusCode::UNIMPLEMENTED: c = StatusCode::kUnimplemented; break;
+    case grpc::StatusCode::CANCELLED: c = StatusCode::kCancelled; break;
+    case grpc::StatusCode::DEADLINE_EXCEEDED: c = StatusCode::kDeadlineExceeded; break;
+    case grpc::StatusCode::INTERNAL: c = StatusCode::kInternal; break;
+    default: c = StatusCode::kUnavailable; break;
+  }
+  return Status(c, s.error_message());
+}
+
+Result<v1::Clip> ClipFromFile(const std::string& path, const std::string& asf_path, double amc_rate) {
+  v1::Clip clip;
+  auto* f = clip.mutable_file();
+  const std::string ext = ToLower(fs::path(path).extension().string());
+  NATMO_ASSIGN_OR_RETURN(std::string text, ReadFile(path, size_t{1} << 30));
+  f->set_text(std::move(text));
+  f->set_name(path);
+  if (ext == ".bvh") {
+    f->set_format("bvh");
+  } else if (ext == ".amc") {
+    f->set_format("amc");
+    f->set_amc_frame_rate(amc_rate);
+    std::string asf = asf_path;
+    if (asf.empty()) {
+      std::error_code ec;
+      for (const auto& e : fs::directory_iterator(fs::path(path).parent_path().empty() ? "." : fs::path(path).parent_path(), ec))
+        if (ToLower(e.path().extension().string()) == ".asf") {
+          if (!asf.empty()) return InvalidArgument(path + ": several .asf files beside it; choose one with --asf");
+          asf = e.path().string();
+        }
+      if (asf.empty()) return NotFound(path + ": no .asf skeleton beside it (give one with --asf)");
+    }
+    NATMO_ASSIGN_OR_RETURN(std::string asf_text, ReadFile(asf, size_t{1} << 26));
+    f->set_asf_text(std::move(asf_text));
+  } else {
+    return InvalidArgument(path + ": unknown motion file type '" + ext + "' (.bvh or .amc)");
+  }
+  return clip;
+}
+
+Result<std::unique_ptr<Client>> Client::Connect(const ClientOptions& o) {
+  std::shared_ptr<grpc::ChannelCredentials> creds;
+  if (o.tls_ca_file.empty() && o.tls_cert_file.empty()) {
+    creds = grpc::InsecureChannelCredentials();
+  } else {
+    grpc::SslCredentialsOptions ssl;
+    if (!o.tls_ca_file.empty()) {
+      NATMO_ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadFile(o.tls_ca_file, 1 << 20));
+    }
+    if (!o.tls_cert_file.empty() || !o.tls_key_file.empty()) {
+      if (o.tls_cert_file.empty() || o.tls_key_file.empty())
+        return InvalidArgument("a client certificate needs both --tls-cert and --tls-key");
+      NATMO_ASSIGN_OR_RETURN(ssl.pem_cert_chain, ReadFile(o.tls_cert_file, 1 << 20));
+      NATMO_ASSIGN_OR_RETURN(ssl.pem_private_key, ReadFile(o.tls_key_file, 1 << 20));
+    }
+    creds = grpc::SslCredentials(ssl);
+  }
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(256 * 1024 * 1024);
+  args.SetMaxSendMessageSize(256 * 1024 * 1024);
+  if (!o.tls_server_name.empty()) args.SetSslTargetNameOverride(o.tls_server_name);
+  auto channel = grpc::CreateCustomChannel(o.address, creds, args);
+  return std::unique_ptr<Client>(new Client(channel, o.deadline_seconds));
+}
+
+Client::Client(std::shared_ptr<grpc::Channel> channel, double deadline)
+    : channel_(std::move(channel)), stub_(v1::Naturalness::NewStub(channel_)), deadline_(deadline) {}
+
+void Client::SetDeadline(grpc::ClientContext* ctx) const {
+  if (deadline_ > 0)
+    ctx->set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(static_cast<int64_t>(deadline_ * 1000)));
+}
+
+Result<v1::ScoreSequenceResponse> Client::Score(const v1::ScoreSequenceRequest& request) {
+  grpc::ClientContext ctx;
+  SetDeadline(&ctx);
+  v1::ScoreSequenceResponse resp;
+  NATMO_RETURN_IF_ERROR(FromGrpcStatus(stub_->ScoreSequence(&ctx, request, &resp)));
+  return resp;
+}
+
+Result<v1::ScoreSequenceResponse> Client::ScoreFile(const std::string& path, const v1::ModelSpec& model,
+                                                    const v1::ScoreOptions& options) {
+  v1::ScoreSequenceRequest req;
+  NATMO_ASSIGN_OR_RETURN(*req.mutable_clip(), ClipFromFile(path));
+  *req.mutable_model() = model;
+  *req.mutable_options() = options;
+  return Score(req);
+}
+
+Result<v1::ScoreTransitionsResponse> Client::ScoreTransitions(const v1::ScoreTransitionsRequest& request) {
+  grpc::ClientContext ctx;
+  SetDeadline(&ctx);
+  v1::ScoreTransitionsResponse resp;
+  NATMO_RETURN_IF_ERROR(FromGrpcStatus(stub_->ScoreTransitions(&ctx, request, &resp)));
+  return resp;
+}
+
+Result<v1::ListModelsResponse> Client::ListModels() {
+  grpc::ClientContext ctx;
+  SetDeadline(&ctx);
+  v1::ListModelsResponse resp;
+  NATMO_RETURN_IF_ERROR(FromGrpcStatus(stub_->ListModels(&ctx, v1::ListModelsRequest(), &resp)));
+  return resp;
+}
+
+Result<v1::ModelInfo> Client::GetModel(const v1::ModelSpec& model) {
+  grpc::ClientContext ctx;
+  SetDeadline(&ctx);
+  v1::GetModelRequest req;
+  *req.mutable_model() = model;
+  v1::ModelInfo resp;
+  NATMO_RETURN_IF_ERROR(FromGrpcStatus(stub_->GetModel(&ctx, req, &resp)));
+  return resp;
+}
+
+Result<bool> Client::Healthy(const std::string& service) {
+  auto stub = grpc::health::v1::Health::NewStub(channel_);
+  grpc::ClientContext ctx;
+  SetDeadline(&ctx);
+  grpc::health::v1::HealthCheckRequest req;
+  req.set_service(service);
+  grpc::health::v1::HealthCheckResponse resp;
+  NATMO_RETURN_IF_ERROR(FromGrpcStatus(stub->Check(&ctx, req, &resp)));
+  return resp.status() == grpc::health::v1::HealthCheckResponse::SERVING;
+}
+
+Result<std::unique_ptr<StreamSession>> Client::OpenStream(const v1::StreamStart& start) {
+  auto s = std::unique_ptr<StreamSession>(new StreamSession());
+  s->rw_ = stub_->StreamScore(&s->ctx_);
+  v1::StreamScoreRequest req;
+  *req.mutable_start() = start;
+  if (!s->rw_->Write(req)) return FromGrpcStatus(s->rw_->Finish());
+  return s;
+}
+
+bool StreamSession::Send(const v1::Frame& frame) {
+  v1::StreamScoreRequest req;
+  *req.mutable_frame() = frame;
+  return rw_->Write(req);
+}
+bool StreamSession::CloseSend() { return rw_->WritesDone(); }
+bool StreamSession::Read(v1::StreamScoreResponse* response) { return rw_->Read(response); }
+Status StreamSession::Finish() { return FromGrpcStatus(rw_->Finish()); }
+
+}  // namespace natmo::client

@@ -1,0 +1,82 @@
+// natmo's C++ client library: a thin, typed wrapper over the natmo.v1.Naturalness stub
+// with TLS, deadlines, file helpers and a blocking streaming session.
+//
+//   auto client = natmo::client::Client::Connect({.address = "127.0.0.1:50051"});
+//   auto r = (*client)->ScoreFile("walk.bvh");
+//   if (r.ok() && !r->natural()) ...
+//
+// Thread-safe: one Client may serve many threads (gRPC channels are).
+#pragma once
+
+#include <grpcpp/grpcpp.h>
+
+#include <memory>
+#include <string>
+
+#include "core/common/status.h"
+#include "natmo/v1/naturalness.grpc.pb.h"
+
+namespace natmo::client {
+
+struct ClientOptions {
+  std::string address = "127.0.0.1:50051";
+  // TLS: a CA to verify the server (enables TLS); a client certificate + key for mTLS.
+  std::string tls_ca_file;
+  std::string tls_cert_file;
+  std::string tls_key_file;
+  std::string tls_server_name;  // override the name checked in the server certificate
+  double deadline_seconds = 30.0;
+};
+
+// gRPC status -> natmo Status (same codes, same message).
+Status FromGrpcStatus(const grpc::Status& s);
+
+// A motion file as a request clip: .bvh text, or .amc with its .asf (beside it unless given).
+Result<v1::Clip> ClipFromFile(const std::string& path, const std::string& asf_path = "", double amc_rate = 120.0);
+
+class StreamSession;
+
+class Client {
+ public:
+  static Result<std::unique_ptr<Client>> Connect(const ClientOptions& options);
+
+  Result<v1::ScoreSequenceResponse> Score(const v1::ScoreSequenceRequest& request);
+  Result<v1::ScoreSequenceResponse> ScoreFile(const std::string& path, const v1::ModelSpec& model = {},
+                                              const v1::ScoreOptions& options = {});
+  Result<v1::ScoreTransitionsResponse> ScoreTransitions(const v1::ScoreTransitionsRequest& request);
+  Result<v1::ListModelsResponse> ListModels();
+  Result<v1::ModelInfo> GetModel(const v1::ModelSpec& model);
+  // grpc.health.v1 Check: true when SERVING.
+  Result<bool> Healthy(const std::string& service = "");
+  // Opens a StreamScore call and sends its StreamStart. No deadline (streams are long).
+  Result<std::unique_ptr<StreamSession>> OpenStream(const v1::StreamStart& start);
+
+  const std::shared_ptr<grpc::Channel>& channel() const { return channel_; }
+
+ private:
+  Client(std::shared_ptr<grpc::Channel> channel, double deadline);
+  void SetDeadline(grpc::ClientContext* ctx) const;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::Naturalness::Stub> stub_;
+  double deadline_;
+};
+
+// One StreamScore call: Send frames, Read answers (FrameScore, then the summary). Send
+// and Read may run on two threads; each on its own is not thread-safe.
+class StreamSession {
+ public:
+  bool Send(const v1::Frame& frame);
+  // Half-closes: no more frames; the server answers the last frame and the summary.
+  bool CloseSend();
+  // False when the stream is over; then Finish() tells why.
+  bool Read(v1::StreamScoreResponse* response);
+  Status Finish();
+  void Cancel() { ctx_.TryCancel(); }
+
+ private:
+  friend class Client;
+  grpc::ClientContext ctx_;
+  std::unique_ptr<grpc::ClientReaderWriter<v1::StreamScoreRequest, v1::StreamScoreResponse>> rw_;
+};
+
+}  // namespace natmo::client

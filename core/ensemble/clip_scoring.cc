@@ -1,0 +1,206 @@
+#include "core/ensemble/clip_scoring.h"
+
+#include <algorithm>
+#include <limits>
+
+#include "core/features/groups.h"
+#include "core/motion/resample.h"
+
+namespace natmo {
+
+namespace {
+// Trailing-window normalized scores (window ending at each frame), shared by offline and streaming.
+double TrailingWindowScore(const Member& m, const Eigen::VectorXd& prefix, Eigen::Index t) {
+  const Eigen::Index w = std::max(1, m.norm.window_frames);
+  const Eigen::Index a = std::max<Eigen::Index>(0, t + 1 - w);
+  const double mean = (prefix[t + 1] - prefix[a]) / static_cast<double>(t + 1 - a);
+  return (mean - m.norm.window_mean) / m.norm.window_stddev;
+}
+}  // namespace
+
+ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits) {
+  ClipScore out;
+  const auto& members = ensemble.members();
+  const Eigen::Index t_len = sequence.frame_log_likelihood.rows();
+  const Eigen::Index nm = static_cast<Eigen::Index>(members.size());
+  out.windowed.resize(t_len, nm);
+  out.frame_score.assign(t_len, std::numeric_limits<double>::infinity());
+  out.frame_worst.assign(t_len, -1);
+  out.running_score.assign(t_len, std::numeric_limits<double>::infinity());
+  Eigen::VectorXd prefix(t_len + 1);
+  for (Eigen::Index i = 0; i < nm; ++i) {
+    const Member& m = members[i];
+    if (!m.active || !m.model) {
+      out.windowed.col(i).setConstant(std::numeric_limits<double>::infinity());
+      continue;
+    }
+    prefix[0] = 0;
+    for (Eigen::Index t = 0; t < t_len; ++t) prefix[t + 1] = prefix[t] + sequence.frame_log_likelihood(t, i);
+    for (Eigen::Index t = 0; t < t_len; ++t) {
+      const double w = TrailingWindowScore(m, prefix, t);
+      out.windowed(t, i) = w;
+      if (w < out.frame_score[t]) {
+        out.frame_score[t] = w;
+        out.frame_worst[t] = static_cast<int>(i);
+      }
+      out.running_score[t] = std::min(out.running_score[t], Normalize(m.norm, prefix[t + 1], static_cast<int>(t + 1)));
+    }
+  }
+  out.window_score = t_len ? *std::min_element(out.frame_score.begin(), out.frame_score.end()) : 0.0;
+  for (Eigen::Index i = 0; i < nm; ++i)
+    if (members[i].active && sequence.members[i].normalized < ensemble.info().threshold)
+      out.flagged.push_back(static_cast<int>(i));
+  std::sort(out.flagged.begin(), out.flagged.end(),
+            [&](int a, int b) { return sequence.members[a].normalized < sequence.members[b].normalized; });
+  out.sequence = std::move(sequence);
+  out.splits = std::move(splits);
+  return out;
+}
+
+Result<ClipScore> ScoreCanonicalFrames(const Ensemble& ensemble, const std::vector<CanonicalFrame>& frames,
+                                       const CancelFn& cancel) {
+  if (frames.empty()) return InvalidArgument("the clip has no frames");
+  NATMO_ASSIGN_OR_RETURN(FeatureSequence fs, ExtractFeaturesFromFrames(frames, kFeatureRate));
+  if (cancel && cancel()) return Cancelled("scoring cancelled");
+  NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(ensemble, fs));
+  if (cancel && cancel()) return Cancelled("scoring cancelled");
+  return Summarize(ensemble, std::move(s), fs.splits);
+}
+
+Result<ClipScore> ScoreMotion(const Ensemble& ensemble, const Motion& motion, const CancelFn& cancel) {
+  auto match = MatchProfile(ensemble.profile(), motion.skeleton);
+  if (!match.ok())
+    return FailedPrecondition("wrong skeleton for model '" + ensemble.info().name + "': " + match.status().message());
+  NATMO_ASSIGN_OR_RETURN(Motion at_rate, Resample(motion, kFeatureRate));
+  NATMO_ASSIGN_OR_RETURN(ClipScore out, ScoreCanonicalFrames(ensemble, ToCanonicalFrames(at_rate, *match), cancel));
+  out.warnings = motion.warnings;
+  return out;
+}
+
+// ---------------------------------------------------------------------------------
+StreamScorer::StreamScorer(std::shared_ptr<const Ensemble> ensemble, double input_rate)
+    : ensemble_(std::move(ensemble)), input_rate_(input_rate), step_(input_rate / kFeatureRate) {
+  const auto& members = ensemble_->members();
+  states_.resize(members.size());
+  cumulative_.assign(members.size(), 0.0);
+  selected_.resize(members.size());
+  projected_.resize(members.size());
+  for (size_t i = 0; i < members.size(); ++i) {
+    if (!members[i].active || !members[i].model) continue;
+    states_[i] = members[i].model->NewStream();
+    selected_[i].resize(static_cast<Eigen::Index>(members[i].columns.size()));
+    projected_[i].resize(members[i].model->dims());
+  }
+  frame_ll_.resize(0, static_cast<Eigen::Index>(members.size()));
+}
+
+
+Status StreamScorer::Push(const CanonicalFrame& f, std::vector<FrameResult>* ready) {
+  if (finished_) return FailedPrecondition("stream already finished");
+  // Resample: output frame k sits at input index k * step_; emit every one in (n-1, n].
+  const long long n = in_count_++;
+  while (next_out_ <= static_cast<double>(n) + 1e-9) {
+    const double frac = static_cast<double>(n) - next_out_;  // distance back from frame n
+    const CanonicalFrame out = (n == 0 || frac < 1e-9) ? f : InterpolateCanonicalFrame(last_in_, f, 1.0 - frac);
+    NATMO_RETURN_IF_ERROR(Resampled(out, ready));
+    next_out_ += step_;
+  }
+  last_in_ = f;
+  return Status::Ok();
+}
+
+Status StreamScorer::Resampled(const CanonicalFrame& f, std::vector<FrameResult>* ready) {
+  window_.push_back(f);
+  if (window_.size() == 2) return ScoreFrame(nullptr, window_[0], &window_[1], ready);
+  if (window_.size() == 3) {
+    NATMO_RETURN_IF_ERROR(ScoreFrame(&window_[0], window_[1], &window_[2], ready));
+    window_.erase(window_.begin());
+  }
+  return Status::Ok();
+}
+
+Status StreamScorer::Finish(std::vector<FrameResult>* ready) {
+  if (finished_) return Status::Ok();
+  finished_ = true;
+  if (window_.size() == 1) return ScoreFrame(nullptr, window_[0], nullptr, ready);
+  if (window_.size() == 2) return ScoreFrame(&window_[0], window_[1], nullptr, ready);
+  return Status::Ok();
+}
+
+Status StreamScorer::ScoreFrame(const CanonicalFrame* prev, const CanonicalFrame& cur, const CanonicalFrame* next,
+                                std::vector<FrameResult>* ready) {
+  const auto& members = ensemble_->members();
+  const Eigen::Index nm = static_cast<Eigen::Index>(members.size());
+  const int t = scored_;
+  // A hemisphere crossing starts a new piece: every member's filter restarts, as offline.
+  if (prev && CrossesHemisphere(*prev, cur)) {
+    splits_.push_back(t);
+    for (size_t i = 0; i < members.size(); ++i)
+      if (states_[i]) states_[i] = members[i].model->NewStream();
+  }
+  ComputeFeatureRow(prev, cur, next, kFeatureRate, &row_);
+  if (!row_.allFinite()) return InvalidArgument("frame " + std::to_string(t) + ": features are not finite");
+  if (frame_ll_.rows() <= t) frame_ll_.conservativeResize(std::max<Eigen::Index>(64, 2 * frame_ll_.rows()), nm);
+  FrameResult r;
+  r.frame = t;
+  r.score = std::numeric_limits<double>::infinity();
+  r.running_score = std::numeric_limits<double>::infinity();
+  r.member_scores.assign(members.size(), std::numeric_limits<double>::infinity());
+  for (Eigen::Index i = 0; i < nm; ++i) {
+    const Member& m = members[i];
+    if (!states_[i]) {
+      frame_ll_(t, i) = 0.0;
+      continue;
+    }
+    for (size_t c = 0; c < m.columns.size(); ++c) selected_[i][static_cast<Eigen::Index>(c)] = row_[m.columns[c]];
+    const Eigen::VectorXd* x = &selected_[i];
+    if (!m.pca.is_identity()) {
+      m.pca.ProjectRow(selected_[i].transpose(), &projected_[i]);
+      x = &projected_[i];
+    }
+    double ll = m.model->Step(states_[i].get(), *x);
+    if (!std::isfinite(ll)) ll = -1e300;
+    frame_ll_(t, i) = ll;
+    cumulative_[i] += ll;
+    // Trailing window mean over the stored frame log-likelihoods.
+    const int w = std::max(1, m.norm.window_frames);
+    const int a = std::max(0, t + 1 - w);
+    const double mean = frame_ll_.col(i).segment(a, t + 1 - a).mean();
+    const double ws = (mean - m.norm.window_mean) / m.norm.window_stddev;
+    r.member_scores[i] = ws;
+    if (ws < r.score) {
+      r.score = ws;
+      r.worst_member = static_cast<int>(i);
+    }
+    r.running_score = std::min(r.running_score, Normalize(m.norm, cumulative_[i], t + 1));
+  }
+  ++scored_;
+  ready->push_back(std::move(r));
+  return Status::Ok();
+}
+
+Result<ClipScore> StreamScorer::Summary() const {
+  if (scored_ == 0) return InvalidArgument("the stream had no frames");
+  const auto& members = ensemble_->members();
+  SequenceScore s;
+  s.frames = scored_;
+  s.frame_log_likelihood = frame_ll_.topRows(scored_);
+  s.members.resize(members.size());
+  s.score = std::numeric_limits<double>::infinity();
+  for (size_t i = 0; i < members.size(); ++i) {
+    if (!states_[i] && !(members[i].active && members[i].model)) {
+      s.members[i].normalized = std::numeric_limits<double>::infinity();
+      continue;
+    }
+    s.members[i].log_likelihood = cumulative_[i];
+    s.members[i].per_frame = cumulative_[i] / scored_;
+    s.members[i].normalized = Normalize(members[i].norm, cumulative_[i], scored_);
+    if (s.members[i].normalized < s.score) {
+      s.score = s.members[i].normalized;
+      s.worst_member = static_cast<int>(i);
+    }
+  }
+  return Summarize(*ensemble_, std::move(s), splits_);
+}
+
+}  // namespace natmo

@@ -1,0 +1,88 @@
+// Scoring a whole clip or a stream of frames against one ensemble: what the daemon,
+// the offline CLI and the evaluator all call. The stream keeps its state in a
+// caller-owned StreamScorer and reuses the offline functions for its summary, so a
+// streamed clip and the same clip scored at once agree.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include "core/common/status.h"
+#include "core/ensemble/ensemble.h"
+#include "core/features/features.h"
+#include "core/motion/motion.h"
+
+namespace natmo {
+
+struct ClipScore {
+  SequenceScore sequence;             // per member, per frame log-likelihoods
+  Eigen::MatrixXd windowed;           // T x members trailing-window normalized scores
+  std::vector<double> frame_score;    // per frame: min over members of `windowed`
+  std::vector<int> frame_worst;       // member index of that minimum
+  std::vector<double> running_score;  // per frame: the sequence score of frames 0..t
+  double window_score = 0.0;          // min over frames of frame_score (catches short glitches)
+  std::vector<int> flagged;           // members below the threshold, worst first
+  std::vector<int> splits;
+  std::vector<std::string> warnings;
+  bool natural(const Ensemble& e) const { return sequence.score >= e.info().threshold; }
+};
+
+// Optional cooperative cancellation: checked between members and pieces.
+using CancelFn = std::function<bool()>;
+
+// Binds the ensemble's profile to the clip's skeleton (FAILED_PRECONDITION naming the
+// missing joints otherwise), resamples to 30 Hz, extracts features and scores.
+Result<ClipScore> ScoreMotion(const Ensemble& ensemble, const Motion& motion, const CancelFn& cancel = {});
+// The same from canonical frames at 30 Hz.
+Result<ClipScore> ScoreCanonicalFrames(const Ensemble& ensemble, const std::vector<CanonicalFrame>& frames,
+                                       const CancelFn& cancel = {});
+// Derives the per-frame, running and flagged parts from a SequenceScore.
+ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits);
+
+// Incremental scoring, one CanonicalFrame at a time at `input_rate` (resampled to 30 Hz
+// on the fly). Not thread-safe; one per stream. Holds the ensemble alive.
+class StreamScorer {
+ public:
+  struct FrameResult {
+    int frame = 0;  // at 30 Hz
+    double score = 0.0;
+    int worst_member = -1;
+    double running_score = 0.0;
+    std::vector<double> member_scores;  // trailing-window normalized, per member
+  };
+
+  StreamScorer(std::shared_ptr<const Ensemble> ensemble, double input_rate);
+  // Adds one input frame; appends the results that became ready (usually one per 30 Hz frame).
+  Status Push(const CanonicalFrame& frame, std::vector<FrameResult>* ready);
+  // No more frames: scores the last one.
+  Status Finish(std::vector<FrameResult>* ready);
+  // The whole-clip score of everything pushed (after Finish).
+  Result<ClipScore> Summary() const;
+  int frames_scored() const { return scored_; }
+  const Ensemble& ensemble() const { return *ensemble_; }
+
+ private:
+  Status Resampled(const CanonicalFrame& f, std::vector<FrameResult>* ready);
+  Status ScoreFrame(const CanonicalFrame* prev, const CanonicalFrame& cur, const CanonicalFrame* next,
+                    std::vector<FrameResult>* ready);
+
+  std::shared_ptr<const Ensemble> ensemble_;
+  double input_rate_;
+  double step_;              // input frames per output frame
+  double next_out_ = 0.0;    // next output time, in input-frame units
+  long long in_count_ = 0;
+  CanonicalFrame last_in_;
+  std::vector<CanonicalFrame> window_;  // up to 3 model-rate frames: t-1, t, t+1
+  std::vector<std::unique_ptr<StreamState>> states_;
+  std::vector<double> cumulative_;
+  int scored_ = 0;
+  bool finished_ = false;
+  std::vector<int> splits_;
+  Eigen::MatrixXd frame_ll_;  // grows by rows: frames x members
+  // Scratch, sized once.
+  FeatureRow row_;
+  std::vector<Eigen::VectorXd> selected_, projected_;
+};
+
+}  // namespace natmo

@@ -1,0 +1,130 @@
+#include "server/conversions.h"
+
+#include <cmath>
+
+#include "core/features/groups.h"
+#include "core/motion/motion_file.h"
+#include "core/motion/resample.h"
+
+namespace natmo::server {
+
+namespace {
+Result<Eigen::Quaterniond> QuatFromProto(const v1::Quaternion& q, const std::string& where) {
+  Eigen::Quaterniond r(q.w(), q.x(), q.y(), q.z());
+  if (!r.coeffs().allFinite()) return InvalidArgument(where + ": quaternion is not finite");
+  const double n = r.norm();
+  if (std::abs(n - 1.0) > 1e-3)
+    return InvalidArgument(where + ": quaternion norm is " + std::to_string(n) + ", not 1");
+  return r.normalized();
+}
+
+std::string MemberKind(const Member& m) {
+  return m.group_id >= 0 ? std::string(GroupKindName(FeatureGroups()[m.group_id].kind)) : "all";
+}
+}  // namespace
+
+Result<CanonicalFrame> FrameFromProto(const v1::Frame& f, const SkeletonProfile& profile, const std::string& where) {
+  if (f.joints_size() != kNumCanonicalJoints)
+    return InvalidArgument(where + ": " + std::to_string(f.joints_size()) + " joint rotations; the 18 canonical joints are needed");
+  CanonicalFrame cf;
+  const Eigen::Vector3d p(f.root_position().x(), f.root_position().y(), f.root_position().z());
+  if (!p.allFinite()) return InvalidArgument(where + ": root position is not finite");
+  cf.root_position = p;
+  if (f.has_root_rotation()) {
+    NATMO_ASSIGN_OR_RETURN(cf.root_rotation, QuatFromProto(f.root_rotation(), where + ", root rotation"));
+  }
+  for (int c = 0; c < kNumCanonicalJoints; ++c) {
+    NATMO_ASSIGN_OR_RETURN(Eigen::Quaterniond q,
+                           QuatFromProto(f.joints(c), where + ", joint " + std::string(CanonicalJointName(c))));
+    cf.local[c] = profile.reference[c].conjugate() * q;
+  }
+  return cf;
+}
+
+Result<std::vector<CanonicalFrame>> ClipFrames(const v1::Clip& clip, const Ensemble& ensemble, const Limits& limits,
+                                               std::vector<std::string>* warnings) {
+  if (clip.has_file()) {
+    const auto& file = clip.file();
+    const std::string name = file.name().empty() ? "<request>" : file.name();
+    const double rate = file.amc_frame_rate() > 0 ? file.amc_frame_rate() : 120.0;
+    NATMO_ASSIGN_OR_RETURN(Motion m, ParseMotionText(file.format(), file.text(), file.asf_text(), rate, name));
+    if (m.num_frames > limits.max_frames)
+      return ResourceExhausted(name + ": " + std::to_string(m.num_frames) + " frames exceed the server's limit of " +
+                               std::to_string(limits.max_frames));
+    auto match = MatchProfile(ensemble.profile(), m.skeleton);
+    if (!match.ok())
+      return FailedPrecondition(name + ": wrong skeleton for model '" + ensemble.info().name + "': " +
+                                match.status().message());
+    NATMO_ASSIGN_OR_RETURN(Motion at_rate, Resample(m, kFeatureRate));
+    *warnings = m.warnings;
+    return ToCanonicalFrames(at_rate, *match);
+  }
+  if (clip.has_frames()) {
+    const auto& sm = clip.frames();
+    if (!sm.profile().empty() && sm.profile() != ensemble.profile().name)
+      return FailedPrecondition("frames follow profile '" + sm.profile() + "' but model '" + ensemble.info().name +
+                                "' was trained on '" + ensemble.profile().name + "'");
+    if (sm.frames_size() > limits.max_frames)
+      return ResourceExhausted(std::to_string(sm.frames_size()) + " frames exceed the server's limit of " +
+                               std::to_string(limits.max_frames));
+    if (!(sm.frame_rate() > 0) || !std::isfinite(sm.frame_rate()))
+      return InvalidArgument("frames need a positive frame_rate");
+    std::vector<CanonicalFrame> in;
+    in.reserve(sm.frames_size());
+    for (int i = 0; i < sm.frames_size(); ++i) {
+      NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(sm.frames(i), ensemble.profile(), "frame " + std::to_string(i)));
+      in.push_back(f);
+    }
+    return ResampleCanonicalFrames(in, sm.frame_rate());
+  }
+  return InvalidArgument("the clip has neither a motion file nor frames");
+}
+
+void FillResponse(const Ensemble& e, const ClipScore& s, const v1::ScoreOptions& options,
+                  v1::ScoreSequenceResponse* out) {
+  out->set_model_name(e.info().name);
+  out->set_model_version(e.info().version);
+  out->set_score(s.sequence.score);
+  out->set_threshold(e.info().threshold);
+  out->set_natural(s.natural(e));
+  out->set_worst_member(s.sequence.worst_member >= 0 ? e.members()[s.sequence.worst_member].name : "");
+  for (size_t i = 0; i < e.members().size(); ++i) {
+    const Member& m = e.members()[i];
+    auto* ms = out->add_members();
+    ms->set_name(m.name);
+    ms->set_kind(MemberKind(m));
+    ms->set_active(m.active);
+    if (m.active) {
+      ms->set_score(s.sequence.members[i].normalized);
+      ms->set_log_likelihood_per_frame(s.sequence.members[i].per_frame);
+      ms->set_flagged(s.sequence.members[i].normalized < e.info().threshold);
+    }
+  }
+  for (int f : s.flagged) out->add_flagged(e.members()[f].name);
+  out->set_frames_scored(s.sequence.frames);
+  for (int sp : s.splits) out->add_splits(sp);
+  for (const auto& w : s.warnings) out->add_warnings(w);
+  out->set_window_score(s.window_score);
+  out->set_window_frames(e.members().empty() ? 0 : e.members()[0].norm.window_frames);
+  if (options.omit_frames()) return;
+  for (int t = 0; t < s.sequence.frames; ++t) {
+    auto* fs = out->add_frames();
+    fs->set_frame(t);
+    fs->set_score(s.frame_score[t]);
+    if (s.frame_worst[t] >= 0) fs->set_worst_member(e.members()[s.frame_worst[t]].name);
+    fs->set_running_score(s.running_score[t]);
+    if (options.member_frames())
+      for (Eigen::Index i = 0; i < s.windowed.cols(); ++i) fs->add_member_scores(s.windowed(t, i));
+  }
+}
+
+void FillFrameScore(const Ensemble& e, const StreamScorer::FrameResult& r, bool member_frames, v1::FrameScore* out) {
+  out->set_frame(r.frame);
+  out->set_score(r.score);
+  if (r.worst_member >= 0) out->set_worst_member(e.members()[r.worst_member].name);
+  out->set_running_score(r.running_score);
+  if (member_frames)
+    for (double v : r.member_scores) out->add_member_scores(v);
+}
+
+}  // namespace natmo::server

@@ -1,0 +1,34 @@
+// Request messages -> motion / canonical frames, and scores -> response messages.
+#pragma once
+
+#include <vector>
+
+#include "core/common/status.h"
+#include "core/ensemble/clip_scoring.h"
+#include "core/motion/motion.h"
+#include "natmo/v1/naturalness.pb.h"
+
+namespace natmo::server {
+
+struct Limits {
+  int64_t max_frames = 200000;  // per clip / stream, at the input rate
+  int max_streams = 2048;
+  int max_transitions = 10000;
+};
+
+// A request frame as a CanonicalFrame: 18 joints, finite, unit (normalised when within
+// 1e-3), the profile's reference rotations applied. `where` prefixes errors.
+Result<CanonicalFrame> FrameFromProto(const v1::Frame& f, const SkeletonProfile& profile, const std::string& where);
+
+// Canonical frames of a clip at 30 Hz, from either source. Checks the frame limit.
+Result<std::vector<CanonicalFrame>> ClipFrames(const v1::Clip& clip, const Ensemble& ensemble, const Limits& limits,
+                                               std::vector<std::string>* warnings);
+
+// The whole response (members, flags, frames) for one scored clip.
+void FillResponse(const Ensemble& ensemble, const ClipScore& score, const v1::ScoreOptions& options,
+                  v1::ScoreSequenceResponse* out);
+
+void FillFrameScore(const Ensemble& ensemble, const StreamScorer::FrameResult& r, bool member_frames,
+                    v1::FrameScore* out);
+
+}  // namespace natmo::server
