@@ -11,5 +11,6 @@ constexpr int kExitUnnatural = 1;
 constexpr int kExitError = 2;
 
 void AddInspectCommand(CLI::App& app, int* exit_code);
+void AddRemoteCommands(CLI::App& app, int* exit_code);
 
 }  // namespace natmo::cli

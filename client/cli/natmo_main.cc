@@ -10,6 +10,7 @@ int main(int argc, char** argv) {
   app.add_flag("-v,--verbose", verbose, "Debug logging");
   int exit_code = natmo::cli::kExitOk;
   natmo::cli::AddInspectCommand(app, &exit_code);
+  natmo::cli::AddRemoteCommands(app, &exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,0 +1,35 @@
+// Options every remote sub-command shares (address, TLS, deadline, model) and the
+// motion -> request-frame conversion the streaming commands use.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "client/lib/natmo_client.h"
+#include "core/motion/motion.h"
+#include "core/motion/profile.h"
+
+namespace natmo::cli {
+
+struct RemoteOptions {
+  client::ClientOptions client;
+  std::string model;
+  int64_t model_version = 0;
+  v1::ModelSpec spec() const {
+    v1::ModelSpec s;
+    s.set_name(model);
+    s.set_version(model_version);
+    return s;
+  }
+};
+
+// Adds --server, --tls-ca, --tls-cert, --tls-key, --tls-server-name, --deadline, --model, --model-version.
+void AddRemoteOptions(CLI::App* cmd, RemoteOptions* o);
+
+// Request frames for `motion` under `profile`: each canonical joint's local rotation as the
+// skeleton gives it, the root's world pose in meters.
+Result<std::vector<v1::Frame>> FramesFromMotion(const Motion& motion, const SkeletonProfile& profile);
+
+}  // namespace natmo::cli
