@@ -32,6 +32,8 @@ add_dependencies(cli_inspect_test natmo)
 natmo_test(models_test models/models_test.cc LIBS natmo_offline)
 natmo_test(bundle_test bundle/bundle_test.cc LIBS natmo_offline)
 natmo_test(trainer_test train/trainer_test.cc LIBS natmo_offline)
+natmo_test(server_test server/server_test.cc LIBS natmo_offline natmo_client)
+add_dependencies(server_test natmo-server natmo)
 natmo_test(cmu_training_test train/cmu_training_test.cc LIBS natmo_offline LABELS "real_data;slow")
 
 # libFuzzer targets (clang only): scripts/fuzz builds them in their own tree and runs

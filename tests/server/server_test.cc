@@ -1,0 +1,491 @@
+// The real daemon on loopback, spoken to over gRPC: every RPC, every error, the CLI
+// commands, reload (including a failed load and reload under load), TLS and mutual TLS,
+// SIGTERM drain, and 64 concurrent streams whose scores equal the offline scores.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "client/lib/natmo_client.h"
+#include "core/bundle/bundle_io.h"
+#include "core/ensemble/clip_scoring.h"
+#include "core/motion/bvh.h"
+#include "core/train/trainer.h"
+#include "tests/fixtures.h"
+#include "tests/server/server_process.h"
+
+namespace natmo {
+namespace {
+
+using natmo::testing::Binary;
+using natmo::testing::RunCommand;
+using natmo::testing::ServerProcess;
+using natmo::testing::TempDir;
+
+// One small HMM ensemble on synthetic CMU-named clips, trained once for the suite.
+class ServerTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    fixtures_ = new TempDir();
+    auto d = LoadTrainingData({natmo::testing::WriteSyntheticClips(*fixtures_, "train", 6, 120, 500)}, LoadOptions{});
+    ASSERT_TRUE(d.ok()) << d.status().ToString();
+    TrainOptions o;
+    o.method = "hmm";
+    o.states = 4;
+    o.fit.max_iterations = 5;
+    o.name = "synthetic";
+    o.version = 1;
+    auto b = TrainBundle(*d, o);
+    ASSERT_TRUE(b.ok()) << b.status().ToString();
+    bundle_ = new v1::ModelBundle(*b);
+    for (int i = 0; i < 3; ++i)
+      clips_.push_back(fixtures_->Write("clip" + std::to_string(i) + ".bvh",
+                                        WriteBvh(natmo::testing::SyntheticWalk(900 + i, 100 + 20 * i))));
+  }
+  static void TearDownTestSuite() {
+    delete bundle_;
+    delete fixtures_;
+  }
+  // A model directory holding the bundle (as models/<name>/<version>/model.natmo).
+  static std::string ModelDir(const TempDir& dir, const v1::ModelBundle& b) {
+    const std::string p = dir.File("models/" + b.name() + "/" + std::to_string(b.version()) + "/model.natmo");
+    std::filesystem::create_directories(std::filesystem::path(p).parent_path());
+    EXPECT_TRUE(WriteBundleFile(b, p).ok());
+    return dir.File("models");
+  }
+  static std::unique_ptr<client::Client> Connect(const ServerProcess& s) {
+    client::ClientOptions o;
+    o.address = s.address();
+    return std::move(client::Client::Connect(o)).value();
+  }
+  static double OfflineScore(const std::string& path) {
+    auto e = BuildEnsemble(*bundle_, "offline");
+    auto m = LoadMotionFile(path);
+    return ScoreMotion(**e, *m)->sequence.score;
+  }
+  static TempDir* fixtures_;
+  static v1::ModelBundle* bundle_;
+  static std::vector<std::string> clips_;
+};
+TempDir* ServerTest::fixtures_ = nullptr;
+v1::ModelBundle* ServerTest::bundle_ = nullptr;
+std::vector<std::string> ServerTest::clips_;
+
+TEST_F(ServerTest, ScoreSequenceMatchesOfflineAndReportsMembersAndFrames) {
+  TempDir dir;
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  auto c = Connect(server);
+  ASSERT_TRUE(*c->Healthy());
+  v1::ScoreOptions opts;
+  opts.set_member_frames(true);
+  auto r = c->ScoreFile(clips_[0], {}, opts);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_EQ(r->model_name(), "synthetic");
+  EXPECT_DOUBLE_EQ(r->score(), OfflineScore(clips_[0]));
+  EXPECT_EQ(r->members_size(), 26);
+  EXPECT_EQ(r->frames_size(), r->frames_scored());
+  EXPECT_EQ(r->frames(0).member_scores_size(), 26);
+  EXPECT_EQ(r->natural(), r->score() >= r->threshold());
+  // Structured frames give the same score as the file.
+  auto profile = FindProfile("cmu-bvh");
+  auto motion = LoadMotionFile(clips_[0]);
+  auto match = MatchProfile(*profile, motion->skeleton);
+  v1::ScoreSequenceRequest req;
+  auto* sm = req.mutable_clip()->mutable_frames();
+  sm->set_frame_rate(motion->frame_rate);
+  for (int f = 0; f < motion->num_frames; ++f) {
+    const CanonicalFrame cf = ToCanonicalFrame(*motion, f, *match);
+    auto* fr = sm->add_frames();
+    fr->mutable_root_position()->set_x(cf.root_position.x());
+    fr->mutable_root_position()->set_y(cf.root_position.y());
+    fr->mutable_root_position()->set_z(cf.root_position.z());
+    fr->mutable_root_rotation()->set_w(cf.root_rotation.w());
+    fr->mutable_root_rotation()->set_x(cf.root_rotation.x());
+    fr->mutable_root_rotation()->set_y(cf.root_rotation.y());
+    fr->mutable_root_rotation()->set_z(cf.root_rotation.z());
+    for (int j = 0; j < kNumCanonicalJoints; ++j) {
+      const auto& q = motion->rotation(f, match->joints[j]);
+      auto* jq = fr->add_joints();
+      jq->set_w(q.w());
+      jq->set_x(q.x());
+      jq->set_y(q.y());
+      jq->set_z(q.z());
+    }
+  }
+  auto r2 = c->Score(req);
+  ASSERT_TRUE(r2.ok()) << r2.status().ToString();
+  EXPECT_NEAR(r2->score(), r->score(), 1e-9);
+}
+
+TEST_F(ServerTest, ErrorsAreClearAndTheServerKeepsServing) {
+  TempDir dir;
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--max-frames", "500",
+                        "--max-message-mb", "1"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  auto c = Connect(server);
+  auto expect = [&](const v1::ScoreSequenceRequest& req, StatusCode code, const std::string& text) {
+    auto r = c->Score(req);
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.status().code(), code) << r.status().ToString();
+    EXPECT_NE(r.status().message().find(text), std::string::npos) << r.status().message();
+  };
+  v1::ScoreSequenceRequest bad;
+  bad.mutable_clip()->mutable_file()->set_format("bvh");
+  bad.mutable_clip()->mutable_file()->set_name("cut.bvh");
+  std::string text = WriteBvh(natmo::testing::SyntheticWalk(1, 20));
+  bad.mutable_clip()->mutable_file()->set_text(text.substr(0, text.size() - 40));
+  expect(bad, StatusCode::kInvalidArgument, "cut.bvh:");
+  std::string nan = text;
+  const size_t last_line = nan.rfind('\n', nan.size() - 2) + 1;
+  nan.replace(last_line, nan.find(' ', last_line) - last_line, "nan");
+  bad.mutable_clip()->mutable_file()->set_text(nan);
+  expect(bad, StatusCode::kInvalidArgument, "'nan' is not a finite number");
+  // Wrong skeleton.
+  Skeleton other;
+  Joint j;
+  j.name = "pelvis";
+  j.channels = {{Channel::Kind::kRotation, Axis::kZ}};
+  other.joints.push_back(j);
+  other.source_format = SourceFormat::kBvh;
+  bad.mutable_clip()->mutable_file()->set_text(WriteBvh(MakeRestMotion(other, 30, 5)));
+  expect(bad, StatusCode::kFailedPrecondition, "wrong skeleton");
+  // Unknown model.
+  v1::ScoreSequenceRequest unknown;
+  *unknown.mutable_clip() = *client::ClipFromFile(clips_[0]);
+  unknown.mutable_model()->set_name("nope");
+  expect(unknown, StatusCode::kNotFound, "no model 'nope'");
+  unknown.mutable_model()->set_name("synthetic");
+  unknown.mutable_model()->set_version(9);
+  expect(unknown, StatusCode::kNotFound, "has no version 9");
+  // Too many frames, too large a message.
+  v1::ScoreSequenceRequest big;
+  *big.mutable_clip() = *client::ClipFromFile(fixtures_->Write("long.bvh", WriteBvh(natmo::testing::SyntheticWalk(3, 600))));
+  expect(big, StatusCode::kResourceExhausted, "exceed the server's limit of 500");
+  big.mutable_clip()->mutable_file()->set_text(std::string(2 << 20, ' '));
+  expect(big, StatusCode::kResourceExhausted, "");
+  // Bad structured frames.
+  v1::ScoreSequenceRequest frames;
+  frames.mutable_clip()->mutable_frames()->set_frame_rate(30);
+  frames.mutable_clip()->mutable_frames()->add_frames()->add_joints()->set_w(1);
+  expect(frames, StatusCode::kInvalidArgument, "frame 0: 1 joint rotations");
+  // Still serving.
+  EXPECT_TRUE(c->ScoreFile(clips_[1]).ok());
+  EXPECT_TRUE(*c->Healthy());
+}
+
+TEST_F(ServerTest, StreamingAnswersEveryFrameAndAgreesWithUnaryFor64ConcurrentStreams) {
+  TempDir dir;
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  auto c = Connect(server);
+  auto profile = FindProfile("cmu-bvh");
+  std::vector<double> offline;
+  for (const auto& p : clips_) offline.push_back(c->ScoreFile(p)->score());
+  std::atomic<int> failures{0};
+  std::vector<std::thread> threads;
+  for (int s = 0; s < 64; ++s)
+    threads.emplace_back([&, s] {
+      const std::string& path = clips_[s % clips_.size()];
+      auto motion = LoadMotionFile(path);
+      auto match = MatchProfile(*profile, motion->skeleton);
+      v1::StreamStart start;
+      start.set_frame_rate(motion->frame_rate);
+      auto session = c->OpenStream(start);
+      if (!session.ok()) return (void)++failures;
+      std::thread reader_done;
+      for (int f = 0; f < motion->num_frames; ++f) {
+        v1::Frame fr;
+        const CanonicalFrame cf = ToCanonicalFrame(*motion, f, *match);
+        fr.mutable_root_position()->set_x(cf.root_position.x());
+        fr.mutable_root_position()->set_y(cf.root_position.y());
+        fr.mutable_root_position()->set_z(cf.root_position.z());
+        auto* rr = fr.mutable_root_rotation();
+        rr->set_w(cf.root_rotation.w());
+        rr->set_x(cf.root_rotation.x());
+        rr->set_y(cf.root_rotation.y());
+        rr->set_z(cf.root_rotation.z());
+        for (int j = 0; j < kNumCanonicalJoints; ++j) {
+          const auto& q = motion->rotation(f, match->joints[j]);
+          auto* jq = fr.add_joints();
+          jq->set_w(q.w());
+          jq->set_x(q.x());
+          jq->set_y(q.y());
+          jq->set_z(q.z());
+        }
+        if (!(*session)->Send(fr)) return (void)++failures;
+      }
+      (*session)->CloseSend();
+      v1::StreamScoreResponse resp;
+      int frames = 0;
+      double summary = 0;
+      bool got_summary = false;
+      while ((*session)->Read(&resp)) {
+        if (resp.has_frame()) {
+          if (resp.frame().frame() != frames) ++failures;
+          ++frames;
+        } else {
+          summary = resp.summary().score();
+          got_summary = true;
+        }
+      }
+      if (!(*session)->Finish().ok() || !got_summary || frames != motion->num_frames ||
+          std::abs(summary - offline[s % clips_.size()]) > 1e-9 * std::max(1.0, std::abs(summary)))
+        ++failures;
+    });
+  for (auto& t : threads) t.join();
+  EXPECT_EQ(failures.load(), 0) << server.log();
+}
+
+TEST_F(ServerTest, StreamProtocolErrors) {
+  TempDir dir;
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--max-streams", "1"});
+  ASSERT_GT(server.port(), 0);
+  auto c = Connect(server);
+  // A frame before StreamStart is refused... (OpenStream always sends a start, so use a bad profile)
+  v1::StreamStart start;
+  start.set_profile("bandai-namco");
+  auto s = c->OpenStream(start);
+  ASSERT_TRUE(s.ok());
+  v1::StreamScoreResponse resp;
+  EXPECT_FALSE((*s)->Read(&resp));
+  Status st = (*s)->Finish();
+  EXPECT_EQ(st.code(), StatusCode::kFailedPrecondition) << st.ToString();
+  // Over the stream limit: one open stream, a second is refused.
+  auto first = c->OpenStream(v1::StreamStart());
+  ASSERT_TRUE(first.ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  auto second = c->OpenStream(v1::StreamStart());
+  ASSERT_TRUE(second.ok());
+  EXPECT_FALSE((*second)->Read(&resp));
+  EXPECT_EQ((*second)->Finish().code(), StatusCode::kResourceExhausted);
+  (*first)->CloseSend();
+  while ((*first)->Read(&resp)) {
+  }
+  EXPECT_EQ((*first)->Finish().code(), StatusCode::kInvalidArgument);  // no frames at all
+}
+
+TEST_F(ServerTest, ModelsTransitionsAndCliCommands) {
+  TempDir dir;
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic"});
+  ASSERT_GT(server.port(), 0);
+  auto c = Connect(server);
+  auto list = c->ListModels();
+  ASSERT_TRUE(list.ok());
+  ASSERT_GE(list->models_size(), 1);
+  bool found = false;
+  for (const auto& m : list->models())
+    if (m.name() == "synthetic") {
+      found = true;
+      EXPECT_EQ(m.method(), "hmm");
+      EXPECT_EQ(m.data_digest().size(), 64u);
+      EXPECT_EQ(m.training_files(), 6);
+      EXPECT_EQ(m.members_size(), 26);
+    }
+  EXPECT_TRUE(found);
+  v1::ModelSpec spec;
+  spec.set_name("synthetic");
+  EXPECT_EQ(c->GetModel(spec)->version(), 1);
+  // Transitions: a clip into itself at the same pose is smooth; one far away is not; a bad index errors.
+  v1::ScoreTransitionsRequest tr;
+  *tr.mutable_model() = spec;
+  *tr.add_clips() = *client::ClipFromFile(clips_[0]);
+  *tr.add_clips() = *client::ClipFromFile(clips_[1]);
+  auto* t0 = tr.add_transitions();
+  t0->set_from_clip(0);
+  t0->set_from_frame(40);
+  t0->set_to_clip(0);
+  t0->set_to_frame(51);
+  t0->set_blend_frames(10);
+  auto* t1 = tr.add_transitions();
+  *t1 = *t0;
+  t1->set_to_clip(1);
+  t1->set_to_frame(80);
+  auto* t2 = tr.add_transitions();
+  *t2 = *t0;
+  t2->set_to_clip(7);
+  auto r = c->ScoreTransitions(tr);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  ASSERT_EQ(r->results_size(), 3);
+  EXPECT_TRUE(r->results(0).error().empty()) << r->results(0).error();
+  EXPECT_TRUE(r->results(1).error().empty());
+  EXPECT_NE(r->results(2).error().find("out of range"), std::string::npos);
+  // CLI: score (exit 0/1 by verdict), models, health, stream, transitions, json.
+  const std::string natmo = Binary("client/natmo") + " ";
+  auto score = RunCommand(natmo + "score --json --model synthetic --server " + server.address() + " " + clips_[0]);
+  ASSERT_TRUE(score.exit_code == 0 || score.exit_code == 1) << score.output;
+  auto j = nlohmann::json::parse(score.output);
+  EXPECT_NEAR(j[0]["score"].get<double>(), OfflineScore(clips_[0]), 1e-9);
+  EXPECT_EQ(score.exit_code, j[0]["natural"].get<bool>() ? 0 : 1);
+  EXPECT_EQ(RunCommand(natmo + "health --server " + server.address()).output, "SERVING\n");
+  EXPECT_NE(RunCommand(natmo + "models --server " + server.address()).output.find("synthetic"), std::string::npos);
+  auto stream = RunCommand(natmo + "stream --fast --json --server " + server.address() + " " + clips_[1]);
+  ASSERT_TRUE(stream.exit_code == 0 || stream.exit_code == 1) << stream.output;
+  EXPECT_NE(stream.output.find("\"running_score\""), std::string::npos);
+  const std::string spec_file = dir.Write("t.json", "{\"clips\": [\"" + clips_[0] + "\", \"" + clips_[1] +
+                                                        "\"], \"transitions\": [{\"from_clip\": 0, \"from_frame\": 40, "
+                                                        "\"to_clip\": 1, \"to_frame\": 60, \"blend_frames\": 8}]}");
+  auto trans = RunCommand(natmo + "transitions --json --server " + server.address() + " " + spec_file);
+  EXPECT_EQ(trans.exit_code, 0) << trans.output;
+  auto missing = RunCommand(natmo + "score --server " + server.address() + " " + dir.File("none.bvh"));
+  EXPECT_EQ(missing.exit_code, 2);
+  EXPECT_NE(missing.output.find("NOT_FOUND"), std::string::npos);
+  auto down = RunCommand(natmo + "health --server 127.0.0.1:1");
+  EXPECT_EQ(down.exit_code, 2);
+}
+
+TEST_F(ServerTest, ReloadPicksUpNewVersionsKeepsServingOnBadFilesAndFailsNoRequestUnderLoad) {
+  TempDir dir;
+  const std::string models = ModelDir(dir, *bundle_);
+  ServerProcess server({"--model-dir", models, "--default-model", "synthetic"});
+  ASSERT_GT(server.port(), 0);
+  auto c = Connect(server);
+  std::atomic<bool> stop{false};
+  std::atomic<int> ok{0}, failed{0};
+  std::vector<std::thread> load;
+  for (int t = 0; t < 4; ++t)
+    load.emplace_back([&] {
+      while (!stop) {
+        auto r = c->ScoreFile(clips_[0]);
+        (r.ok() ? ok : failed)++;
+      }
+    });
+  // A corrupt file appears: the old version keeps serving.
+  dir.Write("models/synthetic/2/model.natmo", "NATMOMDL garbage");
+  std::this_thread::sleep_for(std::chrono::milliseconds(800));
+  v1::ModelSpec spec;
+  spec.set_name("synthetic");
+  EXPECT_EQ(c->GetModel(spec)->version(), 1);
+  // A good version 2 replaces it (file change detected by the periodic scan).
+  v1::ModelBundle v2 = *bundle_;
+  v2.set_version(2);
+  ASSERT_TRUE(WriteBundleFile(v2, dir.File("models/synthetic/2/model.natmo")).ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(800));
+  EXPECT_EQ(c->GetModel(spec)->version(), 2);
+  // SIGHUP reload too (version 3 in a new directory).
+  v1::ModelBundle v3 = *bundle_;
+  v3.set_version(3);
+  std::filesystem::create_directories(dir.File("models/synthetic/3"));
+  ASSERT_TRUE(WriteBundleFile(v3, dir.File("models/synthetic/3/model.natmo")).ok());
+  server.Signal(SIGHUP);
+  std::this_thread::sleep_for(std::chrono::milliseconds(400));
+  EXPECT_EQ(c->GetModel(spec)->version(), 3);
+  spec.set_version(1);
+  EXPECT_TRUE(c->GetModel(spec).ok());  // old versions stay addressable
+  stop = true;
+  for (auto& t : load) t.join();
+  EXPECT_GT(ok.load(), 10);
+  EXPECT_EQ(failed.load(), 0);
+  EXPECT_NE(server.log().find("model load failed, keeping what was serving"), std::string::npos);
+}
+
+TEST_F(ServerTest, SigtermDrainsInFlightStreamsAndExitsCleanly) {
+  TempDir dir;
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--drain-seconds", "5"});
+  ASSERT_GT(server.port(), 0);
+  auto c = Connect(server);
+  auto motion = LoadMotionFile(clips_[0]);
+  auto profile = FindProfile("cmu-bvh");
+  auto match = MatchProfile(*profile, motion->skeleton);
+  v1::StreamStart start;
+  start.set_frame_rate(30);
+  auto session = c->OpenStream(start);
+  ASSERT_TRUE(session.ok());
+  auto frame = [&](int f) {
+    v1::Frame fr;
+    const CanonicalFrame cf = ToCanonicalFrame(*motion, f, *match);
+    fr.mutable_root_position()->set_x(cf.root_position.x());
+    for (int j = 0; j < kNumCanonicalJoints; ++j) {
+      const auto& q = motion->rotation(f, match->joints[j]);
+      auto* jq = fr.add_joints();
+      jq->set_w(q.w());
+      jq->set_x(q.x());
+      jq->set_y(q.y());
+      jq->set_z(q.z());
+    }
+    return fr;
+  };
+  for (int f = 0; f < 10; ++f) ASSERT_TRUE((*session)->Send(frame(f)));
+  server.Signal(SIGTERM);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  // The open stream is still served during the drain.
+  for (int f = 10; f < 20; ++f) (*session)->Send(frame(f));
+  (*session)->CloseSend();
+  v1::StreamScoreResponse resp;
+  int frames = 0;
+  bool summary = false;
+  while ((*session)->Read(&resp)) {
+    if (resp.has_frame()) ++frames;
+    else summary = true;
+  }
+  EXPECT_TRUE((*session)->Finish().ok());
+  EXPECT_EQ(frames, 20);
+  EXPECT_TRUE(summary);
+  EXPECT_EQ(server.Wait(10), 0) << server.log();
+  EXPECT_NE(server.log().find("draining"), std::string::npos);
+}
+
+TEST_F(ServerTest, StartupErrors) {
+  TempDir dir;
+  dir.Write("models/bad.natmo", "not a model");
+  ServerProcess none({"--model-dir", dir.File("models"), "--no-embedded-model"}, false);
+  EXPECT_EQ(none.Wait(10), 2);
+  EXPECT_NE(none.log().find("no model could be loaded"), std::string::npos) << none.log();
+  ServerProcess half_tls({"--tls-cert", dir.File("x.pem")}, false);
+  EXPECT_EQ(half_tls.Wait(10), 2);
+  EXPECT_NE(half_tls.log().find("refusing to start in plaintext"), std::string::npos) << half_tls.log();
+}
+
+// Certificates made with the openssl command: a CA, a server cert for "localhost", a client cert.
+void MakeCerts(const TempDir& d) {
+  const std::string q = " >/dev/null 2>&1";
+  auto run = [&](const std::string& c) { ASSERT_EQ(RunCommand("cd " + d.path() + " && " + c + q).exit_code, 0) << c; };
+  run("openssl req -x509 -newkey rsa:2048 -nodes -keyout ca.key -out ca.pem -days 2 -subj /CN=natmo-test-ca");
+  d.Write("san.cnf", "subjectAltName=DNS:localhost,IP:127.0.0.1\n");
+  run("openssl req -newkey rsa:2048 -nodes -keyout server.key -out server.csr -subj /CN=localhost");
+  run("openssl x509 -req -in server.csr -CA ca.pem -CAkey ca.key -CAcreateserial -out server.pem -days 2 -extfile san.cnf");
+  run("openssl req -newkey rsa:2048 -nodes -keyout client.key -out client.csr -subj /CN=natmo-client");
+  run("openssl x509 -req -in client.csr -CA ca.pem -CAkey ca.key -CAcreateserial -out client.pem -days 2");
+}
+
+TEST_F(ServerTest, TlsAndMutualTls) {
+  TempDir certs;
+  MakeCerts(certs);
+  TempDir dir;
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--tls-cert", certs.File("server.pem"), "--tls-key",
+                        certs.File("server.key"), "--tls-client-ca", certs.File("ca.pem"), "--require-client-cert"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  client::ClientOptions o;
+  o.address = "localhost:" + std::to_string(server.port());
+  o.deadline_seconds = 5;
+  o.tls_ca_file = certs.File("ca.pem");
+  // Without a client certificate: refused.
+  auto no_cert = client::Client::Connect(o);
+  EXPECT_FALSE((*no_cert)->Healthy().ok());
+  // Plaintext: refused.
+  client::ClientOptions plain;
+  plain.address = o.address;
+  plain.deadline_seconds = 5;
+  EXPECT_FALSE((*client::Client::Connect(plain))->Healthy().ok());
+  // With one: served.
+  o.tls_cert_file = certs.File("client.pem");
+  o.tls_key_file = certs.File("client.key");
+  auto mtls = client::Client::Connect(o);
+  auto h = (*mtls)->Healthy();
+  ASSERT_TRUE(h.ok()) << h.status().ToString() << server.log();
+  EXPECT_TRUE(*h);
+  EXPECT_TRUE((*mtls)->ScoreFile(clips_[0]).ok());
+  // Server-only TLS, and the CLI's TLS flags.
+  ServerProcess tls({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--tls-cert", certs.File("server.pem"), "--tls-key",
+                     certs.File("server.key")});
+  ASSERT_GT(tls.port(), 0);
+  auto cli = RunCommand(Binary("client/natmo") + " health --server localhost:" + std::to_string(tls.port()) +
+                        " --tls-ca " + certs.File("ca.pem"));
+  EXPECT_EQ(cli.exit_code, 0) << cli.output;
+}
+
+}  // namespace
+}  // namespace natmo
