@@ -1,0 +1,116 @@
+# natmo-server on Kubernetes: ConfigMap (flags), Deployment (gRPC probes, model volume),
+# headless Service (clients balance round-robin over pod IPs: gRPC keeps long-lived
+# HTTP/2 connections, which a ClusterIP would pin to one pod), PDB and HPA.
+apiVersion: v1
+kind: ConfigMap
+metadata:
+  name: natmo-server-config
+  labels: {app: natmo-server}
+data:
+  natmo-server.toml: |
+    listen = "0.0.0.0:50051"
+    metrics-listen = "0.0.0.0:9464"
+    model-dir = "/models"
+    reload-interval = 10
+    max-frames = 200000
+    max-streams = 2048
+    drain-seconds = 20
+    log-level = "info"
+---
+apiVersion: apps/v1
+kind: Deployment
+metadata:
+  name: natmo-server
+  labels: {app: natmo-server}
+spec:
+  replicas: 2
+  strategy:
+    type: RollingUpdate
+    rollingUpdate: {maxUnavailable: 0, maxSurge: 1}
+  selector:
+    matchLabels: {app: natmo-server}
+  template:
+    metadata:
+      labels: {app: natmo-server}
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9464"
+    spec:
+      terminationGracePeriodSeconds: 30
+      securityContext:
+        runAsNonRoot: true
+        runAsUser: 999
+        fsGroup: 999
+      containers:
+        - name: natmo-server
+          image: natmo:0.1.0
+          args: ["--config", "/etc/natmo/natmo-server.toml"]
+          ports:
+            - {name: grpc, containerPort: 50051}
+            - {name: metrics, containerPort: 9464}
+          readinessProbe:
+            grpc: {port: 50051}
+            periodSeconds: 5
+          livenessProbe:
+            grpc: {port: 50051}
+            initialDelaySeconds: 10
+            periodSeconds: 10
+          resources:
+            requests: {cpu: "1", memory: 512Mi}
+            limits: {cpu: "2", memory: 2Gi}
+          securityContext:
+            allowPrivilegeEscalation: false
+            readOnlyRootFilesystem: true
+            capabilities: {drop: ["ALL"]}
+          volumeMounts:
+            - {name: config, mountPath: /etc/natmo, readOnly: true}
+            - {name: models, mountPath: /models, readOnly: true}
+      volumes:
+        - name: config
+          configMap: {name: natmo-server-config}
+        - name: models
+          persistentVolumeClaim: {claimName: natmo-models}
+---
+apiVersion: v1
+kind: Service
+metadata:
+  name: natmo-server
+  labels: {app: natmo-server}
+spec:
+  clusterIP: None
+  selector: {app: natmo-server}
+  ports:
+    - {name: grpc, port: 50051, targetPort: grpc}
+    - {name: metrics, port: 9464, targetPort: metrics}
+---
+apiVersion: policy/v1
+kind: PodDisruptionBudget
+metadata:
+  name: natmo-server
+spec:
+  minAvailable: 1
+  selector:
+    matchLabels: {app: natmo-server}
+---
+apiVersion: autoscaling/v2
+kind: HorizontalPodAutoscaler
+metadata:
+  name: natmo-server
+spec:
+  scaleTargetRef: {apiVersion: apps/v1, kind: Deployment, name: natmo-server}
+  minReplicas: 2
+  maxReplicas: 10
+  metrics:
+    - type: Resource
+      resource:
+        name: cpu
+        target: {type: Utilization, averageUtilization: 70}
+---
+apiVersion: v1
+kind: PersistentVolumeClaim
+metadata:
+  name: natmo-models
+spec:
+  accessModes: [ReadWriteMany]
+  resources:
+    requests: {storage: 5Gi}
