@@ -15,3 +15,12 @@ natmo_warnings(natmo-train)
 add_executable(natmo-example-motion-graph examples/motion_graph_ranking.cc)
 target_link_libraries(natmo-example-motion-graph PRIVATE natmo_client)
 natmo_warnings(natmo-example-motion-graph)
+
+add_executable(natmo-testset tools/natmo_testset.cc)
+target_link_libraries(natmo-testset PRIVATE natmo_offline CLI11::CLI11 spdlog::spdlog)
+natmo_warnings(natmo-testset)
+
+add_executable(natmo-eval tools/natmo_eval.cc)
+target_link_libraries(natmo-eval PRIVATE natmo_offline CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog)
+target_compile_definitions(natmo-eval PRIVATE NATMO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+natmo_warnings(natmo-eval)

@@ -21,6 +21,7 @@ add_library(natmo_runtime
   motion/transition.cc
   features/features.cc
   features/groups.cc
+  features/tempo.cc
   models/model.cc
   models/gaussian.cc
   models/pca.cc
@@ -39,6 +40,8 @@ target_link_libraries(natmo_runtime PUBLIC Eigen3::Eigen fmt::fmt spdlog::spdlog
 natmo_warnings(natmo_runtime)
 
 add_library(natmo_offline
+  eval/roc.cc
+  eval/testset.cc
   train/fit_common.cc
   train/fit_pca_nb.cc
   train/fit_mixture.cc

@@ -84,7 +84,11 @@ void FillResponse(const Ensemble& e, const ClipScore& s, const v1::ScoreOptions&
                   v1::ScoreSequenceResponse* out) {
   out->set_model_name(e.info().name);
   out->set_model_version(e.info().version);
-  out->set_score(s.sequence.score);
+  out->set_score(s.score);
+  out->set_sequence_score(s.sequence.score);
+  out->set_window_z(s.window_z);
+  out->set_tempo(s.tempo);
+  out->set_tempo_z(s.tempo_z);
   out->set_threshold(e.info().threshold);
   out->set_natural(s.natural(e));
   out->set_worst_member(s.sequence.worst_member >= 0 ? e.members()[s.sequence.worst_member].name : "");

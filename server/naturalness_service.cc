@@ -133,7 +133,8 @@ Status NaturalnessService::DoScoreTransitions(grpc::CallbackServerContext* ctx, 
       out->set_error(score.status().message());
       continue;
     }
-    out->set_score(score->sequence.score);
+    out->set_score(score->score);
+    out->set_sequence_score(score->sequence.score);
     out->set_natural(score->natural(e));
     out->set_worst_member(e.members()[score->sequence.worst_member].name);
     out->set_window_score(score->window_score);

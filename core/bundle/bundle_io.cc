@@ -269,7 +269,13 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
     }
     members.push_back(std::move(m));
   }
-  EnsembleInfo info{b.name(), b.version(), b.method(), b.ensemble(), b.threshold(), b.threshold_source()};
+  EnsembleInfo info{b.name(), b.version(), b.method(), b.ensemble(), b.threshold(), b.threshold_source(), {}};
+  if (b.has_calibration()) {
+    const auto& c = b.calibration();
+    if (!(c.window_stddev() > 0) || !(c.tempo_stddev() > 0) || !std::isfinite(c.window_mean()) || !std::isfinite(c.tempo_mean()))
+      return DataLoss(source + ": calibration statistics are invalid");
+    info.calibration = {true, c.window_mean(), c.window_stddev(), c.tempo_mean(), c.tempo_stddev()};
+  }
   return std::shared_ptr<const Ensemble>(std::make_shared<Ensemble>(std::move(info), std::move(profile), std::move(members)));
 }
 

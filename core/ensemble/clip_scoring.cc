@@ -18,7 +18,7 @@ double TrailingWindowScore(const Member& m, const Eigen::VectorXd& prefix, Eigen
 }
 }  // namespace
 
-ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits) {
+ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits, double tempo) {
   ClipScore out;
   const auto& members = ensemble.members();
   const Eigen::Index t_len = sequence.frame_log_likelihood.rows();
@@ -52,6 +52,14 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
       out.flagged.push_back(static_cast<int>(i));
   std::sort(out.flagged.begin(), out.flagged.end(),
             [&](int a, int b) { return sequence.members[a].normalized < sequence.members[b].normalized; });
+  out.tempo = tempo;
+  out.score = sequence.score;
+  const Calibration& cal = ensemble.info().calibration;
+  if (cal.enabled) {
+    out.window_z = (out.window_score - cal.window_mean) / cal.window_stddev;
+    out.tempo_z = -std::abs(tempo - cal.tempo_mean) / cal.tempo_stddev;
+    out.score = std::min({out.score, out.window_z, out.tempo_z});
+  }
   out.sequence = std::move(sequence);
   out.splits = std::move(splits);
   return out;
@@ -61,10 +69,17 @@ Result<ClipScore> ScoreCanonicalFrames(const Ensemble& ensemble, const std::vect
                                        const CancelFn& cancel) {
   if (frames.empty()) return InvalidArgument("the clip has no frames");
   NATMO_ASSIGN_OR_RETURN(FeatureSequence fs, ExtractFeaturesFromFrames(frames, kFeatureRate));
+  return ScoreCanonicalFramesFromFeatures(ensemble, fs, cancel);
+}
+
+Result<ClipScore> ScoreCanonicalFramesFromFeatures(const Ensemble& ensemble, const FeatureSequence& fs,
+                                                   const CancelFn& cancel) {
   if (cancel && cancel()) return Cancelled("scoring cancelled");
   NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(ensemble, fs));
   if (cancel && cancel()) return Cancelled("scoring cancelled");
-  return Summarize(ensemble, std::move(s), fs.splits);
+  TempoAccumulator tempo;
+  tempo.Add(fs);
+  return Summarize(ensemble, std::move(s), fs.splits, tempo.Statistic());
 }
 
 Result<ClipScore> ScoreMotion(const Ensemble& ensemble, const Motion& motion, const CancelFn& cancel) {
@@ -140,6 +155,7 @@ Status StreamScorer::ScoreFrame(const CanonicalFrame* prev, const CanonicalFrame
   }
   ComputeFeatureRow(prev, cur, next, kFeatureRate, &row_);
   if (!row_.allFinite()) return InvalidArgument("frame " + std::to_string(t) + ": features are not finite");
+  tempo_.Add(row_);
   if (frame_ll_.rows() <= t) frame_ll_.conservativeResize(std::max<Eigen::Index>(64, 2 * frame_ll_.rows()), nm);
   FrameResult r;
   r.frame = t;
@@ -200,7 +216,7 @@ Result<ClipScore> StreamScorer::Summary() const {
       s.worst_member = static_cast<int>(i);
     }
   }
-  return Summarize(*ensemble_, std::move(s), splits_);
+  return Summarize(*ensemble_, std::move(s), splits_, tempo_.Statistic());
 }
 
 }  // namespace natmo

@@ -11,12 +11,19 @@
 #include "core/common/status.h"
 #include "core/ensemble/ensemble.h"
 #include "core/features/features.h"
+#include "core/features/tempo.h"
 #include "core/motion/motion.h"
 
 namespace natmo {
 
 struct ClipScore {
-  SequenceScore sequence;             // per member, per frame log-likelihoods
+  // The verdict's score: min(sequence, window_z, tempo_z) when the ensemble is calibrated,
+  // else the paper's sequence score.
+  double score = 0.0;
+  double window_z = 0.0;              // window_score as a z-score of training clips (calibrated only)
+  double tempo = 0.0;                 // TempoAccumulator statistic
+  double tempo_z = 0.0;               // -|tempo - mean| / stddev (calibrated only)
+  SequenceScore sequence;             // the paper's min rule (sequence.score), per member, per frame
   Eigen::MatrixXd windowed;           // T x members trailing-window normalized scores
   std::vector<double> frame_score;    // per frame: min over members of `windowed`
   std::vector<int> frame_worst;       // member index of that minimum
@@ -25,7 +32,7 @@ struct ClipScore {
   std::vector<int> flagged;           // members below the threshold, worst first
   std::vector<int> splits;
   std::vector<std::string> warnings;
-  bool natural(const Ensemble& e) const { return sequence.score >= e.info().threshold; }
+  bool natural(const Ensemble& e) const { return score >= e.info().threshold; }
 };
 
 // Optional cooperative cancellation: checked between members and pieces.
@@ -37,8 +44,12 @@ Result<ClipScore> ScoreMotion(const Ensemble& ensemble, const Motion& motion, co
 // The same from canonical frames at 30 Hz.
 Result<ClipScore> ScoreCanonicalFrames(const Ensemble& ensemble, const std::vector<CanonicalFrame>& frames,
                                        const CancelFn& cancel = {});
-// Derives the per-frame, running and flagged parts from a SequenceScore.
-ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits);
+// The same from already extracted features (training, evaluation).
+Result<ClipScore> ScoreCanonicalFramesFromFeatures(const Ensemble& ensemble, const FeatureSequence& features,
+                                                   const CancelFn& cancel = {});
+// Derives the per-frame, running, flagged and combined parts from a SequenceScore and the
+// clip's tempo statistic.
+ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits, double tempo);
 
 // Incremental scoring, one CanonicalFrame at a time at `input_rate` (resampled to 30 Hz
 // on the fly). Not thread-safe; one per stream. Holds the ensemble alive.
@@ -79,6 +90,7 @@ class StreamScorer {
   int scored_ = 0;
   bool finished_ = false;
   std::vector<int> splits_;
+  TempoAccumulator tempo_;
   Eigen::MatrixXd frame_ll_;  // grows by rows: frames x members
   // Scratch, sized once.
   FeatureRow row_;

@@ -36,6 +36,16 @@ struct Member {
   Normalization norm;
 };
 
+// natmo's extensions beyond the paper's min rule, calibrated on the training clips:
+// the windowed minimum (short glitches are not averaged away) and the tempo statistic
+// (time-stretched motion), both as z-scores; the final score is the minimum of the
+// sequence score and these.
+struct Calibration {
+  bool enabled = false;
+  double window_mean = 0.0, window_stddev = 1.0;
+  double tempo_mean = 0.0, tempo_stddev = 1.0;
+};
+
 struct EnsembleInfo {
   std::string name;
   int64_t version = 0;
@@ -43,6 +53,7 @@ struct EnsembleInfo {
   bool ensemble = true;
   double threshold = 0.0;
   std::string threshold_source;
+  Calibration calibration;
 };
 
 class Ensemble {

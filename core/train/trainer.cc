@@ -12,7 +12,9 @@
 
 #include "core/bundle/bundle_io.h"
 #include "core/common/file_util.h"
+#include "core/ensemble/clip_scoring.h"
 #include "core/ensemble/ensemble.h"
+#include "core/features/tempo.h"
 #include "core/features/groups.h"
 #include "core/models/hmm.h"
 #include "core/models/mixture.h"
@@ -393,10 +395,29 @@ Result<v1::ModelBundle> TrainBundle(const TrainingData& data, const TrainOptions
 }
 
 Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::ModelBundle* bundle) {
+  // First calibrate natmo's extra scores on the training clips, then set the threshold on
+  // the combined score they produce.
+  bundle->clear_calibration();
+  NATMO_ASSIGN_OR_RETURN(auto plain, BuildEnsemble(*bundle, bundle->name()));
+  std::vector<double> windows, tempos;
+  for (const auto& clip : data.clips) {
+    NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(*plain, clip.features));
+    TempoAccumulator tempo;
+    tempo.Add(clip.features);
+    const ClipScore cs = Summarize(*plain, std::move(s), clip.features.splits, tempo.Statistic());
+    windows.push_back(cs.window_score);
+    tempos.push_back(cs.tempo);
+  }
+  double wsd = 0, tsd = 0;
+  auto* cal = bundle->mutable_calibration();
+  cal->set_window_mean(TrimmedMeanStd(windows, 0.05, &wsd));
+  cal->set_window_stddev(std::max(wsd, 1e-6));
+  cal->set_tempo_mean(TrimmedMeanStd(tempos, 0.05, &tsd));
+  cal->set_tempo_stddev(std::max(tsd, 1e-6));
   NATMO_ASSIGN_OR_RETURN(auto ensemble, BuildEnsemble(*bundle, bundle->name()));
   std::vector<double> scores;
   for (const auto& clip : data.clips) {
-    NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(*ensemble, clip.features));
+    NATMO_ASSIGN_OR_RETURN(ClipScore s, ScoreCanonicalFramesFromFeatures(*ensemble, clip.features));
     scores.push_back(s.score);
   }
   std::sort(scores.begin(), scores.end());

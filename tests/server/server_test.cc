@@ -64,7 +64,7 @@ class ServerTest : public ::testing::Test {
   static double OfflineScore(const std::string& path) {
     auto e = BuildEnsemble(*bundle_, "offline");
     auto m = LoadMotionFile(path);
-    return ScoreMotion(**e, *m)->sequence.score;
+    return ScoreMotion(**e, *m)->score;
   }
   static TempDir* fixtures_;
   static v1::ModelBundle* bundle_;

@@ -1,0 +1,131 @@
+// The test-set builder's categories do what they claim.
+#include "core/eval/testset.h"
+
+#include <gtest/gtest.h>
+
+#include "tests/fixtures.h"
+
+namespace natmo {
+namespace {
+
+std::vector<SourceClip> Sources() {
+  std::vector<SourceClip> out;
+  auto profile = FindProfile("cmu-bvh");
+  for (int i = 0; i < 3; ++i) {
+    Motion m = natmo::testing::SyntheticWalk(70 + i, 150);
+    auto match = MatchProfile(*profile, m.skeleton);
+    out.push_back({"src" + std::to_string(i), m, *match});
+  }
+  return out;
+}
+
+double Diff(const Motion& a, const Motion& b, int f, int j) { return a.rotation(f, j).angularDistance(b.rotation(f, j)); }
+
+const TestClip& Find(const std::vector<TestClip>& set, const std::string& cat, const std::string& src = "src0") {
+  for (const auto& t : set)
+    if (t.category == cat && t.source.rfind(src, 0) == 0) return t;
+  ADD_FAILURE() << "no " << cat;
+  return set.front();
+}
+
+TEST(TestSetTest, EveryCategoryLabelledAndDeterministic) {
+  const auto sources = Sources();
+  auto a = BuildTestSet(sources, {});
+  auto b = BuildTestSet(sources, {});
+  ASSERT_TRUE(a.ok());
+  std::set<std::string> cats;
+  for (const auto& t : *a) {
+    cats.insert(t.category);
+    EXPECT_EQ(t.natural, CategoryIsNatural(t.category)) << t.name;
+    EXPECT_TRUE(t.motion.Validate().ok()) << t.name;
+  }
+  EXPECT_EQ(cats.size(), TestCategories().size());
+  ASSERT_EQ(a->size(), b->size());
+  for (size_t i = 0; i < a->size(); ++i) {
+    EXPECT_EQ((*a)[i].parameters, (*b)[i].parameters);
+    EXPECT_EQ((*a)[i].motion.rotations.size(), (*b)[i].motion.rotations.size());
+    for (size_t k = 0; k < (*a)[i].motion.rotations.size(); ++k)
+      ASSERT_TRUE((*a)[i].motion.rotations[k].isApprox((*b)[i].motion.rotations[k], 0)) << (*a)[i].name;
+  }
+  TestSetOptions other;
+  other.seed = 2;
+  auto c = BuildTestSet(sources, other);
+  EXPECT_NE(Find(*c, "edited").parameters, Find(*a, "edited").parameters);
+}
+
+TEST(TestSetTest, KeyframedIsPiecewiseInterpolatedBetweenItsKeys) {
+  const Motion src = natmo::testing::SyntheticWalk(5, 61);
+  const Motion k = Keyframe(src, 10);
+  for (int j = 0; j < src.skeleton.num_joints(); ++j)
+    for (int f = 0; f < 61; ++f) {
+      const int k0 = (f / 10) * 10, k1 = std::min(k0 + 10, 60);
+      if (f == k0) {
+        EXPECT_LT(Diff(k, src, f, j), 1e-12);  // keys are the capture
+        continue;
+      }
+      const Eigen::Quaterniond expect = src.rotation(k0, j).slerp((f - k0) / double(k1 - k0), src.rotation(k1, j));
+      EXPECT_LT(k.rotation(f, j).angularDistance(expect), 1e-9);
+    }
+}
+
+TEST(TestSetTest, CorruptionsTouchWhatTheySayAndNothingElse) {
+  const auto sources = Sources();
+  auto set = BuildTestSet(sources, {});
+  ASSERT_TRUE(set.ok());
+  const Motion& src = sources[0].motion;
+  const ProfileMatch& match = sources[0].match;
+  // Natural: identical.
+  const auto& nat = Find(*set, "natural");
+  for (int f = 0; f < src.num_frames; ++f) EXPECT_LT(Diff(nat.motion, src, f, 3), 1e-15);
+  // Light noise: every joint moves, by less than a degree.
+  const auto& light = Find(*set, "natural_noise");
+  double max_light = 0;
+  for (int f = 0; f < src.num_frames; ++f)
+    for (int c = 0; c < kNumCanonicalJoints; ++c) max_light = std::max(max_light, Diff(light.motion, src, f, match.joints[c]));
+  EXPECT_GT(max_light, 0.001);
+  EXPECT_LT(max_light, 1.0 * M_PI / 180);
+  // Glitches: changes confined to runs of at most 3 frames (per joint), at least 25 degrees.
+  const auto& glitch = Find(*set, "glitch");
+  double biggest = 0;
+  for (int j = 0; j < src.skeleton.num_joints(); ++j) {
+    int run = 0;
+    for (int f = 0; f < src.num_frames; ++f) {
+      const double d = Diff(glitch.motion, src, f, j);
+      biggest = std::max(biggest, d);
+      run = d > 1e-9 ? run + 1 : 0;
+      EXPECT_LE(run, 3 * 3) << "joint " << j;  // up to three pops may abut
+    }
+  }
+  EXPECT_GT(biggest, 24.9 * M_PI / 180);
+  // Edited: only the named joints change, inside the stated window.
+  const auto& edited = Find(*set, "edited");
+  int start = -1, frames = -1;
+  ASSERT_EQ(std::sscanf(edited.parameters.substr(edited.parameters.find("start=")).c_str(), "start=%d;frames=%d", &start, &frames), 2)
+      << edited.parameters;
+  for (int f = 0; f < src.num_frames; ++f)
+    for (int j = 0; j < src.skeleton.num_joints(); ++j) {
+      const bool named = edited.parameters.find(std::string("joints=")) != std::string::npos &&
+                         [&] {
+                           for (int c = 0; c < kNumCanonicalJoints; ++c)
+                             if (match.joints[c] == j && edited.parameters.find(std::string(CanonicalJointName(c))) != std::string::npos)
+                               return true;
+                           return false;
+                         }();
+      if (!named || f < start || f >= start + frames) {
+        EXPECT_LT(Diff(edited.motion, src, f, j), 1e-12) << f << " " << j;
+      }
+    }
+  // Slow: half speed, twice the frames.
+  EXPECT_EQ(Find(*set, "slow").motion.num_frames, 2 * src.num_frames - 1);
+  // Transitions: the good one joins closer poses with a longer blend than the bad one.
+  auto param = [](const std::string& p, const std::string& key) {
+    return std::stod(p.substr(p.find(key + "=") + key.size() + 1));
+  };
+  const auto& good = Find(*set, "good_transition");
+  const auto& bad = Find(*set, "bad_transition");
+  EXPECT_LT(param(good.parameters, "pose_distance"), param(bad.parameters, "pose_distance"));
+  EXPECT_GT(param(good.parameters, "blend"), param(bad.parameters, "blend"));
+}
+
+}  // namespace
+}  // namespace natmo
