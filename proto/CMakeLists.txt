@@ -43,12 +43,11 @@ if(GRPC_PYTHON_PLUGIN)
   set(PY_OUT ${PROJECT_BINARY_DIR}/python)
   add_custom_command(
     OUTPUT ${PY_OUT}/natmo/v1/naturalness_pb2.py ${PY_OUT}/natmo/v1/naturalness_pb2_grpc.py
-           ${PY_OUT}/grpc/health/v1/health_pb2.py ${PY_OUT}/grpc/health/v1/health_pb2_grpc.py
     COMMAND ${CMAKE_COMMAND} -E make_directory ${PY_OUT}
     COMMAND protobuf::protoc -I${CMAKE_CURRENT_SOURCE_DIR} --python_out=${PY_OUT} --grpc_out=${PY_OUT}
             --plugin=protoc-gen-grpc=${GRPC_PYTHON_PLUGIN}
-            ${CMAKE_CURRENT_SOURCE_DIR}/natmo/v1/naturalness.proto ${CMAKE_CURRENT_SOURCE_DIR}/grpc/health/v1/health.proto
-    DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/natmo/v1/naturalness.proto ${CMAKE_CURRENT_SOURCE_DIR}/grpc/health/v1/health.proto
+            ${CMAKE_CURRENT_SOURCE_DIR}/natmo/v1/naturalness.proto
+    DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/natmo/v1/naturalness.proto
     COMMENT "Python gRPC stubs")
   add_custom_target(natmo_python_stubs ALL DEPENDS ${PY_OUT}/natmo/v1/naturalness_pb2_grpc.py)
 endif()

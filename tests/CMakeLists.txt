@@ -54,3 +54,15 @@ add_test(NAME deploy_manifests
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/deploy_test.py ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} ${PROJECT_VERSION})
 natmo_test(distributed_training_test train/distributed_training_test.cc LIBS natmo_offline)
 add_dependencies(distributed_training_test natmo-train natmo)
+
+if(NATMO_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_executable(natmo_bench bench/natmo_bench.cc)
+  target_link_libraries(natmo_bench PRIVATE natmo_offline benchmark::benchmark)
+  target_include_directories(natmo_bench PRIVATE ${PROJECT_SOURCE_DIR})
+  target_compile_definitions(natmo_bench PRIVATE NATMO_SHARED_DATA_DIR="${NATMO_SHARED_DATA_DIR}"
+    NATMO_BINARY_DIR="${PROJECT_BINARY_DIR}")
+endif()
+add_test(NAME python_client COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/client/python_client_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+add_test(NAME default_model_reproducible COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/server/default_model_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+set_tests_properties(default_model_reproducible PROPERTIES LABELS "real_data;slow" RUN_SERIAL TRUE)

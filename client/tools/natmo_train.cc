@@ -138,6 +138,16 @@ int main(int argc, char** argv) {
     bundle = std::move(b).value();
   }
   if (reproducible) {
+    // Where the file goes is not part of what it is: drop "--out PATH" from the record.
+    std::string cmd;
+    for (int i = 0; i < argc; ++i) {
+      if (std::string(argv[i]) == "--out") {
+        ++i;
+        continue;
+      }
+      cmd += (cmd.empty() ? "" : " ") + std::string(i == 0 ? "natmo-train" : argv[i]);
+    }
+    bundle.mutable_provenance()->set_command_line(cmd);
     bundle.mutable_provenance()->set_wall_seconds(0);
     bundle.mutable_provenance()->clear_created_utc();
     bundle.mutable_provenance()->clear_hostname();

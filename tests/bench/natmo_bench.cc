@@ -1,0 +1,156 @@
+// Google Benchmark targets (built as their own executable, never run as tests):
+//   build/tests/natmo_bench --benchmark_counters_tabular=true
+// Frames/s are reported as items_per_second. "gflops" is the counted floating-point work
+// of the dense kernels per second; peak_fraction divides it by this core's peak, taken as
+// 2 FMA units x 4 doubles x 2 flops = 16 double flops/cycle (AVX2) times the nominal clock
+// given in NATMO_BENCH_GHZ (default 2.0) - state that clock when quoting the fraction.
+#include <benchmark/benchmark.h>
+
+#include <cstdlib>
+#include <random>
+
+#include "core/bundle/bundle_io.h"
+#include "core/ensemble/clip_scoring.h"
+#include "core/features/features.h"
+#include "core/features/groups.h"
+#include "core/motion/bvh.h"
+#include "core/train/fit.h"
+#include "core/train/trainer.h"
+#include "tests/fixtures.h"
+
+namespace natmo {
+namespace {
+
+double PeakGflops() {
+  const char* ghz = std::getenv("NATMO_BENCH_GHZ");
+  return 16.0 * (ghz ? std::atof(ghz) : 2.0);
+}
+
+Eigen::MatrixXd RandomData(int t, int d, uint64_t seed) {
+  std::mt19937_64 g(seed);
+  std::normal_distribution<double> n;
+  Eigen::MatrixXd x(t, d);
+  for (int i = 0; i < t; ++i)
+    for (int j = 0; j < d; ++j) x(i, j) = n(g) + 0.01 * i * (j % 3);
+  return x;
+}
+
+HmmParams RandomHmm(int k, int d) {
+  FitOptions o;
+  o.max_iterations = 1;
+  FitReport r;
+  return *FitHmm({RandomData(4000, d, 1)}, k, o, &r);
+}
+
+void BM_HmmForward(benchmark::State& state) {
+  const int k = static_cast<int>(state.range(0)), d = static_cast<int>(state.range(1));
+  const HmmModel model(RandomHmm(k, d));
+  const Eigen::MatrixXd x = RandomData(3000, d, 2);
+  Eigen::VectorXd pf;
+  for (auto _ : state) benchmark::DoNotOptimize(model.LogLikelihood(x, &pf));
+  state.SetItemsProcessed(state.iterations() * x.rows());
+  const double flops = (2.0 * k * k + 4.0 * k * d) * x.rows();
+  state.counters["gflops"] = benchmark::Counter(flops * state.iterations() / 1e9, benchmark::Counter::kIsRate);
+  state.counters["peak_fraction"] =
+      benchmark::Counter(flops * state.iterations() / 1e9 / PeakGflops(), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_HmmForward)->Args({60, 8})->Args({60, 20})->Args({180, 34})->Unit(benchmark::kMillisecond);
+
+void BM_HmmStreamingStep(benchmark::State& state) {
+  const HmmModel model(RandomHmm(60, 8));
+  const Eigen::MatrixXd x = RandomData(1000, 8, 3);
+  auto s = model.NewStream();
+  Eigen::Index t = 0;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(model.Step(s.get(), x.row(t).transpose()));
+    t = (t + 1) % x.rows();
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_HmmStreamingStep);
+
+void BM_BaumWelchIteration(benchmark::State& state) {
+  const int k = static_cast<int>(state.range(0)), d = static_cast<int>(state.range(1));
+  Sequences seqs;
+  for (int i = 0; i < 20; ++i) seqs.push_back(RandomData(500, d, 10 + i));
+  FitOptions o;
+  o.max_iterations = 1;
+  o.kmeans_iterations = 1;
+  for (auto _ : state) {
+    FitReport r;
+    benchmark::DoNotOptimize(FitHmm(seqs, k, o, &r));
+  }
+  state.SetItemsProcessed(state.iterations() * 20 * 500);
+}
+BENCHMARK(BM_BaumWelchIteration)->Args({60, 8})->Args({180, 34})->Unit(benchmark::kMillisecond);
+
+void BM_MixtureEStep(benchmark::State& state) {
+  const int k = static_cast<int>(state.range(0)), d = static_cast<int>(state.range(1));
+  FitOptions o;
+  o.max_iterations = 1;
+  FitReport r;
+  const Eigen::MatrixXd x = RandomData(4000, d, 5);
+  const MixtureModel model(*FitMixture(x, k, o, &r));
+  Eigen::VectorXd pf;
+  for (auto _ : state) benchmark::DoNotOptimize(model.LogLikelihood(x, &pf));
+  state.SetItemsProcessed(state.iterations() * x.rows());
+  const double flops = 2.0 * k * d * x.rows();
+  state.counters["gflops"] = benchmark::Counter(flops * state.iterations() / 1e9, benchmark::Counter::kIsRate);
+  state.counters["peak_fraction"] =
+      benchmark::Counter(flops * state.iterations() / 1e9 / PeakGflops(), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_MixtureEStep)->Args({500, 8})->Args({500, 151})->Unit(benchmark::kMillisecond);
+
+void BM_SldsViterbi(benchmark::State& state) {
+  const int k = static_cast<int>(state.range(0)), d = static_cast<int>(state.range(1));
+  FitOptions o;
+  o.max_iterations = 1;
+  FitReport r;
+  const SldsModel model(*FitSlds({RandomData(3000, d, 6)}, k, o, &r));
+  const Eigen::MatrixXd x = RandomData(2000, d, 7);
+  Eigen::VectorXd pf;
+  for (auto _ : state) benchmark::DoNotOptimize(model.LogLikelihood(x, &pf));
+  state.SetItemsProcessed(state.iterations() * x.rows());
+}
+BENCHMARK(BM_SldsViterbi)->Args({5, 8})->Args({50, 20})->Unit(benchmark::kMillisecond);
+
+void BM_FeatureExtraction(benchmark::State& state) {
+  const Motion m = natmo::testing::SyntheticWalk(1, 3000);
+  auto match = MatchAnyProfile(m.skeleton);
+  for (auto _ : state) benchmark::DoNotOptimize(ExtractFeatures(m, *match));
+  state.SetItemsProcessed(state.iterations() * m.num_frames);
+}
+BENCHMARK(BM_FeatureExtraction)->Unit(benchmark::kMillisecond);
+
+void BM_ParseBvh(benchmark::State& state) {
+  const std::string text = WriteBvh(natmo::testing::SyntheticWalk(2, 3000));
+  for (auto _ : state) benchmark::DoNotOptimize(ParseBvh(text, "bench.bvh"));
+  state.SetItemsProcessed(state.iterations() * 3000);
+  state.SetBytesProcessed(state.iterations() * static_cast<int64_t>(text.size()));
+}
+BENCHMARK(BM_ParseBvh)->Unit(benchmark::kMillisecond);
+
+// The 26-member HMM ensemble at the paper's sizes (180 / 60 states) scoring a clip offline,
+// on one core: the 100,000 frames/s bar.
+void BM_HmmEnsembleOffline(benchmark::State& state) {
+  static std::shared_ptr<const Ensemble> ensemble = [] {
+    natmo::testing::TempDir dir;
+    auto d = LoadTrainingData({natmo::testing::WriteSyntheticClips(dir, "t", 8, 600, 3)}, LoadOptions{});
+    TrainOptions o;
+    o.method = "hmm";
+    o.fit.max_iterations = 2;
+    auto b = TrainBundle(*d, o);
+    return *BuildEnsemble(*b, "bench");
+  }();
+  const Motion m = natmo::testing::SyntheticWalk(99, 3000);
+  auto match = MatchAnyProfile(m.skeleton);
+  auto fs = ExtractFeatures(m, *match);
+  for (auto _ : state) benchmark::DoNotOptimize(ScoreFeatures(*ensemble, *fs));
+  state.SetItemsProcessed(state.iterations() * m.num_frames);
+}
+BENCHMARK(BM_HmmEnsembleOffline)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace natmo
+
+BENCHMARK_MAIN();
