@@ -179,7 +179,7 @@ Result<Motion> Transition(const SourceClip& a, const SourceClip& b, bool good, R
       }
     }
   if (bf < 0) return InvalidArgument("clips too short for a transition");
-  TransitionSpec spec{bf, bt, blend, ctx};
+  TransitionSpec spec{bf, bt, blend, ctx, a.match.root};
   *params = fmt::format("from={};to={};blend={};pose_distance={:.2f}", bf, bt, blend, best);
   return SpliceTransition(a.motion, b.motion, spec);
 }

@@ -5,10 +5,26 @@
 namespace natmo {
 namespace {
 
-// Rotation about +Y that best matches q's heading (its forward axis projected on XZ).
-double Heading(const Eigen::Quaterniond& q) {
-  const Eigen::Vector3d f = q * Eigen::Vector3d::UnitZ();
+// Heading about +Y of a rotation, measured on the local axis `axis` projected on XZ.
+double Heading(const Eigen::Quaterniond& q, const Eigen::Vector3d& axis) {
+  const Eigen::Vector3d f = q * axis;
   return std::atan2(f.x(), f.z());
+}
+
+// The local axis that stays most horizontal under q (skeletons differ in which axis faces forward).
+Eigen::Vector3d HorizontalAxis(const Eigen::Quaterniond& q) {
+  Eigen::Vector3d best = Eigen::Vector3d::UnitZ();
+  double most = -1;
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Vector3d a = Eigen::Vector3d::Unit(i);
+    const Eigen::Vector3d f = q * a;
+    const double h = f.x() * f.x() + f.z() * f.z();
+    if (h > most) {
+      most = h;
+      best = a;
+    }
+  }
+  return best;
 }
 
 }  // namespace
@@ -32,14 +48,19 @@ Result<Motion> SpliceTransition(const Motion& a, const Motion& b, const Transiti
   const int a0 = std::max(0, s.from_frame - ctx + 1);
   const int b1 = std::min(b.num_frames, s.to_frame + ctx);
   const int nj = a.skeleton.num_joints();
+  const int root = s.root_joint;
+  if (root < 0 || root >= nj) return InvalidArgument("transition root joint out of range");
   // Align B to A at the blend: B's root at frame (to - blend) onto A's at (from + 1).
   const int ra = s.from_frame + 1, rb = s.to_frame - blend;
-  const double dyaw = Heading(a.rotation(ra, 0)) - Heading(b.rotation(rb, 0));
+  const Eigen::Vector3d axis = HorizontalAxis(a.rotation(ra, root));
+  const double dyaw = Heading(a.rotation(ra, root), axis) - Heading(b.rotation(rb, root), axis);
   const Eigen::Quaterniond yaw(Eigen::AngleAxisd(dyaw, Eigen::Vector3d::UnitY()));
-  Eigen::Vector3d shift = a.translation(ra, 0) - yaw * b.translation(rb, 0);
+  Eigen::Vector3d shift = a.translation(ra, root) - yaw * b.translation(rb, root);
   shift.y() = 0;  // keep B's own height
-  auto b_aligned_rot = [&](int f, int j) { return j == 0 ? (yaw * b.rotation(f, 0)).normalized() : b.rotation(f, j); };
-  auto b_aligned_pos = [&](int f, int j) { return j == 0 ? Eigen::Vector3d(yaw * b.translation(f, 0) + shift) : b.translation(f, j); };
+  auto b_aligned_rot = [&](int f, int j) { return j == root ? (yaw * b.rotation(f, j)).normalized() : b.rotation(f, j); };
+  auto b_aligned_pos = [&](int f, int j) {
+    return j == root ? Eigen::Vector3d(yaw * b.translation(f, j) + shift) : b.translation(f, j);
+  };
 
   Motion out;
   out.skeleton = a.skeleton;

@@ -13,8 +13,8 @@
 namespace natmo {
 
 // PCA keeping the fewest components that hold `keep` of the variance (at least one).
-// `standardize`: on z-scored inputs (the correlation matrix); dimensions with (near) zero
-// spread keep scale 1 so that constant features stay constant.
+// `standardize`: on z-scored inputs (the correlation matrix), each feature's spread taken
+// as at least 0.02 so that near-constant features are not amplified.
 Pca FitPca(const Eigen::MatrixXd& x, double keep, bool standardize = false);
 
 // 1-D histograms with `buckets` buckets over each feature's range; a bucket's density

@@ -116,10 +116,12 @@ Eigen::MatrixXd KMeans(const Eigen::MatrixXd& x, int k, int iterations, Rng* rng
   return c;
 }
 
-Eigen::RowVectorXd VarianceFloor(const Eigen::MatrixXd& x, double fraction) {
+Eigen::RowVectorXd VarianceFloor(const Eigen::MatrixXd& x, double fraction, const Eigen::RowVectorXd& min_variance) {
   const Eigen::RowVectorXd mean = x.colwise().mean();
   const Eigen::RowVectorXd var = (x.rowwise() - mean).array().square().colwise().mean();
-  return (var * fraction).array() + 1e-10;
+  Eigen::RowVectorXd floor = (var * fraction).array() + 1e-10;
+  if (min_variance.size() == floor.size()) floor = floor.cwiseMax(min_variance);
+  return floor;
 }
 
 Status CheckFinite(const Eigen::MatrixXd& m, const char* what) {

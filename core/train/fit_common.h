@@ -22,6 +22,10 @@ struct FitOptions {
   uint64_t seed = 1;
   // Variance floor as a fraction of each dimension's global variance (plus 1e-10 absolute).
   double variance_floor = 1e-3;
+  // Absolute per-dimension variance floor in the model's input space (empty: none): the
+  // trainer derives it from a feature-noise level so that sub-degree jitter, which no
+  // viewer sees, is not judged impossible by states fitted to very smooth capture.
+  Eigen::RowVectorXd min_variance;
   // k-means initialisation: frames sampled, Lloyd iterations.
   int kmeans_max_frames = 60000;
   int kmeans_iterations = 15;
@@ -62,8 +66,9 @@ Eigen::MatrixXd KMeans(const Eigen::MatrixXd& x, int k, int iterations, Rng* rng
 // Index of the nearest centroid for each row.
 std::vector<int> NearestCentroid(const Eigen::MatrixXd& x, const Eigen::MatrixXd& centroids);
 
-// Per-dimension variance floor: fraction * var + 1e-10.
-Eigen::RowVectorXd VarianceFloor(const Eigen::MatrixXd& x, double fraction);
+// Per-dimension variance floor: max(fraction * var + 1e-10, min_variance).
+Eigen::RowVectorXd VarianceFloor(const Eigen::MatrixXd& x, double fraction,
+                                 const Eigen::RowVectorXd& min_variance = Eigen::RowVectorXd());
 
 // INTERNAL error when a fitted quantity is not finite (a NaN is a bug, not a warning).
 Status CheckFinite(const Eigen::MatrixXd& m, const char* what);

@@ -75,7 +75,7 @@ Result<HmmParams> FitHmm(const Sequences& seqs, int k, const FitOptions& o, FitR
   Eigen::RowVectorXd global_var;
   {
     const Eigen::MatrixXd all = Stack(seqs);
-    floor = VarianceFloor(all, o.variance_floor);
+    floor = VarianceFloor(all, o.variance_floor, o.min_variance);
     global_var = (all.rowwise() - all.colwise().mean()).array().square().colwise().mean().matrix().cwiseMax(floor);
   }
   HmmParams p = InitialHmm(seqs, k, o, floor, &rng);

@@ -11,7 +11,7 @@ Result<MixtureParams> FitMixture(const Eigen::MatrixXd& x, int k, const FitOptio
   if (n < k) return InvalidArgument("mixture: " + std::to_string(k) + " components need at least as many frames, got " +
                                     std::to_string(n));
   Rng rng(o.seed);
-  const double floor = VarianceFloor(x, o.variance_floor).mean();
+  const double floor = VarianceFloor(x, o.variance_floor, o.min_variance).mean();
   MixtureParams p;
   {
     const Eigen::MatrixXd sample = SampleRows(x, o.kmeans_max_frames, &rng);

@@ -11,7 +11,9 @@ Pca FitPca(const Eigen::MatrixXd& x, double keep, bool standardize) {
   Eigen::MatrixXd centered = x.rowwise() - p.mean;
   if (standardize) {
     const Eigen::RowVectorXd sd = (centered.array().square().colwise().mean()).sqrt();
-    p.scale = (sd.array() > 1e-9).select(sd.array().inverse(), 1.0);
+    // Features that barely vary are not blown up: their spread counts as at least 0.02
+    // (about 2 degrees of rotation, 2 cm/s of velocity).
+    p.scale = sd.array().max(0.02).inverse();
     centered.array().rowwise() *= p.scale.array();
   }
   const Eigen::MatrixXd cov = (centered.transpose() * centered) / std::max<double>(1.0, static_cast<double>(x.rows()));

@@ -121,7 +121,7 @@ Result<SldsParams> FitSlds(const Sequences& seqs, int k, const FitOptions& o, Fi
     return InvalidArgument("SLDS: " + std::to_string(k) + " states need at least as many frames, got " + std::to_string(n));
   Rng rng(o.seed);
   const Eigen::MatrixXd all = Stack(seqs);
-  const Eigen::RowVectorXd floor = VarianceFloor(all, o.variance_floor);
+  const Eigen::RowVectorXd floor = VarianceFloor(all, o.variance_floor, o.min_variance);
   const Eigen::RowVectorXd global_mean = all.colwise().mean();
   const Eigen::RowVectorXd global_var = (all.rowwise() - global_mean).array().square().colwise().mean().matrix().cwiseMax(floor);
   // Initial segmentation: k-means labels on [x_t, x_t - x_{t-1}] so that states differ in motion, not only pose.

@@ -237,6 +237,16 @@ Result<v1::Member> TrainMember(const TrainingData& data, int id, const TrainOpti
   }
   FitOptions fo = o.fit;
   fo.seed = o.seed * 1000003ull + static_cast<uint64_t>(id + 1);
+  if (o.feature_noise > 0) {
+    // Isotropic feature noise seen through the member's projection: var_c = sum_d (U_dc s_d n)^2.
+    const Eigen::Index din = static_cast<Eigen::Index>(columns.size());
+    if (pca.is_identity()) {
+      fo.min_variance = Eigen::RowVectorXd::Constant(din, o.feature_noise * o.feature_noise);
+    } else {
+      const Eigen::VectorXd s = pca.scale.size() ? Eigen::VectorXd(pca.scale.transpose()) : Eigen::VectorXd::Ones(din);
+      fo.min_variance = (pca.components.array().colwise() * (s.array() * o.feature_noise)).square().colwise().sum();
+    }
+  }
   const int size = MemberSize(o, id);
   const std::string label = fmt::format("{} {}", o.method, out.group_name());
   fo.on_iteration = [&](int it, double ll, int64_t frames) {

@@ -53,6 +53,9 @@ struct TrainOptions {
   FitOptions fit;
   // PCA on standardized features (natmo's default) or on raw ones (the paper's literal setup).
   bool standardize_pca = true;
+  // Feature noise (standard deviation, feature units: ~0.3 degrees of rotation) every state
+  // and component must allow; 0 disables.
+  double feature_noise = 0.003;
   double trim_fraction = 0.05;  // of each tail, for the normalization statistics
   int window_frames = 30;       // per-frame (time-localized) scores: 1 s at 30 Hz
   std::string checkpoint_dir;   // finished members are saved here and reused on restart
