@@ -14,10 +14,12 @@
 
 namespace natmo::testing {
 
-inline Skeleton CmuBvhSkeleton() {
+// Root + 18 joints named as CMU names them, each a child of the root. `root` "hip" binds
+// the cmu-bvh profile, "root" the cmu-asf one.
+inline Skeleton CmuBvhSkeleton(const std::string& root = "hip") {
   Skeleton sk;
   sk.source_format = SourceFormat::kBvh;
-  std::vector<std::string> names = {"hip"};
+  std::vector<std::string> names = {root};
   for (int c = 0; c < kNumCanonicalJoints; ++c) names.emplace_back(CanonicalJointName(c));
   for (auto& n : names) {
     if (n == "lmetatarsal") n = "lfoot";

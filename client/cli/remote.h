@@ -28,8 +28,5 @@ struct RemoteOptions {
 // Adds --server, --tls-ca, --tls-cert, --tls-key, --tls-server-name, --deadline, --model, --model-version.
 void AddRemoteOptions(CLI::App* cmd, RemoteOptions* o);
 
-// Request frames for `motion` under `profile`: each canonical joint's local rotation as the
-// skeleton gives it, the root's world pose in meters.
-Result<std::vector<v1::Frame>> FramesFromMotion(const Motion& motion, const SkeletonProfile& profile);
 
 }  // namespace natmo::cli

@@ -145,7 +145,7 @@ int RunStream(const StreamOptions& o) {
   mo.amc_frame_rate = o.amc_rate;
   auto motion = LoadMotionFile(o.file, mo);
   if (!motion.ok()) return Error("stream", motion.status());
-  auto frames = FramesFromMotion(*motion, *profile);
+  auto frames = client::FramesFromMotion(*motion, *profile);
   if (!frames.ok()) return Error("stream", frames.status());
   v1::StreamStart start;
   *start.mutable_model() = o.remote.spec();

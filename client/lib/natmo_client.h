@@ -14,6 +14,8 @@
 #include <string>
 
 #include "core/common/status.h"
+#include "core/motion/motion.h"
+#include "core/motion/profile.h"
 #include "natmo/v1/naturalness.grpc.pb.h"
 
 namespace natmo::client {
@@ -33,6 +35,11 @@ Status FromGrpcStatus(const grpc::Status& s);
 
 // A motion file as a request clip: .bvh text, or .amc with its .asf (beside it unless given).
 Result<v1::Clip> ClipFromFile(const std::string& path, const std::string& asf_path = "", double amc_rate = 120.0);
+
+// Request frames for `motion` under `profile` (for StructuredMotion clips and streams):
+// each canonical joint's local rotation as the skeleton stores it, the root's world pose
+// in meters. NOT_FOUND when the skeleton does not fit the profile.
+Result<std::vector<v1::Frame>> FramesFromMotion(const Motion& motion, const SkeletonProfile& profile);
 
 class StreamSession;
 

@@ -6,6 +6,7 @@
 #include "core/motion/bvh.h"
 #include "core/motion/motion.h"
 #include "core/motion/profile.h"
+#include "tests/fixtures.h"
 #include "tests/test_util.h"
 
 namespace natmo {
@@ -16,31 +17,10 @@ using natmo::testing::RunCommand;
 using natmo::testing::TempDir;
 
 std::string CmuLikeBvh(int frames) {
-  Skeleton sk;
-  sk.source_format = SourceFormat::kBvh;
-  std::vector<std::string> names = {"hip"};
-  for (int c = 0; c < kNumCanonicalJoints; ++c) names.emplace_back(CanonicalJointName(c));
-  for (auto& n : names) {
-    if (n == "lmetatarsal") n = "lfoot";
-    if (n == "rmetatarsal") n = "rfoot";
-  }
-  for (size_t i = 0; i < names.size(); ++i) {
-    Joint j;
-    j.name = names[i];
-    j.parent = i == 0 ? -1 : 0;
-    j.offset = Eigen::Vector3d(0, i == 0 ? 0 : 1, 0);
-    if (i == 0)
-      for (Axis a : {Axis::kX, Axis::kY, Axis::kZ}) j.channels.push_back({Channel::Kind::kTranslation, a});
-    for (Axis a : {Axis::kZ, Axis::kX, Axis::kY}) j.channels.push_back({Channel::Kind::kRotation, a});
-    if (i > 0) j.end_offset = Eigen::Vector3d(0, 1, 0);
-    sk.joints.push_back(j);
-  }
-  Motion m = MakeRestMotion(sk, 60.0, frames);
+  Motion m = MakeRestMotion(natmo::testing::CmuBvhSkeleton(), 60.0, frames);
   for (int f = 0; f < frames; ++f) m.translation(f, 0) = Eigen::Vector3d(f * 0.5, 0, 0);
   return WriteBvh(m);
 }
-
-
 
 TEST(CliInspectTest, JsonDescribesTheClip) {
   TempDir dir;

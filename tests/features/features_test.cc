@@ -4,28 +4,15 @@
 
 #include "core/features/groups.h"
 #include "core/motion/bvh.h"
+#include "tests/fixtures.h"
 
 namespace natmo {
 namespace {
 
-// A skeleton with CMU's names so the cmu-asf profile binds it; joint 0 is the root.
+// CMU's names under a "root" so the cmu-asf profile binds it; lengths in meters.
 Skeleton CmuNamedSkeleton() {
-  Skeleton sk;
-  sk.source_format = SourceFormat::kBvh;
+  Skeleton sk = natmo::testing::CmuBvhSkeleton("root");
   sk.meters_per_unit = 1.0;
-  std::vector<std::string> names = {"root"};
-  for (int c = 0; c < kNumCanonicalJoints; ++c) names.emplace_back(CanonicalJointName(c));
-  for (auto& n : names) {
-    if (n == "lmetatarsal") n = "lfoot";
-    if (n == "rmetatarsal") n = "rfoot";
-  }
-  for (size_t i = 0; i < names.size(); ++i) {
-    Joint j;
-    j.name = names[i];
-    j.parent = i == 0 ? -1 : 0;
-    j.offset = Eigen::Vector3d(0, i == 0 ? 0 : 1, 0);
-    sk.joints.push_back(j);
-  }
   return sk;
 }
 

@@ -93,29 +93,12 @@ TEST_F(ServerTest, ScoreSequenceMatchesOfflineAndReportsMembersAndFrames) {
   // Structured frames give the same score as the file.
   auto profile = FindProfile("cmu-bvh");
   auto motion = LoadMotionFile(clips_[0]);
-  auto match = MatchProfile(*profile, motion->skeleton);
   v1::ScoreSequenceRequest req;
   auto* sm = req.mutable_clip()->mutable_frames();
   sm->set_frame_rate(motion->frame_rate);
-  for (int f = 0; f < motion->num_frames; ++f) {
-    const CanonicalFrame cf = ToCanonicalFrame(*motion, f, *match);
-    auto* fr = sm->add_frames();
-    fr->mutable_root_position()->set_x(cf.root_position.x());
-    fr->mutable_root_position()->set_y(cf.root_position.y());
-    fr->mutable_root_position()->set_z(cf.root_position.z());
-    fr->mutable_root_rotation()->set_w(cf.root_rotation.w());
-    fr->mutable_root_rotation()->set_x(cf.root_rotation.x());
-    fr->mutable_root_rotation()->set_y(cf.root_rotation.y());
-    fr->mutable_root_rotation()->set_z(cf.root_rotation.z());
-    for (int j = 0; j < kNumCanonicalJoints; ++j) {
-      const auto& q = motion->rotation(f, match->joints[j]);
-      auto* jq = fr->add_joints();
-      jq->set_w(q.w());
-      jq->set_x(q.x());
-      jq->set_y(q.y());
-      jq->set_z(q.z());
-    }
-  }
+  auto request_frames = client::FramesFromMotion(*motion, *profile);
+  ASSERT_TRUE(request_frames.ok());
+  for (const auto& fr : *request_frames) *sm->add_frames() = fr;
   auto r2 = c->Score(req);
   ASSERT_TRUE(r2.ok()) << r2.status().ToString();
   EXPECT_NEAR(r2->score(), r->score(), 1e-9);
@@ -191,33 +174,14 @@ TEST_F(ServerTest, StreamingAnswersEveryFrameAndAgreesWithUnaryFor64ConcurrentSt
     threads.emplace_back([&, s] {
       const std::string& path = clips_[s % clips_.size()];
       auto motion = LoadMotionFile(path);
-      auto match = MatchProfile(*profile, motion->skeleton);
       v1::StreamStart start;
       start.set_frame_rate(motion->frame_rate);
       auto session = c->OpenStream(start);
       if (!session.ok()) return (void)++failures;
-      std::thread reader_done;
-      for (int f = 0; f < motion->num_frames; ++f) {
-        v1::Frame fr;
-        const CanonicalFrame cf = ToCanonicalFrame(*motion, f, *match);
-        fr.mutable_root_position()->set_x(cf.root_position.x());
-        fr.mutable_root_position()->set_y(cf.root_position.y());
-        fr.mutable_root_position()->set_z(cf.root_position.z());
-        auto* rr = fr.mutable_root_rotation();
-        rr->set_w(cf.root_rotation.w());
-        rr->set_x(cf.root_rotation.x());
-        rr->set_y(cf.root_rotation.y());
-        rr->set_z(cf.root_rotation.z());
-        for (int j = 0; j < kNumCanonicalJoints; ++j) {
-          const auto& q = motion->rotation(f, match->joints[j]);
-          auto* jq = fr.add_joints();
-          jq->set_w(q.w());
-          jq->set_x(q.x());
-          jq->set_y(q.y());
-          jq->set_z(q.z());
-        }
+      auto frames_to_send = client::FramesFromMotion(*motion, *profile);
+      if (!frames_to_send.ok()) return (void)++failures;
+      for (const auto& fr : *frames_to_send)
         if (!(*session)->Send(fr)) return (void)++failures;
-      }
       (*session)->CloseSend();
       v1::StreamScoreResponse resp;
       int frames = 0;
@@ -389,25 +353,12 @@ TEST_F(ServerTest, SigtermDrainsInFlightStreamsAndExitsCleanly) {
   auto c = Connect(server);
   auto motion = LoadMotionFile(clips_[0]);
   auto profile = FindProfile("cmu-bvh");
-  auto match = MatchProfile(*profile, motion->skeleton);
   v1::StreamStart start;
   start.set_frame_rate(30);
   auto session = c->OpenStream(start);
   ASSERT_TRUE(session.ok());
-  auto frame = [&](int f) {
-    v1::Frame fr;
-    const CanonicalFrame cf = ToCanonicalFrame(*motion, f, *match);
-    fr.mutable_root_position()->set_x(cf.root_position.x());
-    for (int j = 0; j < kNumCanonicalJoints; ++j) {
-      const auto& q = motion->rotation(f, match->joints[j]);
-      auto* jq = fr.add_joints();
-      jq->set_w(q.w());
-      jq->set_x(q.x());
-      jq->set_y(q.y());
-      jq->set_z(q.z());
-    }
-    return fr;
-  };
+  const auto all = *client::FramesFromMotion(*motion, *profile);
+  auto frame = [&](int f) { return all[f]; };
   for (int f = 0; f < 10; ++f) ASSERT_TRUE((*session)->Send(frame(f)));
   server.Signal(SIGTERM);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
