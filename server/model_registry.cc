@@ -85,6 +85,7 @@ ReloadReport ModelRegistry::Reload() {
     auto lm = LoadBytes(options_.embedded_bytes, "embedded");
     if (lm.ok()) {
       (*next)[(*lm)->info.name()][(*lm)->info.version()] = *lm;
+      std::lock_guard<std::mutex> lock(mu_);
       if (default_name_.empty()) default_name_ = (*lm)->info.name();
       ++report.loaded;
     } else {
@@ -152,10 +153,11 @@ ReloadReport ModelRegistry::Reload() {
     }
   }
   files_ = std::move(seen);
-  if (default_name_.empty()) default_name_ = options_.default_name;
-  if (default_name_.empty() && !next->empty()) default_name_ = next->begin()->first;
   {
+    // Get() reads the default name and the snapshot under mu_: publish both together.
     std::lock_guard<std::mutex> lock(mu_);
+    if (default_name_.empty()) default_name_ = options_.default_name;
+    if (default_name_.empty() && !next->empty()) default_name_ = next->begin()->first;
     snapshot_ = std::move(next);
   }
   return report;

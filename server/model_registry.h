@@ -63,7 +63,7 @@ class ModelRegistry {
   std::shared_ptr<const Snapshot> snapshot_;
   std::map<std::string, FileState> files_;  // path -> what it held when loaded
   std::mutex reload_mu_;                    // one reload at a time
-  std::string default_name_;
+  std::string default_name_;                // guarded by mu_
 };
 
 // ModelInfo for a bundle (what ListModels/GetModel return).
