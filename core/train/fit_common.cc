@@ -1,5 +1,6 @@
 #include "core/train/fit_common.h"
 
+#include <cmath>
 #include <limits>
 #include <numeric>
 
@@ -122,6 +123,23 @@ Eigen::RowVectorXd VarianceFloor(const Eigen::MatrixXd& x, double fraction, cons
   Eigen::RowVectorXd floor = (var * fraction).array() + 1e-10;
   if (min_variance.size() == floor.size()) floor = floor.cwiseMax(min_variance);
   return floor;
+}
+
+Status RecordIteration(const char* what, int iteration, double ll, int64_t frames, const FitOptions& o, FitReport* report) {
+  if (!std::isfinite(ll))
+    return Internal(std::string(what) + ": log-likelihood became non-finite at iteration " + std::to_string(iteration));
+  report->log_likelihood_trace.push_back(ll);
+  report->iterations = iteration + 1;
+  if (o.on_iteration) o.on_iteration(iteration + 1, ll, frames);
+  return Status::Ok();
+}
+
+bool Converged(double ll, double previous, int64_t frames, const FitOptions& o, FitReport* report) {
+  if ((ll - previous) / static_cast<double>(frames) < o.tolerance) {
+    report->converged = true;
+    return true;
+  }
+  return false;
 }
 
 Status CheckFinite(const Eigen::MatrixXd& m, const char* what) {

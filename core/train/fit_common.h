@@ -70,6 +70,13 @@ std::vector<int> NearestCentroid(const Eigen::MatrixXd& x, const Eigen::MatrixXd
 Eigen::RowVectorXd VarianceFloor(const Eigen::MatrixXd& x, double fraction,
                                  const Eigen::RowVectorXd& min_variance = Eigen::RowVectorXd());
 
+// Records one EM iteration's training log-likelihood (trace, count, callback); INTERNAL
+// when it is not finite. `what` names the algorithm in the error.
+Status RecordIteration(const char* what, int iteration, double log_likelihood, int64_t frames, const FitOptions& o,
+                       FitReport* report);
+// True (and marks the report) when the per-frame gain over `previous` is below tolerance.
+bool Converged(double log_likelihood, double previous, int64_t frames, const FitOptions& o, FitReport* report);
+
 // INTERNAL error when a fitted quantity is not finite (a NaN is a bug, not a warning).
 Status CheckFinite(const Eigen::MatrixXd& m, const char* what);
 

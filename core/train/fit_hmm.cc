@@ -112,10 +112,7 @@ Result<HmmParams> FitHmm(const Sequences& seqs, int k, const FitOptions& o, FitR
       gxx.noalias() += gamma * s.cwiseAbs2();
       if (t_len > 1) xi.noalias() += alpha.leftCols(t_len - 1) * v.rightCols(t_len - 1).transpose();  // times A below
     }
-    if (!std::isfinite(ll)) return Internal("HMM Baum-Welch: log-likelihood became non-finite at iteration " + std::to_string(it));
-    report->log_likelihood_trace.push_back(ll);
-    report->iterations = it + 1;
-    if (o.on_iteration) o.on_iteration(it + 1, ll, n);
+    NATMO_RETURN_IF_ERROR(RecordIteration("HMM Baum-Welch", it, ll, n, o, report));
     // M-step.
     p.initial = g0;
     NormalizeVector(&p.initial, kTransitionFloor);
@@ -138,10 +135,7 @@ Result<HmmParams> FitHmm(const Sequences& seqs, int k, const FitOptions& o, FitR
     NATMO_RETURN_IF_ERROR(CheckFinite(p.means, "HMM means"));
     NATMO_RETURN_IF_ERROR(CheckFinite(p.variances, "HMM variances"));
     NATMO_RETURN_IF_ERROR(CheckFinite(p.transition, "HMM transitions"));
-    if ((ll - prev) / static_cast<double>(n) < o.tolerance) {
-      report->converged = true;
-      break;
-    }
+    if (Converged(ll, prev, n, o, report)) break;
     prev = ll;
   }
   return p;

@@ -51,10 +51,7 @@ Result<MixtureParams> FitMixture(const Eigen::MatrixXd& x, int k, const FitOptio
       sx.noalias() += lj.transpose() * x.middleRows(t0, m);
       sxx.noalias() += lj.transpose() * xx.segment(t0, m);
     }
-    if (!std::isfinite(ll)) return Internal("mixture EM: log-likelihood became non-finite at iteration " + std::to_string(it));
-    report->log_likelihood_trace.push_back(ll);
-    report->iterations = it + 1;
-    if (o.on_iteration) o.on_iteration(it + 1, ll, n);
+    NATMO_RETURN_IF_ERROR(RecordIteration("mixture EM", it, ll, n, o, report));
     // M-step.
     for (int j = 0; j < k; ++j) {
       if (nk[j] < 1e-6) {
@@ -74,10 +71,7 @@ Result<MixtureParams> FitMixture(const Eigen::MatrixXd& x, int k, const FitOptio
     p.weights /= p.weights.sum();
     NATMO_RETURN_IF_ERROR(CheckFinite(p.means, "mixture means"));
     NATMO_RETURN_IF_ERROR(CheckFinite(p.variances, "mixture variances"));
-    if ((ll - prev) / static_cast<double>(n) < o.tolerance) {
-      report->converged = true;
-      break;
-    }
+    if (Converged(ll, prev, n, o, report)) break;
     prev = ll;
   }
   return p;

@@ -164,14 +164,8 @@ Result<SldsParams> FitSlds(const Sequences& seqs, int k, const FitOptions& o, Fi
       model.LogEmissions(seqs[i], &log_e);
       ll += model.Viterbi(log_e, &paths[i], &per_frame);
     }
-    if (!std::isfinite(ll)) return Internal("SLDS EM: log-likelihood became non-finite at iteration " + std::to_string(it));
-    report->log_likelihood_trace.push_back(ll);
-    report->iterations = it + 1;
-    if (o.on_iteration) o.on_iteration(it + 1, ll, n);
-    if ((ll - prev) / static_cast<double>(n) < o.tolerance) {
-      report->converged = true;
-      break;
-    }
+    NATMO_RETURN_IF_ERROR(RecordIteration("SLDS EM", it, ll, n, o, report));
+    if (Converged(ll, prev, n, o, report)) break;
     prev = ll;
     ParamsFromPaths(seqs, paths, k, floor, global_mean, global_var, &p, report);
     for (const auto& w : p.dynamics) NATMO_RETURN_IF_ERROR(CheckFinite(w, "SLDS dynamics"));
