@@ -93,7 +93,6 @@ class HierarchyParser {
       if (pos_ >= tokens_.size() || !ParseInt(tokens_[pos_].text, &n) || n < 0 || n > 6)
         return ErrorHere("CHANNELS needs a count from 0 to 6");
       ++pos_;
-      int rotations = 0;
       for (long long i = 0; i < n; ++i) {
         Channel ch;
         if (pos_ >= tokens_.size() || !ParseChannelName(tokens_[pos_].text, &ch))
@@ -102,11 +101,9 @@ class HierarchyParser {
                            "' is not one (Xposition ... Zrotation)");
         for (const Channel& seen : joint.channels)
           if (seen == ch) return ErrorHere("joint '" + joint.name + "' lists a channel twice");
-        if (ch.kind == Channel::Kind::kRotation) ++rotations;
         joint.channels.push_back(ch);
         ++pos_;
       }
-      (void)rotations;
     }
     const int index = skeleton->num_joints();
     skeleton->joints.push_back(joint);

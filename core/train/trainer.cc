@@ -409,11 +409,14 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   // the combined score they produce.
   bundle->clear_calibration();
   NATMO_ASSIGN_OR_RETURN(auto plain, BuildEnsemble(*bundle, bundle->name()));
+  // Each clip is scored once; only the summary depends on the calibration.
+  std::vector<SequenceScore> sequences;
   std::vector<double> windows, tempos;
   for (const auto& clip : data.clips) {
     NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(*plain, clip.features));
     TempoAccumulator tempo;
     tempo.Add(clip.features);
+    sequences.push_back(s);
     const ClipScore cs = Summarize(*plain, std::move(s), clip.features.splits, tempo.Statistic());
     windows.push_back(cs.window_score);
     tempos.push_back(cs.tempo);
@@ -426,10 +429,8 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   cal->set_tempo_stddev(std::max(tsd, 1e-6));
   NATMO_ASSIGN_OR_RETURN(auto ensemble, BuildEnsemble(*bundle, bundle->name()));
   std::vector<double> scores;
-  for (const auto& clip : data.clips) {
-    NATMO_ASSIGN_OR_RETURN(ClipScore s, ScoreCanonicalFramesFromFeatures(*ensemble, clip.features));
-    scores.push_back(s.score);
-  }
+  for (size_t i = 0; i < data.clips.size(); ++i)
+    scores.push_back(Summarize(*ensemble, std::move(sequences[i]), data.clips[i].features.splits, tempos[i]).score);
   std::sort(scores.begin(), scores.end());
   const size_t at = std::min(scores.size() - 1, static_cast<size_t>(quantile * static_cast<double>(scores.size())));
   bundle->set_threshold(scores[at]);
