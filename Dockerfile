@@ -8,7 +8,7 @@ RUN apt-get update && apt-get install -y --no-install-recommends \
       build-essential cmake ninja-build pkg-config git ca-certificates \
       libgrpc++-dev libgrpc-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler \
       libeigen3-dev libspdlog-dev libfmt-dev libgtest-dev libgmock-dev libbenchmark-dev \
-      libcli11-dev nlohmann-json3-dev prometheus-cpp-dev libssl-dev zlib1g-dev \
+      libcli11-dev nlohmann-json3-dev prometheus-cpp-dev libssl-dev zlib1g-dev libjs-three libjs-chart.js \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY . .

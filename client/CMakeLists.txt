@@ -3,8 +3,28 @@ add_library(natmo_client lib/natmo_client.cc)
 target_link_libraries(natmo_client PUBLIC natmo_runtime natmo_grpc_proto)
 natmo_warnings(natmo_client)
 
-add_executable(natmo cli/natmo_main.cc cli/inspect_command.cc cli/remote.cc cli/remote_commands.cc)
-target_link_libraries(natmo PRIVATE natmo_client natmo_service CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog)
+# HTML clip reports (issue 8): three.js and Chart.js come from Debian's libjs-three and
+# libjs-chart.js and are compiled in, so every page is self-contained and works offline.
+set(NATMO_JS_DIR /usr/share/javascript CACHE PATH "Where Debian's libjs-* packages install")
+set(NATMO_REPORT_ASSETS
+  ${NATMO_JS_DIR}/three/three.min.js
+  ${NATMO_JS_DIR}/three/examples/js/controls/OrbitControls.js
+  ${NATMO_JS_DIR}/chart.js/chart.min.js
+  ${CMAKE_CURRENT_SOURCE_DIR}/report/page/clip.html
+  ${CMAKE_CURRENT_SOURCE_DIR}/report/page/clip.js
+  ${CMAKE_CURRENT_SOURCE_DIR}/report/page/index.html)
+foreach(asset IN LISTS NATMO_REPORT_ASSETS)
+  if(NOT EXISTS ${asset})
+    message(FATAL_ERROR "${asset} is missing: apt-get install libjs-three libjs-chart.js (scripts/install-deps)")
+  endif()
+endforeach()
+natmo_embed_files(${CMAKE_CURRENT_BINARY_DIR}/embedded_report_assets.cc EmbeddedReportAssets ${NATMO_REPORT_ASSETS})
+add_library(natmo_report report/clip_report.cc ${CMAKE_CURRENT_BINARY_DIR}/embedded_report_assets.cc)
+target_link_libraries(natmo_report PUBLIC natmo_runtime natmo_grpc_proto PRIVATE nlohmann_json::nlohmann_json OpenSSL::Crypto ZLIB::ZLIB)
+natmo_warnings(natmo_report)
+
+add_executable(natmo cli/natmo_main.cc cli/inspect_command.cc cli/remote.cc cli/remote_commands.cc cli/report_command.cc)
+target_link_libraries(natmo PRIVATE natmo_client natmo_service natmo_report CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog)
 natmo_warnings(natmo)
 
 add_executable(natmo-train tools/natmo_train.cc)
@@ -21,6 +41,6 @@ target_link_libraries(natmo-testset PRIVATE natmo_offline CLI11::CLI11 spdlog::s
 natmo_warnings(natmo-testset)
 
 add_executable(natmo-eval tools/natmo_eval.cc)
-target_link_libraries(natmo-eval PRIVATE natmo_offline CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog)
+target_link_libraries(natmo-eval PRIVATE natmo_offline natmo_report natmo_service CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog)
 target_compile_definitions(natmo-eval PRIVATE NATMO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 natmo_warnings(natmo-eval)

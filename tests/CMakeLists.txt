@@ -34,6 +34,8 @@ natmo_test(bundle_test bundle/bundle_test.cc LIBS natmo_offline)
 natmo_test(trainer_test train/trainer_test.cc LIBS natmo_offline)
 natmo_test(roc_test eval/roc_test.cc LIBS natmo_offline)
 natmo_test(testset_test eval/testset_test.cc LIBS natmo_offline)
+natmo_test(eval_cli_test eval/eval_cli_test.cc)
+add_dependencies(eval_cli_test natmo-train natmo-testset natmo-eval)
 natmo_test(server_test server/server_test.cc LIBS natmo_offline natmo_client)
 add_dependencies(server_test natmo-server natmo)
 natmo_test(cmu_training_test train/cmu_training_test.cc LIBS natmo_offline LABELS "real_data;slow")
@@ -66,3 +68,10 @@ endif()
 add_test(NAME python_client COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/client/python_client_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 add_test(NAME default_model_reproducible COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/server/default_model_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
 set_tests_properties(default_model_reproducible PROPERTIES LABELS "real_data;slow" RUN_SERIAL TRUE)
+
+# HTML reports (issue 8): the page builder on fixtures, and real pages in headless Chromium
+# (skipped, exit 77, when Chromium or ../shared/data is absent; .ci/run installs Chromium).
+natmo_test(clip_report_test report/clip_report_test.cc LIBS natmo_offline natmo_report natmo_service OpenSSL::Crypto ZLIB::ZLIB)
+add_test(NAME report_browser COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/report/report_browser_test.py
+         ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+set_tests_properties(report_browser PROPERTIES SKIP_RETURN_CODE 77 LABELS "real_data;browser")

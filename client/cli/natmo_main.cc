@@ -11,6 +11,7 @@ int main(int argc, char** argv) {
   int exit_code = natmo::cli::kExitOk;
   natmo::cli::AddInspectCommand(app, &exit_code);
   natmo::cli::AddRemoteCommands(app, &exit_code);
+  natmo::cli::AddReportCommand(app, &exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -4,6 +4,7 @@
 // (Figure 5), the Table 1 layout (fraction correct per category at the EER threshold, AUC,
 // parameters), every clip's scores (JSON and CSV) and localization for the worst clips.
 // Each bundle is reported twice: natmo's score and the paper's sequence score alone.
+// The worst clips per category get `natmo report` pages (clips/*.html), linked from report.md.
 //   natmo-eval --manifest testset/manifest.csv --model hmm.natmo --model mog.natmo --out report/
 #include <fmt/format.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -25,6 +26,9 @@
 #include "core/ensemble/clip_scoring.h"
 #include "core/eval/roc.h"
 #include "core/motion/motion_file.h"
+#include "client/report/clip_report.h"
+#include "server/conversions.h"
+#include "server/model_registry.h"
 
 namespace fs = std::filesystem;
 
@@ -89,6 +93,50 @@ struct ClipResult {
   std::string worst_frame_member;
 };
 
+// Pages (natmo report's) for the worst clips listed in `worst` (category -> list), written
+// to out/clips/ with an index; each list entry gains "page" (relative to `out`).
+void WriteWorstClipPages(const std::string& model_path, const natmo::Ensemble& ens, double amc_rate,
+                         const std::string& out, nlohmann::json* worst) {
+  auto bundle = natmo::ReadBundleFile(model_path);
+  if (!bundle.ok()) return spdlog::warn("clip pages: {}", bundle.status().ToString());
+  const natmo::v1::ModelInfo info = natmo::server::DescribeModel(ens, *bundle, model_path);
+  std::vector<natmo::report::IndexEntry> index;
+  std::vector<std::string> taken;
+  natmo::MotionFileOptions mo;
+  mo.amc_frame_rate = amc_rate;
+  for (auto& [category, list] : worst->items()) {
+    for (auto& w : list) {
+      const std::string path = w["path"];
+      natmo::report::IndexEntry entry;
+      entry.title = path;
+      entry.category = category;
+      natmo::Status st = [&]() -> natmo::Status {
+        NATMO_ASSIGN_OR_RETURN(natmo::Motion m, natmo::LoadMotionFile(path, mo));
+        NATMO_ASSIGN_OR_RETURN(natmo::ClipScore s, natmo::ScoreMotion(ens, m));
+        natmo::v1::ScoreSequenceResponse r;
+        natmo::v1::ScoreOptions so;
+        so.set_member_frames(true);
+        natmo::server::FillResponse(ens, s, so, &r);
+        NATMO_ASSIGN_OR_RETURN(std::string html, natmo::report::RenderClipPage({path, &m, &r, &info, "index.html"}));
+        const std::string name = natmo::report::PageFileName(category + "-" + fs::path(path).filename().string(), &taken);
+        NATMO_RETURN_IF_ERROR(natmo::WriteFileAtomic((fs::path(out) / "clips" / name).string(), html));
+        entry.href = name;
+        entry.score = r.score();
+        entry.natural = r.natural();
+        entry.worst_member = r.worst_member();
+        entry.flagged.assign(r.flagged().begin(), r.flagged().end());
+        w["page"] = "clips/" + name;
+        return natmo::Status::Ok();
+      }();
+      if (!st.ok()) entry.error = st.ToString();
+      index.push_back(std::move(entry));
+    }
+  }
+  const natmo::Status st = natmo::WriteFileAtomic((fs::path(out) / "clips" / "index.html").string(),
+                                                  natmo::report::RenderIndexPage("natmo-eval: worst clips per category", info, index));
+  if (!st.ok()) spdlog::warn("clip pages: {}", st.ToString());
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -98,12 +146,15 @@ int main(int argc, char** argv) {
   int threads = 2;
   bool plot = true;
   double amc_rate = 120.0;
+  int clip_pages = 3;
   app.add_option("--manifest", manifest_path, "CSV with path,label[,category,source,parameters]")->required();
   app.add_option("--model", models, "Model bundle(s); each is one method")->required();
   app.add_option("--out", out, "Report directory")->required();
   app.add_option("--threads", threads, "Clips scored in parallel")->capture_default_str();
   app.add_option("--amc-rate", amc_rate, "Capture rate of .amc files")->capture_default_str();
   app.add_flag("!--no-plots", plot, "Skip the PNG/SVG plots (scripts/plot-eval, matplotlib)");
+  app.add_option("--clip-pages", clip_pages, "Worst clips per category given an HTML page (first model; 0 = none)")
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   spdlog::set_default_logger(spdlog::stderr_color_mt("natmo-eval"));
   auto manifest = ReadManifest(manifest_path);
@@ -242,13 +293,19 @@ int main(int argc, char** argv) {
             if (entries[i].category == c) in_cat.push_back(i);
           std::sort(in_cat.begin(), in_cat.end(), [&](size_t a, size_t b) { return results[a].score < results[b].score; });
           nlohmann::json list = nlohmann::json::array();
-          for (size_t k = 0; k < std::min<size_t>(3, in_cat.size()); ++k) {
+          for (size_t k = 0; k < std::min<size_t>(std::max(3, clip_pages), in_cat.size()); ++k) {
             const auto& r = results[in_cat[k]];
             list.push_back({{"path", entries[in_cat[k]].path}, {"score", r.score}, {"flagged", r.flagged},
                             {"worst_frame", r.worst_frame}, {"worst_frame_member", r.worst_frame_member},
                             {"parameters", entries[in_cat[k]].parameters}});
           }
           worst[c] = list;
+        }
+        if (methods.empty() && clip_pages > 0) {
+          for (auto& [c, list] : worst.items())
+            if (list.size() > static_cast<size_t>(clip_pages)) list.erase(list.begin() + clip_pages, list.end());
+          fs::create_directories(fs::path(out) / "clips");
+          WriteWorstClipPages(model_path, ens, amc_rate, out, &worst);
         }
         m["worst_clips"] = worst;
       }
@@ -291,12 +348,16 @@ int main(int argc, char** argv) {
     }
     md << fmt::format(" {:.3f} | {:.3f} | {} |\n", m["auc"].get<double>(), m["eer"].get<double>(), m["parameters"].get<int64_t>());
   }
-  md << "\n## Worst clips per category (first method)\n\n";
+  md << "\n## Worst clips per category (first method)\n\nEach name opens the clip's page (3-D playback coloured by "
+        "score, timeline, heat map); all of them: [clips/index.html](clips/index.html).\n\n";
   if (!methods.empty() && methods[0].contains("worst_clips"))
     for (const auto& [c, list] : methods[0]["worst_clips"].items())
       for (const auto& w : list)
-        md << fmt::format("- {} `{}`: score {:.2f}, flagged {}, worst window ends at frame {} ({})\n", c,
-                          fs::path(w["path"].get<std::string>()).filename().string(), w["score"].get<double>(),
+        md << fmt::format("- {} {}: score {:.2f}, flagged {}, worst window ends at frame {} ({})\n", c,
+                          w.contains("page") ? fmt::format("[`{}`]({})", fs::path(w["path"].get<std::string>()).filename().string(),
+                                                           w["page"].get<std::string>())
+                                             : fmt::format("`{}`", fs::path(w["path"].get<std::string>()).filename().string()),
+                          w["score"].get<double>(),
                           w["flagged"].dump(), w["worst_frame"].get<int>(), w["worst_frame_member"].get<std::string>());
   md.close();
   if (plot) {
