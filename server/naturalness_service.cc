@@ -212,6 +212,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamScoreReques
       queue_.clear();
       if (!finished_) {
         finished_ = true;
+        ReleaseSlot();
         Finish(grpc::Status(grpc::StatusCode::CANCELLED, "client gone"));
       }
       return;
@@ -220,6 +221,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamScoreReques
       StartWrite(&queue_.front());
     } else if (finish_pending_ && !finished_) {
       finished_ = true;
+      ReleaseSlot();
       Finish(ToGrpcStatus(final_status_));
     }
   }
@@ -227,7 +229,10 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamScoreReques
   void OnDone() override {
     service_->metrics_->StreamClosed();
     service_->metrics_->Request("StreamScore", CodeName(final_status_), Now() - t0_);
-    --service_->open_streams_;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      ReleaseSlot();
+    }
     delete this;
   }
 
@@ -309,8 +314,18 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamScoreReques
     finish_pending_ = true;
     if (queue_.empty() && !finished_) {
       finished_ = true;
+      ReleaseSlot();
       Finish(ToGrpcStatus(s));
     }
+  }
+
+  // Call with mu_ held. The stream's slot under --max-streams is freed when the server
+  // finishes the call, not in OnDone: the client can see the status (and open its next
+  // stream) before gRPC runs OnDone.
+  void ReleaseSlot() {
+    if (slot_released_) return;
+    slot_released_ = true;
+    --service_->open_streams_;
   }
 
   void Fail(const Status& s) {
@@ -330,7 +345,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamScoreReques
   std::vector<StreamScorer::FrameResult> ready_;
   std::mutex mu_;
   std::deque<v1::StreamScoreResponse> queue_;
-  bool finish_pending_ = false, finished_ = false;
+  bool finish_pending_ = false, finished_ = false, slot_released_ = false;
   Status final_status_;
 };
 

@@ -64,6 +64,10 @@ if(NATMO_BUILD_BENCHMARKS)
   target_include_directories(natmo_bench PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_definitions(natmo_bench PRIVATE NATMO_SHARED_DATA_DIR="${NATMO_SHARED_DATA_DIR}"
     NATMO_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  # natmo's half of scripts/bench-peers (pomegranate / scikit-learn side by side).
+  add_executable(natmo_peer_bench bench/peer_bench.cc)
+  target_link_libraries(natmo_peer_bench PRIVATE natmo_offline CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog)
+  target_include_directories(natmo_peer_bench PRIVATE ${PROJECT_SOURCE_DIR})
 endif()
 add_test(NAME python_client COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/client/python_client_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 add_test(NAME default_model_reproducible COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/server/default_model_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})

@@ -13,5 +13,6 @@ constexpr int kExitError = 2;
 void AddInspectCommand(CLI::App& app, int* exit_code);
 void AddRemoteCommands(CLI::App& app, int* exit_code);
 void AddReportCommand(CLI::App& app, int* exit_code);
+void AddBenchLoadCommand(CLI::App& app, int* exit_code);
 
 }  // namespace natmo::cli

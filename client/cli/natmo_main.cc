@@ -12,6 +12,7 @@ int main(int argc, char** argv) {
   natmo::cli::AddInspectCommand(app, &exit_code);
   natmo::cli::AddRemoteCommands(app, &exit_code);
   natmo::cli::AddReportCommand(app, &exit_code);
+  natmo::cli::AddBenchLoadCommand(app, &exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -107,6 +107,7 @@ Result<std::unique_ptr<Client>> Client::Connect(const ClientOptions& o) {
   args.SetMaxReceiveMessageSize(256 * 1024 * 1024);
   args.SetMaxSendMessageSize(256 * 1024 * 1024);
   if (!o.tls_server_name.empty()) args.SetSslTargetNameOverride(o.tls_server_name);
+  if (o.private_connection) args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
   auto channel = grpc::CreateCustomChannel(o.address, creds, args);
   return std::unique_ptr<Client>(new Client(channel, o.deadline_seconds));
 }

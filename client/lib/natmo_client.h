@@ -28,6 +28,9 @@ struct ClientOptions {
   std::string tls_key_file;
   std::string tls_server_name;  // override the name checked in the server certificate
   double deadline_seconds = 30.0;
+  // Its own TCP connection rather than one shared with other channels to the same address
+  // (load generators spread streams over several connections).
+  bool private_connection = false;
 };
 
 // gRPC status -> natmo Status (same codes, same message).

@@ -19,15 +19,6 @@ void DiagonalGaussianLogDensity(const Eigen::Ref<const Eigen::MatrixXd>& x, cons
   out->rowwise() += konst.transpose();
 }
 
-void DiagonalGaussianLogDensityRow(const Eigen::Ref<const Eigen::VectorXd>& x, const Eigen::MatrixXd& means,
-                                   const Eigen::MatrixXd& inv_variances, const Eigen::VectorXd& log_norm,
-                                   Eigen::VectorXd* out) {
-  // log_norm_k = -0.5 (sum log var + d log 2pi); out_k = log_norm_k - 0.5 sum (x - mu)^2 / var.
-  for (Eigen::Index k = 0; k < means.rows(); ++k)
-    (*out)[k] = log_norm[k] - 0.5 * ((means.row(k).transpose() - x).array().square() *
-                                     inv_variances.row(k).transpose().array()).sum();
-}
-
 double LogSumExp(const Eigen::Ref<const Eigen::VectorXd>& v) {
   const double m = v.maxCoeff();
   if (!std::isfinite(m)) return m;

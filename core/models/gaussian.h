@@ -12,11 +12,6 @@ constexpr double kLog2Pi = 1.8378770664093454836;
 void DiagonalGaussianLogDensity(const Eigen::Ref<const Eigen::MatrixXd>& x, const Eigen::MatrixXd& means,
                                 const Eigen::MatrixXd& variances, Eigen::MatrixXd* out);
 
-// Same for one frame into a K-vector; `scratch` avoids allocation.
-void DiagonalGaussianLogDensityRow(const Eigen::Ref<const Eigen::VectorXd>& x, const Eigen::MatrixXd& means,
-                                   const Eigen::MatrixXd& inv_variances, const Eigen::VectorXd& log_norm,
-                                   Eigen::VectorXd* out);
-
 // log sum_k exp(v_k), stable; -inf for an all -inf vector.
 double LogSumExp(const Eigen::Ref<const Eigen::VectorXd>& v);
 

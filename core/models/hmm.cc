@@ -28,6 +28,16 @@ HmmModel::HmmModel(HmmParams p) : p_(std::move(p)) {
   log_initial_ = p_.initial.array().max(1e-300).log();
   inv_var_ = p_.variances.cwiseInverse();
   log_norm_ = -0.5 * (p_.variances.array().log().rowwise().sum() + static_cast<double>(dims()) * kLog2Pi);
+  // Scoring vectors are padded to whole SIMD packets (8 floats) with zero-probability
+  // states: the matrix-vector product then has no scalar tail.
+  const Eigen::Index k = p_.num_states(), padded = (k + 7) / 8 * 8;
+  transition_t_f_ = Eigen::MatrixXf::Zero(padded, padded);
+  transition_t_f_.topLeftCorner(k, k) = transition_t_.cast<float>();
+  initial_f_ = Eigen::VectorXf::Zero(padded);
+  initial_f_.head(k) = p_.initial.cast<float>();
+  emit_quad_ = -0.5 * inv_var_;
+  emit_lin_ = p_.means.cwiseProduct(inv_var_);
+  emit_const_ = log_norm_ - 0.5 * p_.means.cwiseAbs2().cwiseProduct(inv_var_).rowwise().sum();
 }
 
 int64_t HmmModel::num_parameters() const {
@@ -37,9 +47,49 @@ int64_t HmmModel::num_parameters() const {
 
 void HmmModel::LogEmissions(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::MatrixXd* out) const {
   // K x T = -0.5 * inv_var (x^2)^T + (mu .* inv_var) x^T + log_norm - 0.5 sum mu^2 inv_var
-  out->noalias() = -0.5 * inv_var_ * x.cwiseAbs2().transpose();
-  out->noalias() += p_.means.cwiseProduct(inv_var_) * x.transpose();
-  out->colwise() += log_norm_ - 0.5 * p_.means.cwiseAbs2().cwiseProduct(inv_var_).rowwise().sum();
+  out->noalias() = emit_quad_ * x.cwiseAbs2().transpose();
+  out->noalias() += emit_lin_ * x.transpose();
+  out->colwise() += emit_const_;
+}
+
+void HmmModel::LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* x2,
+                               Eigen::VectorXd* out) const {
+  *x2 = x.cwiseAbs2();
+  out->noalias() = emit_quad_ * *x2;
+  out->noalias() += emit_lin_ * x;
+  *out += emit_const_;
+}
+
+double HmmModel::ScoreStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
+                           Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch) const {
+  const double m = log_b.maxCoeff();
+  if (!std::isfinite(m)) {
+    *alpha = alpha_prev ? *alpha_prev : initial_f_;
+    return -std::numeric_limits<double>::infinity();
+  }
+  // Relative emissions in (0, 1]: float's exp (8 lanes) is as exact as the float recursion.
+  // Two statements so that Eigen vectorizes each (a mixed-type expression falls back to
+  // scalar expf); the clamp keeps exp away from float's denormals (e^-80 ~ 2e-35 ~ 0).
+  const Eigen::Index k = log_b.size();
+  b->head(k) = (log_b.array() - m).cast<float>();
+  b->head(k).array() = b->head(k).array().max(-80.0f).exp();  // padding stays 0
+  if (alpha_prev) alpha->noalias() = transition_t_f_ * *alpha_prev;
+  else *alpha = initial_f_;
+  alpha->array() *= b->array();
+  const double c = alpha->sum();
+  if (c > 1e-30 && std::isfinite(c)) {
+    *alpha *= static_cast<float>(1.0 / c);
+    return std::log(c) + m;
+  }
+  // Underflow in float (the likely states are nearly unreachable): this step in double,
+  // falling back to log space if double underflows too.
+  Eigen::VectorXd prev_d, next_d(k);
+  if (alpha_prev) prev_d = alpha_prev->head(k).cast<double>();
+  double mx = 0.0;
+  const double lc = ForwardStep(alpha_prev ? &prev_d : nullptr, log_b, next_d, scratch, &mx);
+  alpha->setZero();
+  alpha->head(k) = next_d.cast<float>();
+  return lc;
 }
 
 double HmmModel::ForwardStep(const Eigen::VectorXd* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
@@ -101,14 +151,32 @@ double HmmModel::Forward(const Eigen::MatrixXd& log_b, Eigen::MatrixXd* alpha, E
 }
 
 double HmmModel::LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::VectorXd* per_frame) const {
-  Eigen::MatrixXd log_b, alpha;
-  LogEmissions(x, &log_b);
-  return Forward(log_b, &alpha, per_frame);
+  const Eigen::Index k = p_.num_states(), t_len = x.rows(), padded = initial_f_.size();
+  per_frame->resize(t_len);
+  Eigen::VectorXf alpha(padded), next(padded), b = Eigen::VectorXf::Zero(padded);
+  Eigen::VectorXd scratch(k);
+  Eigen::MatrixXd log_b;
+  // Emissions by GEMM in blocks of frames (bounded scratch for long clips); the recursion
+  // is ScoreStep, exactly as Step runs it.
+  constexpr Eigen::Index kBlock = 2048;
+  double total = 0.0;
+  for (Eigen::Index t0 = 0; t0 < t_len; t0 += kBlock) {
+    const Eigen::Index n = std::min(kBlock, t_len - t0);
+    LogEmissions(x.middleRows(t0, n), &log_b);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const Eigen::Index t = t0 + i;
+      (*per_frame)[t] = ScoreStep(t == 0 ? nullptr : &alpha, log_b.col(i), &next, &b, &scratch);
+      total += (*per_frame)[t];
+      std::swap(alpha, next);
+    }
+  }
+  return total;
 }
 
 namespace {
 struct HmmStream final : StreamState {
-  Eigen::VectorXd alpha, next, log_b, scratch;
+  Eigen::VectorXf alpha, next, b;
+  Eigen::VectorXd log_b, scratch, x2;
   bool started = false;
 };
 }  // namespace
@@ -116,18 +184,19 @@ struct HmmStream final : StreamState {
 std::unique_ptr<StreamState> HmmModel::NewStream() const {
   auto s = std::make_unique<HmmStream>();
   const int k = p_.num_states();
-  s->alpha.resize(k);
-  s->next.resize(k);
+  s->alpha.resize(initial_f_.size());
+  s->next.resize(initial_f_.size());
   s->log_b.resize(k);
+  s->b = Eigen::VectorXf::Zero(initial_f_.size());
   s->scratch.resize(k);
+  s->x2.resize(dims());
   return s;
 }
 
 double HmmModel::Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd>& x) const {
   auto* s = static_cast<HmmStream*>(state);
-  DiagonalGaussianLogDensityRow(x, p_.means, inv_var_, log_norm_, &s->log_b);
-  double m;
-  const double lc = ForwardStep(s->started ? &s->alpha : nullptr, s->log_b, s->next, &s->scratch, &m);
+  LogEmissionsRow(x, &s->x2, &s->log_b);
+  const double lc = ScoreStep(s->started ? &s->alpha : nullptr, s->log_b, &s->next, &s->b, &s->scratch);
   std::swap(s->alpha, s->next);
   s->started = true;
   return lc;

@@ -1,6 +1,13 @@
 // Hidden Markov model with one diagonal-covariance Gaussian per state (§4.2). Scoring is
 // the scaled forward recursion: per-frame log p(x_t | x_1..t-1) = log c_t, summing to
 // log p(x_1..T) exactly.
+//
+// Precision: training (Forward, Baum-Welch) runs in double. Scoring (LogLikelihood, Step)
+// runs the recursion in float - the transition product is the ensemble's hot loop and
+// float halves its memory traffic and doubles its SIMD width - with emissions, their
+// maximum and every log c_t in double, so a frame's log-likelihood carries a relative
+// error of ~1e-6, far below the spread of training scores it is normalized by. Offline
+// and streaming scoring share ScoreStep and agree to rounding.
 #pragma once
 
 #include "core/common/status.h"
@@ -40,7 +47,18 @@ class HmmModel final : public SequenceModel {
   // One forward step: alpha <- normalize((A^T alpha_prev) .* exp(log_b)), returns log c.
   double ForwardStep(const Eigen::VectorXd* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
                      Eigen::Ref<Eigen::VectorXd> alpha, Eigen::VectorXd* scratch, double* max_log_b) const;
+  // The scoring step (float recursion, see above). `alpha_prev` null at t = 0; `b` and
+  // `scratch` are caller-owned K-vectors so that no step allocates.
+  double ScoreStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
+                   Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch) const;
+  // Log emission densities of one frame into `out` (K), the same expansion as LogEmissions.
+  void LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* x2, Eigen::VectorXd* out) const;
   HmmParams p_;
+  Eigen::MatrixXf transition_t_f_;  // A^T in float, for scoring
+  Eigen::VectorXf initial_f_;
+  // log N(x; mu_k, diag var_k) = emit_const_k + emit_lin_k . x + emit_quad_k . x^2
+  Eigen::MatrixXd emit_quad_, emit_lin_;
+  Eigen::VectorXd emit_const_;
   Eigen::MatrixXd transition_t_;   // A^T, for column-major matrix-vector products
   Eigen::MatrixXd log_transition_;  // for the log-space fallback
   Eigen::VectorXd log_initial_;

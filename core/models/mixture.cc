@@ -52,20 +52,23 @@ double MixtureModel::LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, E
 
 namespace {
 struct MixtureStream final : StreamState {
-  Eigen::MatrixXd lj;
+  Eigen::VectorXd lj;  // K, sized once: Step does not allocate
 };
 }  // namespace
 
 std::unique_ptr<StreamState> MixtureModel::NewStream() const {
   auto s = std::make_unique<MixtureStream>();
-  s->lj.resize(1, p_.weights.size());
+  s->lj.resize(p_.weights.size());
   return s;
 }
 
 double MixtureModel::Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd>& x) const {
   auto* s = static_cast<MixtureStream*>(state);
-  ComponentLogJoint(x.transpose(), &s->lj);
-  return LogSumExp(s->lj.row(0).transpose());
+  // One row of ComponentLogJoint, in place.
+  s->lj.noalias() = scaled_means_ * x;
+  s->lj.noalias() -= (0.5 * x.squaredNorm()) * inv_var_;
+  s->lj += log_const_;
+  return LogSumExp(s->lj);
 }
 
 }  // namespace natmo

@@ -1,12 +1,16 @@
 // Google Benchmark targets (built as their own executable, never run as tests):
 //   build/tests/natmo_bench --benchmark_counters_tabular=true
 // Frames/s are reported as items_per_second. "gflops" is the counted floating-point work
-// of the dense kernels per second; peak_fraction divides it by this core's peak, taken as
-// 2 FMA units x 4 doubles x 2 flops = 16 double flops/cycle (AVX2) times the nominal clock
-// given in NATMO_BENCH_GHZ (default 2.0) - state that clock when quoting the fraction.
+// of the dense kernels per second; peak_fraction divides it by this core's peak: 2 FMA
+// pipes x 256 bits x 2 flops = 16 double or 32 single flops/cycle (AVX2 + FMA; Zen 4's
+// AVX-512 issues through the same 256-bit pipes) times the clock in NATMO_BENCH_GHZ, else
+// /proc/cpuinfo's "cpu MHz" (the base clock: with turbo the fraction can read above 1).
+// The HMM scoring recursion is float (hmm.h), so its fraction is of the single peak.
 #include <benchmark/benchmark.h>
 
 #include <cstdlib>
+#include <fstream>
+#include <string>
 #include <random>
 
 #include "core/bundle/bundle_io.h"
@@ -21,10 +25,14 @@
 namespace natmo {
 namespace {
 
-double PeakGflops() {
-  const char* ghz = std::getenv("NATMO_BENCH_GHZ");
-  return 16.0 * (ghz ? std::atof(ghz) : 2.0);
+double ClockGhz() {
+  if (const char* ghz = std::getenv("NATMO_BENCH_GHZ")) return std::atof(ghz);
+  std::ifstream in("/proc/cpuinfo");
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind("cpu MHz", 0) == 0) return std::atof(line.substr(line.find(':') + 1).c_str()) / 1000.0;
+  return 2.0;
 }
+double PeakGflops(bool single = false) { return (single ? 32.0 : 16.0) * ClockGhz(); }
 
 Eigen::MatrixXd RandomData(int t, int d, uint64_t seed) {
   std::mt19937_64 g(seed);
@@ -52,7 +60,7 @@ void BM_HmmForward(benchmark::State& state) {
   const double flops = (2.0 * k * k + 4.0 * k * d) * x.rows();
   state.counters["gflops"] = benchmark::Counter(flops * state.iterations() / 1e9, benchmark::Counter::kIsRate);
   state.counters["peak_fraction"] =
-      benchmark::Counter(flops * state.iterations() / 1e9 / PeakGflops(), benchmark::Counter::kIsRate);
+      benchmark::Counter(flops * state.iterations() / 1e9 / PeakGflops(/*single=*/true), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_HmmForward)->Args({60, 8})->Args({60, 20})->Args({180, 34})->Unit(benchmark::kMillisecond);
 
@@ -130,9 +138,8 @@ void BM_ParseBvh(benchmark::State& state) {
 }
 BENCHMARK(BM_ParseBvh)->Unit(benchmark::kMillisecond);
 
-// The 26-member HMM ensemble at the paper's sizes (180 / 60 states) scoring a clip offline,
-// on one core: the issue's 100,000 frames/s bar.
-void BM_HmmEnsembleOffline(benchmark::State& state) {
+// The 26-member HMM ensemble at the paper's sizes (180 / 60 states), trained once.
+std::shared_ptr<const Ensemble> PaperSizeHmmEnsemble() {
   static std::shared_ptr<const Ensemble> ensemble = [] {
     natmo::testing::TempDir dir;
     auto d = LoadTrainingData({natmo::testing::WriteSyntheticClips(dir, "t", 8, 600, 3)}, LoadOptions{});
@@ -142,6 +149,12 @@ void BM_HmmEnsembleOffline(benchmark::State& state) {
     auto b = TrainBundle(*d, o);
     return *BuildEnsemble(*b, "bench");
   }();
+  return ensemble;
+}
+
+// Scoring a clip offline on one core: the issue's 100,000 frames/s bar.
+void BM_HmmEnsembleOffline(benchmark::State& state) {
+  const std::shared_ptr<const Ensemble> ensemble = PaperSizeHmmEnsemble();
   const Motion m = natmo::testing::SyntheticWalk(99, 3000);
   auto match = MatchAnyProfile(m.skeleton);
   auto fs = ExtractFeatures(m, *match);
@@ -149,6 +162,25 @@ void BM_HmmEnsembleOffline(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * m.num_frames);
 }
 BENCHMARK(BM_HmmEnsembleOffline)->Unit(benchmark::kMillisecond);
+
+// One stream's per-frame cost in the daemon: StreamScorer over the whole ensemble, frame by
+// frame (every member's transition matrix is touched once per frame).
+void BM_HmmEnsembleStreaming(benchmark::State& state) {
+  const std::shared_ptr<const Ensemble> ensemble = PaperSizeHmmEnsemble();
+  const Motion m = natmo::testing::SyntheticWalk(99, 3000);
+  auto match = MatchAnyProfile(m.skeleton);
+  const std::vector<CanonicalFrame> frames = ToCanonicalFrames(m, *match);
+  std::vector<StreamScorer::FrameResult> ready;
+  for (auto _ : state) {
+    StreamScorer scorer(ensemble, m.frame_rate);
+    for (const auto& f : frames) {
+      ready.clear();
+      benchmark::DoNotOptimize(scorer.Push(f, &ready));
+    }
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(frames.size()));
+}
+BENCHMARK(BM_HmmEnsembleStreaming)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace natmo

@@ -137,7 +137,9 @@ TEST(GoldenBundleTest, FormatV1StillLoadsAndScoresAsRecorded) {
   std::ifstream in(dir + "/bundle-v1.score");
   double expected = 0;
   in >> expected;
-  EXPECT_NEAR(s->score, expected, 1e-9 * std::max(1.0, std::abs(expected)));
+  // 1e-6: the recorded score predates float scoring (hmm.h states its ~1e-6 precision);
+  // a format or feature regression moves the score by far more.
+  EXPECT_NEAR(s->score, expected, 1e-6 * std::max(1.0, std::abs(expected)));
 }
 
 }  // namespace

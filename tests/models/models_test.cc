@@ -55,9 +55,16 @@ TEST(HmmTest, ForwardEqualsBruteForceEnumeration) {
     }
     total += std::exp(lp);
   }
+  // Training's double recursion to 1e-10; scoring's float recursion to its stated ~1e-6
+  // relative precision (hmm.h).
+  Eigen::MatrixXd log_b, alpha;
+  Eigen::VectorXd log_c;
+  model.LogEmissions(x, &log_b);
+  EXPECT_NEAR(model.Forward(log_b, &alpha, &log_c), std::log(total), 1e-10);
   Eigen::VectorXd per_frame;
-  EXPECT_NEAR(model.LogLikelihood(x, &per_frame), std::log(total), 1e-10);
-  EXPECT_NEAR(per_frame.sum(), std::log(total), 1e-10);
+  const double tol = 2e-6 * std::abs(std::log(total));
+  EXPECT_NEAR(model.LogLikelihood(x, &per_frame), std::log(total), tol);
+  EXPECT_NEAR(per_frame.sum(), std::log(total), tol);
 }
 
 TEST(HmmTest, ForwardSurvivesExtremeEmissions) {

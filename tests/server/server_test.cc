@@ -301,6 +301,36 @@ TEST_F(ServerTest, ModelsTransitionsAndCliCommands) {
   EXPECT_EQ(down.exit_code, 2);
 }
 
+// natmo bench-load against the real daemon: every frame sent is answered, latencies are
+// measured, the stream limit shows up as counted errors (exit 1), not a hang.
+TEST_F(ServerTest, BenchLoadCountsAnswersLatenciesAndErrors) {
+  TempDir dir;
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--max-streams", "8"});
+  ASSERT_GT(server.port(), 0);
+  const std::string natmo = Binary("client/natmo") + " bench-load --json --server " + server.address() + " ";
+  auto ok = RunCommand(natmo + "--streams 8 --unary 1 --rate 60 --seconds 1.5 " + clips_[2]);
+  ASSERT_EQ(ok.exit_code, 0) << ok.output;
+  const auto j = nlohmann::json::parse(ok.output);
+  EXPECT_EQ(j["errors"], 0);
+  const auto& st = j["streams"];
+  EXPECT_EQ(st["count"], 8);
+  EXPECT_GE(st["frames_sent"].get<int>(), 8 * 89);  // 60 Hz for 1.5 s
+  // At 60 Hz input the model answers every second input frame (30 Hz), the last at close.
+  EXPECT_NEAR(st["answers"].get<double>(), st["frames_sent"].get<double>() / 2, 8 * 1.0);
+  EXPECT_EQ(st["summaries"], 8);
+  const auto& lat = st["frame_latency"];
+  EXPECT_GT(lat["count"].get<int>(), 8 * 30);
+  EXPECT_GT(lat["p50_ms"].get<double>(), 0.0);
+  EXPECT_LE(lat["p50_ms"].get<double>(), lat["p99_ms"].get<double>());
+  EXPECT_LE(lat["p99_ms"].get<double>(), lat["max_ms"].get<double>());
+  EXPECT_GT(j["unary"]["request_latency"]["count"].get<int>(), 0);
+  auto over = RunCommand(natmo + "--streams 12 --seconds 0.5 " + clips_[0]);
+  EXPECT_EQ(over.exit_code, 1) << over.output;
+  const auto o = nlohmann::json::parse(over.output);
+  EXPECT_EQ(o["streams"]["errors"], 4);
+  EXPECT_NE(o["first_error"].get<std::string>().find("too many concurrent streams"), std::string::npos);
+}
+
 TEST_F(ServerTest, ReloadPicksUpNewVersionsKeepsServingOnBadFilesAndFailsNoRequestUnderLoad) {
   TempDir dir;
   const std::string models = ModelDir(dir, *bundle_);

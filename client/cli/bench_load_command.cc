@@ -1,0 +1,361 @@
+// natmo bench-load: a load generator for natmo-server (issue 6). N concurrent StreamScore
+// calls each send a clip's frames at a fixed rate (looping the clip) for a bounded time,
+// or N closed-loop unary ScoreSequence clients; reports throughput, p50/p99/p999 latency
+// and errors. Streams run on gRPC's callback API, so 1,000 streams need no 2,000 threads.
+//
+// Frame latency: from sending the input frame that completes a model frame's window (the
+// next one: velocities are central differences) to receiving that frame's answer.
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <iostream>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "client/cli/commands.h"
+#include "client/cli/remote.h"
+#include "core/features/features.h"
+#include "core/motion/motion_file.h"
+#include "core/motion/resample.h"
+
+namespace natmo::cli {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+struct BenchLoadOptions {
+  RemoteOptions remote;
+  std::string file, asf;
+  double amc_rate = 120.0;
+  int streams = 64;
+  int unary = 0;
+  double rate = 30.0;
+  double seconds = 10.0;
+  int channels = 0;
+  bool json = false;
+};
+
+struct Latencies {
+  std::mutex mu;
+  std::vector<double> ms;
+  void Add(const std::vector<double>& v) {
+    std::lock_guard<std::mutex> lock(mu);
+    ms.insert(ms.end(), v.begin(), v.end());
+  }
+};
+
+double Percentile(std::vector<double>& v, double q) {
+  if (v.empty()) return 0.0;
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(std::ceil(q * v.size())) - (q > 0 ? 1 : 0));
+  std::nth_element(v.begin(), v.begin() + static_cast<long>(k), v.end());
+  return v[k];
+}
+
+// One StreamScore call driven by the scheduler thread: SendNext() at each tick, answers
+// timed against the send of their triggering input frame.
+class LoadStream final : public grpc::ClientBidiReactor<v1::StreamScoreRequest, v1::StreamScoreResponse> {
+ public:
+  LoadStream(v1::Naturalness::Stub* stub, const v1::StreamStart& start, const std::vector<v1::Frame>* frames,
+             double input_per_model_frame, size_t expected_sends)
+      : frames_(frames), step_(input_per_model_frame) {
+    send_times_.reserve(expected_sends + 2);
+    latencies_.reserve(expected_sends);
+    stub->async()->StreamScore(&ctx_, this);
+    request_.mutable_start()->CopyFrom(start);
+    writing_ = true;
+    StartWrite(&request_);
+    StartRead(&response_);
+    StartCall();
+  }
+
+  // Scheduler thread: the next frame is due now. It goes out at once, or right after the
+  // write in flight (counted as "queued"); its latency counts from now either way.
+  // Decisions are made under the lock, gRPC operations started outside it.
+  void SendNext() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (done_ || closing_) return;
+      send_times_.push_back(Clock::now());
+      if (writing_) {
+        ++due_;
+        ++queued_;
+        return;
+      }
+      PrepareNextLocked();
+    }
+    StartWrite(&request_);
+  }
+  void Close() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      closing_ = true;
+      if (writing_ || done_) return;
+      writing_ = true;  // no more writes
+    }
+    StartWritesDone();
+  }
+
+  void OnWriteDone(bool ok) override {
+    bool more = false, close = false;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      writing_ = false;
+      if (!ok) return;
+      if (due_ > 0) {
+        --due_;
+        PrepareNextLocked();
+        more = true;
+      } else if (closing_) {
+        writing_ = true;
+        close = true;
+      }
+    }
+    if (more) StartWrite(&request_);
+    if (close) StartWritesDone();
+  }
+  void OnReadDone(bool ok) override {
+    if (!ok) return;
+    if (response_.has_frame()) {
+      const auto now = Clock::now();
+      std::lock_guard<std::mutex> lock(mu_);
+      // Model frame f is answered when input frame ceil((f + 1) * step) arrives.
+      const size_t trigger = static_cast<size_t>(std::ceil((response_.frame().frame() + 1) * step_ - 1e-9));
+      if (trigger < send_times_.size())
+        latencies_.push_back(std::chrono::duration<double, std::milli>(now - send_times_[trigger]).count());
+      ++answers_;
+    } else if (response_.has_summary()) {
+      std::lock_guard<std::mutex> lock(mu_);
+      summary_ = true;
+    }
+    StartRead(&response_);
+  }
+  void PrepareNextLocked() {
+    request_.mutable_frame()->CopyFrom((*frames_)[sent_ % frames_->size()]);
+    ++sent_;
+    writing_ = true;
+  }
+  void OnDone(const grpc::Status& s) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    status_ = s;
+    done_ = true;
+    cv_.notify_all();
+  }
+  // True when the call ended by `deadline`.
+  bool WaitUntil(Clock::time_point deadline) {
+    std::unique_lock<std::mutex> lock(mu_);
+    return cv_.wait_until(lock, deadline, [&] { return done_; });
+  }
+  void Cancel() { ctx_.TryCancel(); }
+
+  // After WaitUntil() returned true.
+  const grpc::Status& status() const { return status_; }
+  const std::vector<double>& latencies() const { return latencies_; }
+  size_t sent() const { return sent_; }
+  size_t answers() const { return answers_; }
+  size_t queued() const { return queued_; }
+  bool summary() const { return summary_; }
+
+ private:
+  grpc::ClientContext ctx_;
+  const std::vector<v1::Frame>* frames_;
+  double step_;
+  v1::StreamScoreRequest request_;
+  v1::StreamScoreResponse response_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  bool writing_ = false, closing_ = false, done_ = false, summary_ = false;
+  size_t sent_ = 0, answers_ = 0, queued_ = 0, due_ = 0;
+  std::vector<Clock::time_point> send_times_;
+  std::vector<double> latencies_;
+  grpc::Status status_;
+};
+
+nlohmann::json Summarize(std::vector<double>& ms, double seconds, size_t count) {
+  return {{"count", count}, {"per_second", count / seconds},  {"p50_ms", Percentile(ms, 0.50)},
+          {"p99_ms", Percentile(ms, 0.99)}, {"p999_ms", Percentile(ms, 0.999)},
+          {"max_ms", ms.empty() ? 0.0 : *std::max_element(ms.begin(), ms.end())}};
+}
+
+int RunBenchLoad(const BenchLoadOptions& o) {
+  auto fail = [](const Status& s) {
+    std::cerr << "natmo bench-load: " << s.ToString() << "\n";
+    return kExitError;
+  };
+  if (o.streams < 0 || o.unary < 0 || o.streams + o.unary == 0)
+    return fail(InvalidArgument("--streams and --unary: at least one client"));
+  if (!(o.rate > 0) || !(o.seconds > 0)) return fail(InvalidArgument("--rate and --seconds must be positive"));
+  MotionFileOptions mo;
+  mo.asf_path = o.asf;
+  mo.amc_frame_rate = o.amc_rate;
+  auto motion = LoadMotionFile(o.file, mo);
+  if (!motion.ok()) return fail(motion.status());
+  auto at_rate = Resample(*motion, o.rate);
+  if (!at_rate.ok()) return fail(at_rate.status());
+  const int num_channels = o.channels > 0 ? o.channels : std::max(1, (o.streams + o.unary + 99) / 100);
+  std::vector<std::unique_ptr<client::Client>> clients;
+  for (int c = 0; c < num_channels; ++c) {
+    client::ClientOptions co = o.remote.client;
+    co.private_connection = true;
+    auto cl = client::Client::Connect(co);
+    if (!cl.ok()) return fail(cl.status());
+    clients.push_back(std::move(cl).value());
+  }
+  auto info = clients[0]->GetModel(o.remote.spec());
+  if (!info.ok()) return fail(info.status());
+  auto profile = FindProfile(info->profile());
+  if (!profile.ok()) return fail(profile.status());
+  auto frames = client::FramesFromMotion(*at_rate, *profile);
+  if (!frames.ok()) return fail(frames.status());
+  auto clip = client::ClipFromFile(o.file, o.asf, o.amc_rate);
+  if (!clip.ok()) return fail(clip.status());
+  std::vector<v1::Naturalness::Stub*> stubs;
+  std::vector<std::unique_ptr<v1::Naturalness::Stub>> owned;
+  for (auto& c : clients) {
+    owned.push_back(v1::Naturalness::NewStub(c->channel()));
+    stubs.push_back(owned.back().get());
+  }
+
+  v1::StreamStart start;
+  start.mutable_model()->set_name(info->name());
+  start.mutable_model()->set_version(info->version());
+  start.set_profile(profile->name);
+  start.set_frame_rate(o.rate);
+  const double period = 1.0 / o.rate;
+  const size_t ticks = static_cast<size_t>(o.seconds * o.rate);
+  std::vector<std::unique_ptr<LoadStream>> streams;
+  for (int i = 0; i < o.streams; ++i)
+    streams.push_back(std::make_unique<LoadStream>(stubs[i % stubs.size()], start, &*frames, o.rate / kFeatureRate, ticks));
+
+  // Unary clients: closed loop, one thread each.
+  std::atomic<bool> stop{false};
+  std::atomic<size_t> unary_ok{0}, unary_err{0};
+  Latencies unary_ms;
+  std::vector<std::thread> unary_threads;
+  std::string first_error;
+  std::mutex err_mu;
+  for (int u = 0; u < o.unary; ++u)
+    unary_threads.emplace_back([&, u] {
+      v1::ScoreSequenceRequest req;
+      *req.mutable_clip() = *clip;
+      *req.mutable_model() = start.model();
+      req.mutable_options()->set_omit_frames(true);
+      std::vector<double> mine;
+      while (!stop) {
+        const auto t0 = Clock::now();
+        auto r = clients[u % clients.size()]->Score(req);
+        if (r.ok()) {
+          mine.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+          ++unary_ok;
+        } else {
+          ++unary_err;
+          std::lock_guard<std::mutex> lock(err_mu);
+          if (first_error.empty()) first_error = r.status().ToString();
+        }
+      }
+      unary_ms.Add(mine);
+    });
+
+  // The scheduler: stream i sends at t0 + (k + i / N) * period, spreading sends evenly.
+  const auto t0 = Clock::now();
+  if (!streams.empty()) {
+    for (size_t k = 0; k < ticks; ++k)
+      for (size_t i = 0; i < streams.size(); ++i) {
+        const double at = (k + static_cast<double>(i) / streams.size()) * period;
+        std::this_thread::sleep_until(t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(at)));
+        streams[i]->SendNext();
+      }
+  } else {
+    std::this_thread::sleep_for(std::chrono::duration<double>(o.seconds));
+  }
+  stop = true;
+  const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+  for (auto& s : streams) s->Close();
+  const auto deadline = Clock::now() + std::chrono::seconds(30);
+  for (auto& s : streams) {
+    if (!s->WaitUntil(deadline)) {  // a stream that will not finish is an error, not a hang
+      s->Cancel();
+      s->WaitUntil(Clock::now() + std::chrono::hours(1));
+    }
+  }
+  for (auto& t : unary_threads) t.join();
+
+  std::vector<double> frame_ms;
+  size_t sent = 0, answers = 0, queued = 0, stream_errors = 0, summaries = 0;
+  for (const auto& s : streams) {
+    frame_ms.insert(frame_ms.end(), s->latencies().begin(), s->latencies().end());
+    sent += s->sent();
+    answers += s->answers();
+    queued += s->queued();
+    summaries += s->summary() ? 1 : 0;
+    if (!s->status().ok()) {
+      ++stream_errors;
+      std::lock_guard<std::mutex> lock(err_mu);
+      if (first_error.empty()) first_error = fmt::format("stream: {} {}", static_cast<int>(s->status().error_code()),
+                                                         s->status().error_message());
+    }
+  }
+  nlohmann::json out = {{"server", o.remote.client.address}, {"model", info->name() + " v" + std::to_string(info->version())},
+                        {"clip", o.file}, {"seconds", elapsed}, {"channels", num_channels}};
+  const size_t errors = stream_errors + unary_err;
+  if (o.streams > 0) {
+    out["streams"] = {{"count", o.streams}, {"rate_hz", o.rate}, {"frames_sent", sent}, {"answers", answers},
+                      {"summaries", summaries}, {"errors", stream_errors}, {"queued_behind_a_write", queued},
+                      {"frame_latency", Summarize(frame_ms, elapsed, frame_ms.size())}};
+  }
+  if (o.unary > 0) {
+    std::lock_guard<std::mutex> lock(unary_ms.mu);
+    out["unary"] = {{"clients", o.unary}, {"errors", unary_err.load()},
+                    {"request_latency", Summarize(unary_ms.ms, elapsed, unary_ok.load())}};
+  }
+  out["errors"] = errors;
+  if (!first_error.empty()) out["first_error"] = first_error;
+  if (o.json) {
+    std::cout << out.dump(2) << "\n";
+  } else {
+    fmt::print("natmo bench-load: {} for {:.1f} s against {} ({}), {} connection(s)\n", o.file, elapsed,
+               o.remote.client.address, out["model"].get<std::string>(), num_channels);
+    if (o.streams > 0) {
+      const auto& l = out["streams"]["frame_latency"];
+      fmt::print("  streams  {:5d} at {:.0f} Hz: {} frames sent ({} queued behind a write), {} answers ({:.0f}/s), {} errors\n",
+                 o.streams, o.rate, sent, queued, answers, answers / elapsed, stream_errors);
+      fmt::print("           frame latency p50 {:.3f} ms  p99 {:.3f} ms  p999 {:.3f} ms  max {:.3f} ms\n",
+                 l["p50_ms"].get<double>(), l["p99_ms"].get<double>(), l["p999_ms"].get<double>(), l["max_ms"].get<double>());
+    }
+    if (o.unary > 0) {
+      const auto& l = out["unary"]["request_latency"];
+      fmt::print("  unary    {:5d} clients: {} requests ({:.1f}/s), {} errors; latency p50 {:.2f} ms  p99 {:.2f} ms  p999 {:.2f} ms\n",
+                 o.unary, unary_ok.load(), unary_ok.load() / elapsed, unary_err.load(), l["p50_ms"].get<double>(),
+                 l["p99_ms"].get<double>(), l["p999_ms"].get<double>());
+    }
+    if (!first_error.empty()) fmt::print("  first error: {}\n", first_error);
+  }
+  return errors == 0 ? kExitOk : kExitUnnatural;
+}
+
+}  // namespace
+
+void AddBenchLoadCommand(CLI::App& app, int* exit_code) {
+  auto o = std::make_shared<BenchLoadOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "bench-load", "Load a natmo-server with N concurrent streams (and/or unary clients) for a bounded time; "
+                    "report throughput, p50/p99/p999 latency and errors (exit 0 no errors, 1 errors, 2 failure)");
+  cmd->add_option("file", o->file, "Motion file each client sends (looped)")->required();
+  AddRemoteOptions(cmd, &o->remote);
+  o->remote.client.deadline_seconds = 60;
+  cmd->add_option("--streams", o->streams, "Concurrent StreamScore calls")->capture_default_str();
+  cmd->add_option("--unary", o->unary, "Closed-loop ScoreSequence clients")->capture_default_str();
+  cmd->add_option("--rate", o->rate, "Frames per second each stream sends")->capture_default_str();
+  cmd->add_option("--seconds", o->seconds, "How long to send")->capture_default_str();
+  cmd->add_option("--connections", o->channels, "TCP connections (default: one per 100 clients)");
+  cmd->add_option("--asf", o->asf, "Skeleton for .amc files");
+  cmd->add_option("--amc-rate", o->amc_rate, "Capture rate of .amc files in Hz")->capture_default_str();
+  cmd->add_flag("--json", o->json, "Print JSON");
+  cmd->callback([o, exit_code] { *exit_code = RunBenchLoad(*o); });
+}
+
+}  // namespace natmo::cli
