@@ -31,10 +31,10 @@ MixtureModel::MixtureModel(MixtureParams p) : p_(std::move(p)) {
 
 void MixtureModel::ComponentLogJoint(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::MatrixXd* out) const {
   // -|x - mu|^2 / (2 s^2) = -|x|^2/(2 s^2) + x.mu/s^2 - |mu|^2/(2 s^2)
-  const Eigen::VectorXd xx = x.rowwise().squaredNorm();
-  out->noalias() = x * scaled_means_.transpose();
-  out->noalias() -= 0.5 * xx * inv_var_.transpose();
-  out->rowwise() += log_const_.transpose();
+  const Eigen::RowVectorXd xx = x.rowwise().squaredNorm().transpose();
+  out->noalias() = scaled_means_ * x.transpose();
+  out->noalias() -= (0.5 * inv_var_) * xx;
+  out->colwise() += log_const_;
 }
 
 double MixtureModel::LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::VectorXd* per_frame) const {
@@ -45,7 +45,7 @@ double MixtureModel::LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, E
   for (Eigen::Index t0 = 0; t0 < x.rows(); t0 += kBlock) {
     const Eigen::Index n = std::min(kBlock, x.rows() - t0);
     ComponentLogJoint(x.middleRows(t0, n), &lj);
-    for (Eigen::Index t = 0; t < n; ++t) (*per_frame)[t0 + t] = LogSumExp(lj.row(t).transpose());
+    for (Eigen::Index t = 0; t < n; ++t) (*per_frame)[t0 + t] = LogSumExp(lj.col(t));
   }
   return per_frame->sum();
 }

@@ -25,7 +25,8 @@ class MixtureModel final : public SequenceModel {
   double Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd>& x) const override;
   const MixtureParams& params() const { return p_; }
 
-  // T x K matrix of log w_k + log N(x_t; k): what EM's E-step and scoring share.
+  // K x T matrix of log w_k + log N(x_t; k), a contiguous column per frame (so the
+  // per-frame log-sum-exp reads memory in order): what EM's E-step and scoring share.
   void ComponentLogJoint(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::MatrixXd* out) const;
 
  private:

@@ -38,23 +38,26 @@ Eigen::MatrixXd SampleRows(const Eigen::MatrixXd& x, int max_rows, Rng* rng) {
 
 namespace {
 // Squared distances T x K via |x|^2 - 2 x.c + |c|^2.
-Eigen::MatrixXd SquaredDistances(const Eigen::MatrixXd& x, const Eigen::MatrixXd& c) {
-  Eigen::MatrixXd d = -2.0 * x * c.transpose();
-  d.colwise() += x.rowwise().squaredNorm();
-  d.rowwise() += c.rowwise().squaredNorm().transpose();
-  return d.cwiseMax(0.0);
+// k x n: a contiguous column of distances per point, so the argmin reads memory in order.
+void SquaredDistancesT(const Eigen::Ref<const Eigen::MatrixXd>& x, const Eigen::MatrixXd& c,
+                       const Eigen::VectorXd& c_norms, Eigen::MatrixXd* d) {
+  d->noalias() = -2.0 * c * x.transpose();
+  d->rowwise() += x.rowwise().squaredNorm().transpose();
+  d->colwise() += c_norms;
 }
 }  // namespace
 
 std::vector<int> NearestCentroid(const Eigen::MatrixXd& x, const Eigen::MatrixXd& centroids) {
   std::vector<int> out(x.rows());
-  constexpr Eigen::Index kBlock = 8192;
+  constexpr Eigen::Index kBlock = 2048;
+  const Eigen::VectorXd c_norms = centroids.rowwise().squaredNorm();
+  Eigen::MatrixXd d;
   for (Eigen::Index t0 = 0; t0 < x.rows(); t0 += kBlock) {
     const Eigen::Index n = std::min(kBlock, x.rows() - t0);
-    const Eigen::MatrixXd d = SquaredDistances(x.middleRows(t0, n), centroids);
+    SquaredDistancesT(x.middleRows(t0, n), centroids, c_norms, &d);
     for (Eigen::Index t = 0; t < n; ++t) {
       Eigen::Index k;
-      d.row(t).minCoeff(&k);
+      d.col(t).minCoeff(&k);
       out[t0 + t] = static_cast<int>(k);
     }
   }

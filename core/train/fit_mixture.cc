@@ -38,18 +38,18 @@ Result<MixtureParams> FitMixture(const Eigen::MatrixXd& x, int k, const FitOptio
     for (Eigen::Index t0 = 0; t0 < n; t0 += kBlock) {
       const Eigen::Index m = std::min(kBlock, n - t0);
       model.ComponentLogJoint(x.middleRows(t0, m), &lj);
-      for (Eigen::Index t = 0; t < m; ++t) {
-        const double lse = LogSumExp(lj.row(t).transpose());
+      for (Eigen::Index t = 0; t < m; ++t) {  // lj is K x m: a column per frame
+        const double lse = LogSumExp(lj.col(t));
         ll += lse;
         if (lse < worst) {
           worst = lse;
           worst_frame = t0 + t;
         }
-        lj.row(t) = (lj.row(t).array() - lse).exp();  // responsibilities
+        lj.col(t) = (lj.col(t).array() - lse).exp();  // responsibilities
       }
-      nk += lj.colwise().sum().transpose();
-      sx.noalias() += lj.transpose() * x.middleRows(t0, m);
-      sxx.noalias() += lj.transpose() * xx.segment(t0, m);
+      nk += lj.rowwise().sum();
+      sx.noalias() += lj * x.middleRows(t0, m);
+      sxx.noalias() += lj * xx.segment(t0, m);
     }
     NATMO_RETURN_IF_ERROR(RecordIteration("mixture EM", it, ll, n, o, report));
     // M-step.
