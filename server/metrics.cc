@@ -14,7 +14,7 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
   frames_ = &prometheus::BuildCounter().Name("natmo_frames_scored_total").Help("Frames scored (30 Hz)").Register(*registry_).Add({});
   frame_latency_ = &prometheus::BuildHistogram()
                         .Name("natmo_stream_frame_seconds")
-                        .Help("Time from a streamed frame's arrival to its answer")
+                        .Help("Time from a streamed frame's arrival to its answer's write completing")
                         .Register(*registry_)
                         .Add({}, LatencyBuckets());
   streams_ = &prometheus::BuildGauge().Name("natmo_open_streams").Help("StreamScore calls in progress").Register(*registry_).Add({});

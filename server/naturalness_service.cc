@@ -206,6 +206,8 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamScoreReques
 
   void OnWriteDone(bool ok) override {
     std::lock_guard<std::mutex> lock(mu_);
+    // A frame answer is out: its latency runs from the frame's arrival to here.
+    if (ok && queue_.front().arrived > 0) service_->metrics_->FrameLatency(Now() - queue_.front().arrived);
     queue_.pop_front();
     if (!ok) {
       // The client went away; nothing more can be written.
@@ -218,7 +220,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamScoreReques
       return;
     }
     if (!queue_.empty()) {
-      StartWrite(&queue_.front());
+      StartWrite(&queue_.front().message);
     } else if (finish_pending_ && !finished_) {
       finished_ = true;
       ReleaseSlot();
@@ -272,10 +274,9 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamScoreReques
     for (const auto& r : ready_) {
       v1::StreamScoreResponse resp;
       FillFrameScore(*model_->ensemble, r, member_frames_, resp.mutable_frame());
-      Enqueue(std::move(resp));
+      Enqueue(std::move(resp), arrived);
     }
     service_->metrics_->FramesScored(static_cast<double>(ready_.size()));
-    service_->metrics_->FrameLatency(Now() - arrived);
   }
 
   void OnClientDone() {
@@ -301,10 +302,11 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamScoreReques
   }
 
   // Call with mu_ held.
-  void Enqueue(v1::StreamScoreResponse resp) {
+  // `arrived`: when the frame that produced this answer arrived (0 for the summary).
+  void Enqueue(v1::StreamScoreResponse resp, double arrived = 0) {
     if (finished_) return;
-    queue_.push_back(std::move(resp));
-    if (queue_.size() == 1) StartWrite(&queue_.front());
+    queue_.push_back({std::move(resp), arrived});
+    if (queue_.size() == 1) StartWrite(&queue_.front().message);
   }
 
   // Call with mu_ held: finish once the queued writes are out.
@@ -344,7 +346,11 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamScoreReques
   int64_t frames_in_ = 0;
   std::vector<StreamScorer::FrameResult> ready_;
   std::mutex mu_;
-  std::deque<v1::StreamScoreResponse> queue_;
+  struct Outgoing {
+    v1::StreamScoreResponse message;
+    double arrived;
+  };
+  std::deque<Outgoing> queue_;
   bool finish_pending_ = false, finished_ = false, slot_released_ = false;
   Status final_status_;
 };
