@@ -126,6 +126,7 @@ struct Playback {
   json joints = json::array();    // {name, parent, member}
   json segments = json::array();  // [point a, point b, member]
   int points = 0;
+  int root_point = 0;             // the body's root: the camera follows it
   std::vector<float> xyz;         // frames x points x 3, meters
 };
 
@@ -151,13 +152,20 @@ Result<Playback> BuildPlayback(const Motion& at_rate, int frames, const ProfileM
       end_is_new[j] = true;
     }
   }
+  // Joints above the profile's root (e.g. Bandai-Namco's joint_Root on the floor, parent
+  // of the moving Hips) are not part of the body: hidden, with no bone into the root.
+  std::vector<bool> hidden(nj, false);
+  for (int a = match.root >= 0 ? sk.joints[match.root].parent : -1; a >= 0; a = sk.joints[a].parent) hidden[a] = true;
   for (int j = 0; j < nj; ++j) {
-    pb.joints.push_back({{"name", sk.joints[j].name}, {"parent", sk.joints[j].parent}, {"member", member[j]}});
+    pb.joints.push_back({{"name", sk.joints[j].name}, {"parent", sk.joints[j].parent}, {"member", member[j]},
+                         {"hidden", static_cast<bool>(hidden[j])}});
+    if (hidden[j]) continue;
     const int p = sk.joints[j].parent;
     // BVH: a bone runs parent origin -> child origin. ASF: every bone has its own end.
-    if (p >= 0 && end_point[p] < 0) pb.segments.push_back({p, j, member[p]});
+    if (p >= 0 && !hidden[p] && end_point[p] < 0) pb.segments.push_back({p, j, member[p]});
     if (end_point[j] >= 0) pb.segments.push_back({j, end_point[j], member[j]});
   }
+  pb.root_point = match.root >= 0 ? match.root : 0;
   const double scale = match.meters_per_unit > 0 ? match.meters_per_unit : 1.0;
   pb.xyz.resize(static_cast<size_t>(frames) * pb.points * 3);
   std::vector<Eigen::Vector3d> origins;
@@ -253,6 +261,7 @@ Result<std::string> RenderClipPage(const ClipPage& page) {
   data["fps"] = kFeatureRate;
   data["frames"] = frames;
   data["points"] = pb.points;
+  data["root_point"] = pb.root_point;
   data["joints"] = std::move(pb.joints);
   data["segments"] = std::move(pb.segments);
   EncodePositions(pb.xyz, pb.points * 3, &data);

@@ -118,7 +118,9 @@ void WriteWorstClipPages(const std::string& model_path, const natmo::Ensemble& e
         so.set_member_frames(true);
         natmo::server::FillResponse(ens, s, so, &r);
         NATMO_ASSIGN_OR_RETURN(std::string html, natmo::report::RenderClipPage({path, &m, &r, &info, "index.html"}));
-        const std::string name = natmo::report::PageFileName(entry.category + "-" + fs::path(path).filename().string(), &taken);
+        const std::string file = fs::path(path).filename().string();
+        const std::string name =  // test-set files already start with their category
+            natmo::report::PageFileName(file.rfind(entry.category, 0) == 0 ? file : entry.category + "-" + file, &taken);
         NATMO_RETURN_IF_ERROR(natmo::WriteFileAtomic((fs::path(out) / "clips" / name).string(), html));
         entry.href = name;
         entry.score = r.score();

@@ -171,6 +171,40 @@ TEST_F(ClipReportTest, CorruptedLimbIsFlaggedOnThePage) {
   ASSERT_EQ(flagged.size(), static_cast<size_t>(r.flagged_size()));
 }
 
+// A static joint above the body's root (Bandai-Namco's joint_Root on the floor) is hidden:
+// no bone runs from the floor to the hips, and the camera follows the hips.
+TEST_F(ClipReportTest, JointsAboveTheBodyRootAreHidden) {
+  const Motion walk = testing::SyntheticWalk(5, 60);
+  Motion m = walk;
+  Joint floor;
+  floor.name = "joint_Root";
+  m.skeleton.joints.insert(m.skeleton.joints.begin(), floor);
+  for (size_t j = 1; j < m.skeleton.joints.size(); ++j) m.skeleton.joints[j].parent += 1;
+  const int nj = m.skeleton.num_joints();
+  m.rotations.clear();
+  m.translations.clear();
+  for (int f = 0; f < walk.num_frames; ++f) {
+    m.rotations.push_back(Eigen::Quaterniond::Identity());
+    m.translations.push_back(Eigen::Vector3d::Zero());
+    for (int j = 0; j + 1 < nj; ++j) {
+      m.rotations.push_back(walk.rotation(f, j));
+      m.translations.push_back(walk.translation(f, j));
+    }
+  }
+  ASSERT_TRUE(m.Validate().ok()) << m.Validate().ToString();
+  const v1::ScoreSequenceResponse r = Score(m);
+  auto html = report::RenderClipPage({"floor.bvh", &m, &r, info_, ""});
+  ASSERT_TRUE(html.ok()) << html.status().ToString();
+  const json d = PageData(*html);
+  EXPECT_TRUE(d["joints"][0]["hidden"].get<bool>());
+  EXPECT_FALSE(d["joints"][1]["hidden"].get<bool>());
+  EXPECT_EQ(d["root_point"], 1);
+  for (const auto& seg : d["segments"]) {
+    EXPECT_NE(seg[0], 0);
+    EXPECT_NE(seg[1], 0);
+  }
+}
+
 TEST_F(ClipReportTest, BadInputsAreClearErrors) {
   const Motion clip = testing::SyntheticWalk(3, 90);
   v1::ScoreSequenceResponse r = Score(clip);

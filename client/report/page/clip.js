@@ -112,11 +112,12 @@
   // Figure size and floor from the first frame.
   const tmp = new THREE.Vector3();
   const box = new THREE.Box3();
-  for (let p = 0; p < P; p++) box.expandByPoint(point(0, p, tmp));
+  const visible = (p) => p >= D.joints.length || !D.joints[p].hidden;
+  for (let p = 0; p < P; p++) if (visible(p)) box.expandByPoint(point(0, p, tmp));
   const size = Math.max(0.5, box.max.y - box.min.y);
   let floorY = Infinity;
   for (let f = 0; f < T; f += Math.max(1, Math.floor(T / 200)))
-    for (let p = 0; p < P; p++) floorY = Math.min(floorY, point(f, p, tmp).y);
+    for (let p = 0; p < P; p++) if (visible(p)) floorY = Math.min(floorY, point(f, p, tmp).y);
   const grid = new THREE.GridHelper(40 * size, 40, 0x999999, 0xcccccc);
   grid.position.y = floorY;
   scene.add(grid);
@@ -130,11 +131,11 @@
     scene.add(mesh);
     return { a, b, m, mesh };
   });
-  const joints = D.joints.map((j, i) => {
-    const mesh = new THREE.Mesh(jointGeometry, new THREE.MeshLambertMaterial());
-    mesh.scale.setScalar(radius * (j.member >= 0 ? 1.7 : 1.1));
-    scene.add(mesh);
-    return { i, m: j.member, mesh };
+  const joints = D.joints.map((j, i) => ({ i, m: j.member, hidden: j.hidden })).filter((j) => !j.hidden).map((j) => {
+    j.mesh = new THREE.Mesh(jointGeometry, new THREE.MeshLambertMaterial());
+    j.mesh.scale.setScalar(radius * (j.m >= 0 ? 1.7 : 1.1));
+    scene.add(j.mesh);
+    return j;
   });
 
   const camera = new THREE.PerspectiveCamera(40, canvas.clientWidth / canvas.clientHeight, 0.01, 1000);
@@ -147,7 +148,7 @@
   const up = new THREE.Vector3(0, 1, 0);
   const va = new THREE.Vector3(), vb = new THREE.Vector3(), dir = new THREE.Vector3();
   let frame = 0;
-  let lastRoot = point(0, 0, new THREE.Vector3());
+  let lastRoot = point(0, D.root_point, new THREE.Vector3());
   function pose(f) {
     for (const bone of bones) {
       point(f, bone.a, va);
@@ -165,7 +166,7 @@
       point(f, j.i, j.mesh.position);
       j.mesh.material.color.setRGB(...heat(memberScore(f, j.m)));
     }
-    const root = point(f, 0, va);
+    const root = point(f, D.root_point, va);
     if (document.getElementById('follow').checked) {
       dir.subVectors(root, lastRoot);
       camera.position.add(dir);
