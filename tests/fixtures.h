@@ -51,8 +51,13 @@ inline Motion SyntheticWalk(uint64_t seed, int frames, double rate = 30.0) {
   std::vector<Eigen::Vector3d> axis(nj), amp(nj);
   std::vector<double> phase(nj);
   for (int j = 1; j < nj; ++j) {
-    axis[j] = Eigen::Vector3d(n01(g), n01(g), n01(g)).normalized();
-    amp[j] = Eigen::Vector3d(0.2 + 0.3 * u(g), 0.05 * u(g), 0.05 * u(g));
+    // Draws in named statements: the order in which a call's arguments are evaluated is
+    // unspecified (GCC right to left, clang left to right), and the clip must not depend
+    // on the compiler. This order reproduces the clips GCC always drew.
+    const double az = n01(g), ay = n01(g), ax = n01(g);
+    axis[j] = Eigen::Vector3d(ax, ay, az).normalized();
+    const double a2 = u(g), a1 = u(g), a0 = u(g);
+    amp[j] = Eigen::Vector3d(0.2 + 0.3 * a0, 0.05 * a1, 0.05 * a2);
     phase[j] = 2 * M_PI * u(g);
   }
   double heading = 2 * M_PI * u(g);
