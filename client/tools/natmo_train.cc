@@ -77,6 +77,13 @@ int main(int argc, char** argv) {
   app.add_option("--seed", train.seed, "Random seed; equal seeds give equal models")->capture_default_str();
   app.add_option("--max-iterations", train.fit.max_iterations, "EM iterations at most")->capture_default_str();
   app.add_option("--tolerance", train.fit.tolerance, "Stop when log-likelihood/frame gains less")->capture_default_str();
+  app.add_option("--feature-noise", train.feature_noise,
+                 "Feature noise (std, ~0.3 deg at 0.003) every state/component must allow; 0 disables")
+      ->capture_default_str();
+  app.add_option("--window-frames", train.window_frames, "Frames (30 Hz) of the windowed per-frame score")
+      ->capture_default_str();
+  app.add_option("--trim", train.trim_fraction, "Fraction of each tail trimmed for the normalization statistics")
+      ->capture_default_str();
   bool raw_pca = false;
   app.add_flag("--raw-pca", raw_pca, "PCA on raw features as in the paper (default: standardized features)");
   app.add_option("--checkpoint-dir", train.checkpoint_dir, "Save each finished member here; a rerun resumes");

@@ -10,7 +10,6 @@
 #include <zlib.h>
 
 #include <nlohmann/json.hpp>
-#include <regex>
 
 #include "core/bundle/bundle_io.h"
 #include "core/ensemble/clip_scoring.h"
@@ -44,10 +43,14 @@ std::vector<int16_t> Inflate(const std::string& b64) {
 }
 
 json PageData(const std::string& html) {
-  std::smatch m;
-  const std::regex re("<script id=\"natmo-data\" type=\"application/json\">([^]*?)</script>");
-  EXPECT_TRUE(std::regex_search(html, m, re));
-  std::string text = m[1].str();
+  // Plain find, not std::regex: libstdc++'s regex recurses per character and overflows the
+  // stack on a megabyte page.
+  const std::string open = "<script id=\"natmo-data\" type=\"application/json\">";
+  const size_t begin = html.find(open);
+  EXPECT_NE(begin, std::string::npos);
+  if (begin == std::string::npos) return json::object();
+  const size_t end = html.find("</script>", begin);
+  std::string text = html.substr(begin + open.size(), end - begin - open.size());
   for (size_t at = text.find("<\\/"); at != std::string::npos; at = text.find("<\\/", at)) text.replace(at, 3, "</");
   return json::parse(text);
 }
