@@ -145,13 +145,16 @@ int main(int argc, char** argv) {
     bundle = std::move(b).value();
   }
   if (reproducible) {
-    // Where the file goes is not part of what it is: drop "--out PATH" from the record.
+    // Where the file goes and how much is logged are not part of what it is: drop
+    // "--out PATH" and the output flags from the record.
     std::string cmd;
     for (int i = 0; i < argc; ++i) {
-      if (std::string(argv[i]) == "--out") {
+      const std::string arg = argv[i];
+      if (arg == "--out") {
         ++i;
         continue;
       }
+      if (arg == "-q" || arg == "--quiet" || arg == "-v" || arg == "--verbose" || arg == "--json") continue;
       cmd += (cmd.empty() ? "" : " ") + std::string(i == 0 ? "natmo-train" : argv[i]);
     }
     bundle.mutable_provenance()->set_command_line(cmd);

@@ -21,7 +21,7 @@ struct Normalization {
   double stddev = 1.0;
   // Windowed per-frame means (window_frames long) on the training data: the scale for
   // per-frame (time-localized) scores.
-  int window_frames = 30;
+  int window_frames = 3;
   double window_mean = 0.0;
   double window_stddev = 1.0;
 };

@@ -57,7 +57,11 @@ struct TrainOptions {
   // and component must allow; 0 disables.
   double feature_noise = 0.003;
   double trim_fraction = 0.05;  // of each tail, for the normalization statistics
-  int window_frames = 30;       // per-frame (time-localized) scores: 1 s at 30 Hz
+  // Per-frame (time-localized) scores: the trailing mean over this many frames (0.1 s at
+  // 30 Hz). Short, so that a 1-3 frame pop or a bad blend is not averaged away: on the
+  // Bandai split, 30 -> 10 -> 5 -> 3 frames took the HMM ensemble's AUC 0.760 -> 0.792 ->
+  // 0.839 -> 0.853 (bad transitions 0.34 -> 0.86, glitches 0.57 -> 0.91; docs/RESULTS.md).
+  int window_frames = 3;
   std::string checkpoint_dir;   // finished members are saved here and reused on restart
   std::string name;             // bundle name (default "<profile>-<method>-<ensemble|single>")
   int64_t version = 0;          // bundle version (default: UTC seconds of training start)
