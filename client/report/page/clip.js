@@ -237,7 +237,12 @@
     }
   }
   heatCanvas.getContext('2d').putImageData(img, 0, 0);
-  document.getElementById('heat-labels').innerHTML = R.members.map((m) => '<div>' + m.name + '</div>').join('');
+  const heatLabels = document.getElementById('heat-labels');
+  for (const m of R.members) {  // textContent: names come from the model file, never markup
+    const div = document.createElement('div');
+    div.textContent = m.name;
+    heatLabels.appendChild(div);
+  }
   heatCanvas.addEventListener('click', (e) => {
     const r = heatCanvas.getBoundingClientRect();
     seek(Math.round(((e.clientX - r.left) / r.width) * (T - 1)));
