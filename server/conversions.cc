@@ -80,6 +80,14 @@ Result<std::vector<CanonicalFrame>> ClipFrames(const v1::Clip& clip, const Ensem
   return InvalidArgument("the clip has neither a motion file nor frames");
 }
 
+Result<v1::ScoreSequenceResponse> ScoreMotionResponse(const Ensemble& ensemble, const Motion& motion,
+                                                      const v1::ScoreOptions& options) {
+  NATMO_ASSIGN_OR_RETURN(ClipScore s, ScoreMotion(ensemble, motion));
+  v1::ScoreSequenceResponse r;
+  FillResponse(ensemble, s, options, &r);
+  return r;
+}
+
 void FillResponse(const Ensemble& e, const ClipScore& s, const v1::ScoreOptions& options,
                   v1::ScoreSequenceResponse* out) {
   out->set_model_name(e.info().name);

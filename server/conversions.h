@@ -27,6 +27,10 @@ Result<std::vector<CanonicalFrame>> ClipFrames(const v1::Clip& clip, const Ensem
 // The whole response (members, flags, frames) for one scored clip.
 void FillResponse(const Ensemble& ensemble, const ClipScore& score, const v1::ScoreOptions& options,
                   v1::ScoreSequenceResponse* out);
+// Scores a loaded clip offline and answers as the daemon would (natmo score --model-file,
+// natmo report, natmo-eval's clip pages).
+Result<v1::ScoreSequenceResponse> ScoreMotionResponse(const Ensemble& ensemble, const Motion& motion,
+                                                      const v1::ScoreOptions& options);
 
 void FillFrameScore(const Ensemble& ensemble, const StreamScorer::FrameResult& r, bool member_frames,
                     v1::FrameScore* out);

@@ -30,8 +30,8 @@ using Clock = std::chrono::steady_clock;
 
 struct BenchLoadOptions {
   RemoteOptions remote;
-  std::string file, asf;
-  double amc_rate = 120.0;
+  std::string file;
+  MotionFileOptions motion;
   int streams = 64;
   int unary = 0;
   double rate = 30.0;
@@ -189,10 +189,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
   if (o.streams < 0 || o.unary < 0 || o.streams + o.unary == 0)
     return fail(InvalidArgument("--streams and --unary: at least one client"));
   if (!(o.rate > 0) || !(o.seconds > 0)) return fail(InvalidArgument("--rate and --seconds must be positive"));
-  MotionFileOptions mo;
-  mo.asf_path = o.asf;
-  mo.amc_frame_rate = o.amc_rate;
-  auto motion = LoadMotionFile(o.file, mo);
+  auto motion = LoadMotionFile(o.file, o.motion);
   if (!motion.ok()) return fail(motion.status());
   auto at_rate = Resample(*motion, o.rate);
   if (!at_rate.ok()) return fail(at_rate.status());
@@ -211,14 +208,10 @@ int RunBenchLoad(const BenchLoadOptions& o) {
   if (!profile.ok()) return fail(profile.status());
   auto frames = client::FramesFromMotion(*at_rate, *profile);
   if (!frames.ok()) return fail(frames.status());
-  auto clip = client::ClipFromFile(o.file, o.asf, o.amc_rate);
+  auto clip = client::ClipFromFile(o.file, o.motion.asf_path, o.motion.amc_frame_rate);
   if (!clip.ok()) return fail(clip.status());
-  std::vector<v1::Naturalness::Stub*> stubs;
-  std::vector<std::unique_ptr<v1::Naturalness::Stub>> owned;
-  for (auto& c : clients) {
-    owned.push_back(v1::Naturalness::NewStub(c->channel()));
-    stubs.push_back(owned.back().get());
-  }
+  std::vector<std::unique_ptr<v1::Naturalness::Stub>> stubs;
+  for (auto& c : clients) stubs.push_back(v1::Naturalness::NewStub(c->channel()));
 
   v1::StreamStart start;
   start.mutable_model()->set_name(info->name());
@@ -229,7 +222,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
   const size_t ticks = static_cast<size_t>(o.seconds * o.rate);
   std::vector<std::unique_ptr<LoadStream>> streams;
   for (int i = 0; i < o.streams; ++i)
-    streams.push_back(std::make_unique<LoadStream>(stubs[i % stubs.size()], start, &*frames, o.rate / kFeatureRate, ticks));
+    streams.push_back(std::make_unique<LoadStream>(stubs[i % stubs.size()].get(), start, &*frames, o.rate / kFeatureRate, ticks));
 
   // Unary clients: closed loop, one thread each.
   std::atomic<bool> stop{false};
@@ -295,8 +288,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
     if (!s->status().ok()) {
       ++stream_errors;
       std::lock_guard<std::mutex> lock(err_mu);
-      if (first_error.empty()) first_error = fmt::format("stream: {} {}", static_cast<int>(s->status().error_code()),
-                                                         s->status().error_message());
+      if (first_error.empty()) first_error = "stream: " + client::FromGrpcStatus(s->status()).ToString();
     }
   }
   nlohmann::json out = {{"server", o.remote.client.address}, {"model", info->name() + " v" + std::to_string(info->version())},
@@ -352,8 +344,7 @@ void AddBenchLoadCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--rate", o->rate, "Frames per second each stream sends")->capture_default_str();
   cmd->add_option("--seconds", o->seconds, "How long to send")->capture_default_str();
   cmd->add_option("--connections", o->channels, "TCP connections (default: one per 100 clients)");
-  cmd->add_option("--asf", o->asf, "Skeleton for .amc files");
-  cmd->add_option("--amc-rate", o->amc_rate, "Capture rate of .amc files in Hz")->capture_default_str();
+  AddMotionFileOptions(cmd, &o->motion);
   cmd->add_flag("--json", o->json, "Print JSON");
   cmd->callback([o, exit_code] { *exit_code = RunBenchLoad(*o); });
 }

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "client/cli/commands.h"
+#include "client/cli/remote.h"
 #include "core/features/features.h"
 #include "core/features/groups.h"
 #include "core/motion/motion_file.h"
@@ -18,17 +19,13 @@ namespace {
 
 struct InspectOptions {
   std::vector<std::string> files;
-  std::string asf;
-  double amc_rate = 120.0;
+  MotionFileOptions motion;
   std::string profile;
   bool json = false;
 };
 
 Result<nlohmann::json> Inspect(const std::string& path, const InspectOptions& o) {
-  MotionFileOptions mo;
-  mo.asf_path = o.asf;
-  mo.amc_frame_rate = o.amc_rate;
-  NATMO_ASSIGN_OR_RETURN(Motion motion, LoadMotionFile(path, mo));
+  NATMO_ASSIGN_OR_RETURN(Motion motion, LoadMotionFile(path, o.motion));
   ProfileMatch match;
   if (o.profile.empty()) {
     NATMO_ASSIGN_OR_RETURN(match, MatchAnyProfile(motion.skeleton));
@@ -96,8 +93,7 @@ void AddInspectCommand(CLI::App& app, int* exit_code) {
   auto opts = std::make_shared<InspectOptions>();
   CLI::App* cmd = app.add_subcommand("inspect", "Show skeleton, profile, frames, rate, pieces and feature groups");
   cmd->add_option("files", opts->files, "Motion files (.bvh, .amc)")->required();
-  cmd->add_option("--asf", opts->asf, "Skeleton for .amc files (default: the .asf beside it)");
-  cmd->add_option("--amc-rate", opts->amc_rate, "Capture rate of .amc files in Hz")->capture_default_str();
+  AddMotionFileOptions(cmd, &opts->motion);
   cmd->add_option("--profile", opts->profile, "Skeleton profile name or file (default: detect)");
   cmd->add_flag("--json", opts->json, "Print JSON (one array of objects)");
   cmd->callback([opts, exit_code] {

@@ -14,4 +14,9 @@ void AddRemoteOptions(CLI::App* cmd, RemoteOptions* o) {
   cmd->add_option("--model-version", o->model_version, "Model version (default: newest)");
 }
 
+void AddMotionFileOptions(CLI::App* cmd, MotionFileOptions* o) {
+  cmd->add_option("--asf", o->asf_path, "Skeleton for .amc files (default: the .asf beside it)");
+  cmd->add_option("--amc-rate", o->amc_frame_rate, "Capture rate of .amc files in Hz")->capture_default_str();
+}
+
 }  // namespace natmo::cli

@@ -1,5 +1,4 @@
-// Options every remote sub-command shares (address, TLS, deadline, model) and the
-// motion -> request-frame conversion the streaming commands use.
+// Options the sub-commands share: server address, TLS, deadline and model; motion-file flags.
 #pragma once
 
 #include <CLI/CLI.hpp>
@@ -9,6 +8,7 @@
 
 #include "client/lib/natmo_client.h"
 #include "core/motion/motion.h"
+#include "core/motion/motion_file.h"
 #include "core/motion/profile.h"
 
 namespace natmo::cli {
@@ -27,6 +27,9 @@ struct RemoteOptions {
 
 // Adds --server, --tls-ca, --tls-cert, --tls-key, --tls-server-name, --deadline, --model, --model-version.
 void AddRemoteOptions(CLI::App* cmd, RemoteOptions* o);
+
+// Adds --asf and --amc-rate, for every sub-command that reads motion files.
+void AddMotionFileOptions(CLI::App* cmd, MotionFileOptions* o);
 
 
 }  // namespace natmo::cli

@@ -11,7 +11,6 @@
 #include "client/cli/remote.h"
 #include "core/bundle/bundle_io.h"
 #include "core/common/file_util.h"
-#include "core/ensemble/clip_scoring.h"
 #include "core/motion/motion_file.h"
 #include "server/conversions.h"
 
@@ -40,23 +39,16 @@ struct ScoreOptions {
   RemoteOptions remote;
   std::vector<std::string> files;
   std::string model_file;  // offline
-  std::string asf;
-  double amc_rate = 120.0;
+  MotionFileOptions motion;
   bool json = false, frames = false, members = false;
 };
 
 Result<v1::ScoreSequenceResponse> ScoreOffline(const Ensemble& e, const std::string& path, const ScoreOptions& o) {
-  MotionFileOptions mo;
-  mo.asf_path = o.asf;
-  mo.amc_frame_rate = o.amc_rate;
-  NATMO_ASSIGN_OR_RETURN(Motion m, LoadMotionFile(path, mo));
-  NATMO_ASSIGN_OR_RETURN(ClipScore s, ScoreMotion(e, m));
-  v1::ScoreSequenceResponse r;
+  NATMO_ASSIGN_OR_RETURN(Motion m, LoadMotionFile(path, o.motion));
   v1::ScoreOptions so;
   so.set_omit_frames(!o.frames);
   so.set_member_frames(o.members);
-  server::FillResponse(e, s, so, &r);
-  return r;
+  return server::ScoreMotionResponse(e, m, so);
 }
 
 void PrintScoreTable(const std::string& file, const v1::ScoreSequenceResponse& r, bool members) {
@@ -95,7 +87,7 @@ int RunScore(const ScoreOptions& o) {
       r = ScoreOffline(*offline, f, o);
     } else {
       v1::ScoreSequenceRequest req;
-      auto clip = client::ClipFromFile(f, o.asf, o.amc_rate);
+      auto clip = client::ClipFromFile(f, o.motion.asf_path, o.motion.amc_frame_rate);
       if (!clip.ok()) {
         r = clip.status();
       } else {
@@ -128,8 +120,8 @@ int RunScore(const ScoreOptions& o) {
 // ----- stream ------------------------------------------------------------------------
 struct StreamOptions {
   RemoteOptions remote;
-  std::string file, asf;
-  double amc_rate = 120.0;
+  std::string file;
+  MotionFileOptions motion;
   bool fast = false, json = false;
 };
 
@@ -140,10 +132,7 @@ int RunStream(const StreamOptions& o) {
   if (!info.ok()) return Error("stream", info.status());
   auto profile = FindProfile(info->profile());
   if (!profile.ok()) return Error("stream", profile.status());
-  MotionFileOptions mo;
-  mo.asf_path = o.asf;
-  mo.amc_frame_rate = o.amc_rate;
-  auto motion = LoadMotionFile(o.file, mo);
+  auto motion = LoadMotionFile(o.file, o.motion);
   if (!motion.ok()) return Error("stream", motion.status());
   auto frames = client::FramesFromMotion(*motion, *profile);
   if (!frames.ok()) return Error("stream", frames.status());
@@ -240,8 +229,7 @@ void AddRemoteCommands(CLI::App& app, int* exit_code) {
     cmd->add_option("files", o->files, "Motion files (.bvh, .amc)")->required();
     AddRemoteOptions(cmd, &o->remote);
     cmd->add_option("--model-file", o->model_file, "Score offline with this model bundle instead of a server");
-    cmd->add_option("--asf", o->asf, "Skeleton for .amc files");
-    cmd->add_option("--amc-rate", o->amc_rate, "Capture rate of .amc files in Hz")->capture_default_str();
+    AddMotionFileOptions(cmd, &o->motion);
     cmd->add_flag("--frames", o->frames, "Include per-frame scores");
     cmd->add_flag("--member-frames", o->members, "Include every member's per-frame scores (with --frames)");
     cmd->add_flag("--json", o->json, "Print JSON");
@@ -253,8 +241,7 @@ void AddRemoteCommands(CLI::App& app, int* exit_code) {
     cmd->add_option("file", o->file, "Motion file")->required();
     AddRemoteOptions(cmd, &o->remote);
     o->remote.client.deadline_seconds = 0;
-    cmd->add_option("--asf", o->asf, "Skeleton for .amc files");
-    cmd->add_option("--amc-rate", o->amc_rate, "Capture rate of .amc files in Hz")->capture_default_str();
+    AddMotionFileOptions(cmd, &o->motion);
     cmd->add_flag("--fast", o->fast, "Send as fast as possible instead of at the clip's rate");
     cmd->add_flag("--json", o->json, "One JSON object per line");
     cmd->callback([o, exit_code] { *exit_code = RunStream(*o); });

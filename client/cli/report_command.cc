@@ -12,7 +12,6 @@
 #include "client/report/clip_report.h"
 #include "core/bundle/bundle_io.h"
 #include "core/common/file_util.h"
-#include "core/ensemble/clip_scoring.h"
 #include "core/motion/motion_file.h"
 #include "server/conversions.h"
 #include "server/model_registry.h"
@@ -23,8 +22,8 @@ namespace {
 struct ReportOptions {
   RemoteOptions remote;
   std::vector<std::string> files;
-  std::string model_file, out_dir, asf, title = "natmo report";
-  double amc_rate = 120.0;
+  std::string model_file, out_dir, title = "natmo report";
+  MotionFileOptions motion;
   bool json = false;
   bool server_given = false;
 };
@@ -49,12 +48,9 @@ class OfflineScorer : public Scorer {
   }
   const v1::ModelInfo& model() const override { return info_; }
   Result<v1::ScoreSequenceResponse> Score(const std::string&, const Motion& motion) override {
-    NATMO_ASSIGN_OR_RETURN(ClipScore s, ScoreMotion(*ensemble_, motion));
-    v1::ScoreSequenceResponse r;
     v1::ScoreOptions so;
     so.set_member_frames(true);
-    server::FillResponse(*ensemble_, s, so, &r);
-    return r;
+    return server::ScoreMotionResponse(*ensemble_, motion, so);
   }
 
  private:
@@ -74,7 +70,7 @@ class RemoteScorer : public Scorer {
   const v1::ModelInfo& model() const override { return info_; }
   Result<v1::ScoreSequenceResponse> Score(const std::string& path, const Motion&) override {
     v1::ScoreSequenceRequest req;
-    NATMO_ASSIGN_OR_RETURN(*req.mutable_clip(), client::ClipFromFile(path, options_.asf, options_.amc_rate));
+    NATMO_ASSIGN_OR_RETURN(*req.mutable_clip(), client::ClipFromFile(path, options_.motion.asf_path, options_.motion.amc_frame_rate));
     // Pin the version GetModel described, so a reload between clips cannot mix models.
     req.mutable_model()->set_name(info_.name());
     req.mutable_model()->set_version(info_.version());
@@ -110,21 +106,14 @@ int RunReport(ReportOptions o) {
     report::IndexEntry entry;
     entry.title = path;
     Status status = [&]() -> Status {
-      MotionFileOptions mo;
-      mo.asf_path = o.asf;
-      mo.amc_frame_rate = o.amc_rate;
-      NATMO_ASSIGN_OR_RETURN(Motion motion, LoadMotionFile(path, mo));
+      NATMO_ASSIGN_OR_RETURN(Motion motion, LoadMotionFile(path, o.motion));
       NATMO_ASSIGN_OR_RETURN(v1::ScoreSequenceResponse r, (*scorer)->Score(path, motion));
       report::ClipPage page{path, &motion, &r, &model, "../index.html"};
       NATMO_ASSIGN_OR_RETURN(std::string html, report::RenderClipPage(page));
       const std::string name = "clips/" + report::PageFileName(path, &taken);
       NATMO_RETURN_IF_ERROR(WriteFileAtomic((std::filesystem::path(o.out_dir) / name).string(), html));
       entry.href = name;
-      entry.score = r.score();
-      entry.threshold = r.threshold();
-      entry.natural = r.natural();
-      entry.worst_member = r.worst_member();
-      entry.flagged.assign(r.flagged().begin(), r.flagged().end());
+      entry.SetScores(r);
       return Status::Ok();
     }();
     if (!status.ok()) {
@@ -168,8 +157,7 @@ void AddReportCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--model-file", o->model_file, "Score offline with this model bundle (same as --model FILE)");
   cmd->add_option("-o,--out", o->out_dir, "Output directory (index.html, clips/*.html)")->required();
   cmd->add_option("--title", o->title, "Index page heading")->capture_default_str();
-  cmd->add_option("--asf", o->asf, "Skeleton for .amc files");
-  cmd->add_option("--amc-rate", o->amc_rate, "Capture rate of .amc files in Hz")->capture_default_str();
+  AddMotionFileOptions(cmd, &o->motion);
   cmd->add_flag("--json", o->json, "Print the pages written and their scores as JSON");
   cmd->callback([o, cmd, exit_code] {
     o->server_given = cmd->get_option("--server")->count() > 0;

@@ -35,10 +35,16 @@ struct IndexEntry {
   std::string category;  // optional (natmo-eval: the test-set category)
   std::string error;     // non-empty: this clip failed, and why
   double score = 0.0;
-  double threshold = 0.0;
   bool natural = true;
   std::string worst_member;
   std::vector<std::string> flagged;
+  // The verdict fields from a clip's score.
+  void SetScores(const v1::ScoreSequenceResponse& r) {
+    score = r.score();
+    natural = r.natural();
+    worst_member = r.worst_member();
+    flagged.assign(r.flagged().begin(), r.flagged().end());
+  }
 };
 
 // Clips ranked by score, worst first; failed clips listed last with their errors.

@@ -112,21 +112,16 @@ void WriteWorstClipPages(const std::string& model_path, const natmo::Ensemble& e
       entry.category = category;
       natmo::Status st = [&]() -> natmo::Status {
         NATMO_ASSIGN_OR_RETURN(natmo::Motion m, natmo::LoadMotionFile(path, mo));
-        NATMO_ASSIGN_OR_RETURN(natmo::ClipScore s, natmo::ScoreMotion(ens, m));
-        natmo::v1::ScoreSequenceResponse r;
         natmo::v1::ScoreOptions so;
         so.set_member_frames(true);
-        natmo::server::FillResponse(ens, s, so, &r);
+        NATMO_ASSIGN_OR_RETURN(natmo::v1::ScoreSequenceResponse r, natmo::server::ScoreMotionResponse(ens, m, so));
         NATMO_ASSIGN_OR_RETURN(std::string html, natmo::report::RenderClipPage({path, &m, &r, &info, "index.html"}));
         const std::string file = fs::path(path).filename().string();
         const std::string name =  // test-set files already start with their category
             natmo::report::PageFileName(file.rfind(entry.category, 0) == 0 ? file : entry.category + "-" + file, &taken);
         NATMO_RETURN_IF_ERROR(natmo::WriteFileAtomic((fs::path(out) / "clips" / name).string(), html));
         entry.href = name;
-        entry.score = r.score();
-        entry.natural = r.natural();
-        entry.worst_member = r.worst_member();
-        entry.flagged.assign(r.flagged().begin(), r.flagged().end());
+        entry.SetScores(r);
         w["page"] = "clips/" + name;
         return natmo::Status::Ok();
       }();

@@ -26,8 +26,9 @@ HmmModel::HmmModel(HmmParams p) : p_(std::move(p)) {
   transition_t_ = p_.transition.transpose();
   log_transition_ = p_.transition.array().max(1e-300).log();
   log_initial_ = p_.initial.array().max(1e-300).log();
-  inv_var_ = p_.variances.cwiseInverse();
-  log_norm_ = -0.5 * (p_.variances.array().log().rowwise().sum() + static_cast<double>(dims()) * kLog2Pi);
+  const Eigen::MatrixXd inv_var = p_.variances.cwiseInverse();
+  const Eigen::VectorXd log_norm =
+      -0.5 * (p_.variances.array().log().rowwise().sum() + static_cast<double>(dims()) * kLog2Pi);
   // Scoring vectors are padded to whole SIMD packets (8 floats) with zero-probability
   // states: the matrix-vector product then has no scalar tail.
   const Eigen::Index k = p_.num_states(), padded = (k + 7) / 8 * 8;
@@ -35,9 +36,9 @@ HmmModel::HmmModel(HmmParams p) : p_(std::move(p)) {
   transition_t_f_.topLeftCorner(k, k) = transition_t_.cast<float>();
   initial_f_ = Eigen::VectorXf::Zero(padded);
   initial_f_.head(k) = p_.initial.cast<float>();
-  emit_quad_ = -0.5 * inv_var_;
-  emit_lin_ = p_.means.cwiseProduct(inv_var_);
-  emit_const_ = log_norm_ - 0.5 * p_.means.cwiseAbs2().cwiseProduct(inv_var_).rowwise().sum();
+  emit_quad_ = -0.5 * inv_var;
+  emit_lin_ = p_.means.cwiseProduct(inv_var);
+  emit_const_ = log_norm - 0.5 * p_.means.cwiseAbs2().cwiseProduct(inv_var).rowwise().sum();
 }
 
 int64_t HmmModel::num_parameters() const {

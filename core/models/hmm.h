@@ -62,8 +62,6 @@ class HmmModel final : public SequenceModel {
   Eigen::MatrixXd transition_t_;   // A^T, for column-major matrix-vector products
   Eigen::MatrixXd log_transition_;  // for the log-space fallback
   Eigen::VectorXd log_initial_;
-  Eigen::MatrixXd inv_var_;
-  Eigen::VectorXd log_norm_;
 };
 
 }  // namespace natmo

@@ -32,7 +32,14 @@ double ClockGhz() {
     if (line.rfind("cpu MHz", 0) == 0) return std::atof(line.substr(line.find(':') + 1).c_str()) / 1000.0;
   return 2.0;
 }
-double PeakGflops(bool single = false) { return (single ? 32.0 : 16.0) * ClockGhz(); }
+double PeakGflops(bool single) { return (single ? 32.0 : 16.0) * ClockGhz(); }
+
+// "gflops" and "peak_fraction" for `flops` counted per benchmark iteration.
+void SetFlopCounters(benchmark::State& state, double flops, bool single) {
+  const double gflop = flops * static_cast<double>(state.iterations()) / 1e9;
+  state.counters["gflops"] = benchmark::Counter(gflop, benchmark::Counter::kIsRate);
+  state.counters["peak_fraction"] = benchmark::Counter(gflop / PeakGflops(single), benchmark::Counter::kIsRate);
+}
 
 Eigen::MatrixXd RandomData(int t, int d, uint64_t seed) {
   std::mt19937_64 g(seed);
@@ -58,9 +65,7 @@ void BM_HmmForward(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(model.LogLikelihood(x, &pf));
   state.SetItemsProcessed(state.iterations() * x.rows());
   const double flops = (2.0 * k * k + 4.0 * k * d) * x.rows();
-  state.counters["gflops"] = benchmark::Counter(flops * state.iterations() / 1e9, benchmark::Counter::kIsRate);
-  state.counters["peak_fraction"] =
-      benchmark::Counter(flops * state.iterations() / 1e9 / PeakGflops(/*single=*/true), benchmark::Counter::kIsRate);
+  SetFlopCounters(state, flops, /*single=*/true);
 }
 BENCHMARK(BM_HmmForward)->Args({60, 8})->Args({60, 20})->Args({180, 34})->Unit(benchmark::kMillisecond);
 
@@ -103,9 +108,7 @@ void BM_MixtureEStep(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(model.LogLikelihood(x, &pf));
   state.SetItemsProcessed(state.iterations() * x.rows());
   const double flops = 2.0 * k * d * x.rows();
-  state.counters["gflops"] = benchmark::Counter(flops * state.iterations() / 1e9, benchmark::Counter::kIsRate);
-  state.counters["peak_fraction"] =
-      benchmark::Counter(flops * state.iterations() / 1e9 / PeakGflops(), benchmark::Counter::kIsRate);
+  SetFlopCounters(state, flops, /*single=*/false);
 }
 BENCHMARK(BM_MixtureEStep)->Args({500, 8})->Args({500, 151})->Unit(benchmark::kMillisecond);
 

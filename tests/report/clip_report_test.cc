@@ -237,9 +237,9 @@ TEST(ReportIndexTest, RanksWorstFirstEscapesAndListsFailuresLast) {
   v1::ModelInfo model;
   model.set_name("m");
   std::vector<report::IndexEntry> entries(3);
-  entries[0] = {"good.bvh", "clips/good.html", "natural", "", 1.5, -3, true, "head", {}};
-  entries[1] = {"<bad>.bvh", "clips/bad.html", "noise", "", -9.0, -3, false, "rwrist", {"rwrist", "right_arm"}};
-  entries[2] = {"broken.bvh", "", "", "INVALID_ARGUMENT: broken.bvh line 3", 0, 0, true, "", {}};
+  entries[0] = {"good.bvh", "clips/good.html", "natural", "", 1.5, true, "head", {}};
+  entries[1] = {"<bad>.bvh", "clips/bad.html", "noise", "", -9.0, false, "rwrist", {"rwrist", "right_arm"}};
+  entries[2] = {"broken.bvh", "", "", "INVALID_ARGUMENT: broken.bvh line 3", 0, true, "", {}};
   const std::string html = report::RenderIndexPage("t", model, entries);
   const size_t bad = html.find("&lt;bad&gt;.bvh"), good = html.find("good.bvh"), broken = html.find("broken.bvh");
   ASSERT_NE(bad, std::string::npos);
