@@ -47,6 +47,7 @@ add_library(natmo_offline
   train/fit_mixture.cc
   train/fit_hmm.cc
   train/fit_slds.cc
+  train/fit_tempo.cc
   train/trainer.cc
 )
 target_link_libraries(natmo_offline PUBLIC natmo_runtime Threads::Threads)

@@ -122,6 +122,13 @@ void PcaToProto(const Pca& pca, v1::Pca* out) {
   out->set_kept_variance(pca.kept_variance);
 }
 
+void TempoModelToProto(const TempoModel& tempo, v1::TempoModel* out) {
+  out->Clear();
+  ToProto(tempo.centroids, out->mutable_centroids());
+  FromVector(tempo.mean, out->mutable_mean());
+  FromVector(tempo.stddev, out->mutable_stddev());
+}
+
 void ModelToProto(const SequenceModel& model, v1::Member* out) {
   switch (model.family()) {
     case ModelFamily::kNaiveBayes: {
@@ -274,7 +281,14 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
     const auto& c = b.calibration();
     if (!(c.window_stddev() > 0) || !(c.tempo_stddev() > 0) || !std::isfinite(c.window_mean()) || !std::isfinite(c.tempo_mean()))
       return DataLoss(source + ": calibration statistics are invalid");
-    info.calibration = {true, c.window_mean(), c.window_stddev(), c.tempo_mean(), c.tempo_stddev()};
+    info.calibration = {true, c.window_mean(), c.window_stddev(), c.tempo_mean(), c.tempo_stddev(), {}};
+    if (c.has_tempo_model()) {
+      TempoModel& t = info.calibration.tempo;
+      NATMO_ASSIGN_OR_RETURN(t.centroids, FromProto(c.tempo_model().centroids(), source + ": tempo model centroids"));
+      t.mean = ToVector(c.tempo_model().mean());
+      t.stddev = ToVector(c.tempo_model().stddev());
+      NATMO_RETURN_IF_ERROR(t.Validate().WithContext(source));
+    }
   }
   return std::shared_ptr<const Ensemble>(std::make_shared<Ensemble>(std::move(info), std::move(profile), std::move(members)));
 }

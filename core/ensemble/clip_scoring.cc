@@ -57,7 +57,7 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
   const Calibration& cal = ensemble.info().calibration;
   if (cal.enabled) {
     out.window_z = (out.window_score - cal.window_mean) / cal.window_stddev;
-    out.tempo_z = -std::abs(tempo - cal.tempo_mean) / cal.tempo_stddev;
+    if (!cal.tempo.empty()) out.tempo_z = -std::abs(tempo - cal.tempo_mean) / cal.tempo_stddev;
     out.score = std::min({out.score, out.window_z, out.tempo_z});
   }
   out.sequence = std::move(sequence);
@@ -77,7 +77,7 @@ Result<ClipScore> ScoreCanonicalFramesFromFeatures(const Ensemble& ensemble, con
   if (cancel && cancel()) return Cancelled("scoring cancelled");
   NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(ensemble, fs));
   if (cancel && cancel()) return Cancelled("scoring cancelled");
-  TempoAccumulator tempo;
+  TempoAccumulator tempo(&ensemble.info().calibration.tempo);
   tempo.Add(fs);
   return Summarize(ensemble, std::move(s), fs.splits, tempo.Statistic());
 }
@@ -94,7 +94,10 @@ Result<ClipScore> ScoreMotion(const Ensemble& ensemble, const Motion& motion, co
 
 // ---------------------------------------------------------------------------------
 StreamScorer::StreamScorer(std::shared_ptr<const Ensemble> ensemble, double input_rate)
-    : ensemble_(std::move(ensemble)), input_rate_(input_rate), step_(input_rate / kFeatureRate) {
+    : ensemble_(std::move(ensemble)),
+      input_rate_(input_rate),
+      step_(input_rate / kFeatureRate),
+      tempo_(&ensemble_->info().calibration.tempo) {
   const auto& members = ensemble_->members();
   states_.resize(members.size());
   cumulative_.assign(members.size(), 0.0);

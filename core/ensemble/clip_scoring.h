@@ -21,8 +21,8 @@ struct ClipScore {
   // else the paper's sequence score.
   double score = 0.0;
   double window_z = 0.0;              // window_score as a z-score of training clips (calibrated only)
-  double tempo = 0.0;                 // TempoAccumulator statistic
-  double tempo_z = 0.0;               // -|tempo - mean| / stddev (calibrated only)
+  double tempo = 0.0;                 // TempoAccumulator statistic (0 without a tempo model)
+  double tempo_z = 0.0;               // -|tempo - mean| / stddev (with a tempo model only)
   SequenceScore sequence;             // the paper's min rule (sequence.score), per member, per frame
   Eigen::MatrixXd windowed;           // T x members trailing-window normalized scores
   std::vector<double> frame_score;    // per frame: min over members of `windowed`

@@ -10,6 +10,7 @@
 
 #include "core/common/status.h"
 #include "core/features/features.h"
+#include "core/features/tempo.h"
 #include "core/models/model.h"
 #include "core/models/pca.h"
 #include "core/motion/profile.h"
@@ -37,13 +38,14 @@ struct Member {
 };
 
 // natmo's extensions beyond the paper's min rule, calibrated on the training clips:
-// the windowed minimum (short glitches are not averaged away) and the tempo statistic
-// (time-stretched motion), both as z-scores; the final score is the minimum of the
-// sequence score and these.
+// the windowed minimum (short glitches are not averaged away) and the pose-conditioned
+// tempo statistic (time-stretched motion), both as z-scores; the final score is the
+// minimum of the sequence score and these.
 struct Calibration {
   bool enabled = false;
   double window_mean = 0.0, window_stddev = 1.0;
   double tempo_mean = 0.0, tempo_stddev = 1.0;
+  TempoModel tempo;  // empty: no tempo test
 };
 
 struct EnsembleInfo {

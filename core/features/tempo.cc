@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 namespace natmo {
 namespace {
@@ -14,31 +15,57 @@ Eigen::Vector3d RotationVector(const FeatureRow& row, int at) {
 }
 }  // namespace
 
-void TempoAccumulator::Add(const FeatureRow& row) {
+int TempoModel::Nearest(const FeatureRow& row) const {
+  const auto pose = row.segment<kPoseDims>(kRotationOffset);
+  Eigen::Index best = 0;
+  (centroids.rowwise() - pose).rowwise().squaredNorm().minCoeff(&best);
+  return static_cast<int>(best);
+}
+
+double TempoModel::FrameZ(const FeatureRow& row, double log_omega) const {
+  const int k = Nearest(row);
+  return std::clamp((log_omega - mean[k]) / stddev[k], -kMaxZ, kMaxZ);
+}
+
+Status TempoModel::Validate() const {
+  if (empty()) return Status::Ok();
+  if (centroids.cols() != kPoseDims)
+    return DataLoss("tempo model: centroids are " + std::to_string(centroids.cols()) + "-D, want " +
+                    std::to_string(kPoseDims));
+  if (mean.size() != centroids.rows() || stddev.size() != centroids.rows())
+    return DataLoss("tempo model: " + std::to_string(centroids.rows()) + " clusters but " +
+                    std::to_string(mean.size()) + " means and " + std::to_string(stddev.size()) + " spreads");
+  if (!centroids.allFinite() || !mean.allFinite() || !stddev.allFinite() || !(stddev.minCoeff() > 0))
+    return DataLoss("tempo model: non-finite statistics or a spread that is not positive");
+  return Status::Ok();
+}
+
+std::optional<double> LogOmegaTracker::Add(const FeatureRow& row) {
   // Angular velocities in rad/s: the velocity quaternions span two frames.
-  Eigen::Matrix<double, 3, kNumCanonicalJoints + 1> v;
+  Eigen::Matrix<double, 3, kNumCanonicalJoints> v;
   for (int c = 0; c < kNumCanonicalJoints; ++c) v.col(c) = RotationVector(row, kVelocityOffset + 4 * c) * (rate_ / 2.0);
-  v.col(kNumCanonicalJoints) = RotationVector(row, kRootAngularOffset) * (rate_ / 2.0);
-  if (have_prev_) {
-    const double vel = v.squaredNorm();
-    const double acc = ((v - prev_) * rate_).squaredNorm();
-    // Frames where almost nothing moves carry no timing information.
-    if (vel > 1e-4 && acc > 0) log_omega_.push_back(0.5 * std::log(acc / vel));
+  std::optional<double> out;
+  if (have_previous_) {
+    const double speed = v.norm();
+    const double acc = (v - previous_).norm() * rate_;
+    // The offsets keep still frames finite and make them neither fast nor slow.
+    out = std::log(acc + 0.01) - std::log(speed + 0.001);
   }
-  prev_ = v;
-  have_prev_ = true;
+  previous_ = v;
+  have_previous_ = true;
+  return out;
+}
+
+void TempoAccumulator::Add(const FeatureRow& row) {
+  const std::optional<double> lo = omega_.Add(row);
+  if (!lo || !model_) return;
+  z_sum_ += model_->FrameZ(row, *lo);
+  ++frames_;
 }
 
 void TempoAccumulator::Add(const FeatureSequence& seq) {
   for (const auto& piece : seq.pieces)
     for (Eigen::Index t = 0; t < piece.data.rows(); ++t) Add(FeatureRow(piece.data.row(t)));
-}
-
-double TempoAccumulator::Statistic() const {
-  if (log_omega_.size() < 3) return 0.0;
-  std::vector<double> v = log_omega_;
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
 }
 
 }  // namespace natmo

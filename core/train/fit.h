@@ -3,6 +3,7 @@
 #pragma once
 
 #include "core/common/status.h"
+#include "core/features/tempo.h"
 #include "core/models/hmm.h"
 #include "core/models/mixture.h"
 #include "core/models/naive_bayes.h"
@@ -37,5 +38,11 @@ Result<HmmParams> FitHmm(const Sequences& seqs, int states, const FitOptions& o,
 // segmentation from k-means labels. The objective (best-path log-likelihood) does not
 // decrease.
 Result<SldsParams> FitSlds(const Sequences& seqs, int states, const FitOptions& o, FitReport* report);
+
+// The pose-conditioned tempo model (core/features/tempo.h): k-means (k-means++ seeds, 20
+// Lloyd iterations) on up to 50,000 training frames' rotation features, then every
+// frame's log omega pooled by its nearest centre. Clusters with fewer than 20 frames take
+// the pooled statistics; spreads are floored at 0.05.
+Result<TempoModel> FitTempoModel(const std::vector<const FeatureSequence*>& clips, int clusters, uint64_t seed);
 
 }  // namespace natmo

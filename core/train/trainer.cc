@@ -405,21 +405,24 @@ Result<v1::ModelBundle> TrainBundle(const TrainingData& data, const TrainOptions
 }
 
 Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::ModelBundle* bundle) {
-  // First calibrate natmo's extra scores on the training clips, then set the threshold on
-  // the combined score they produce.
+  // First fit the tempo model and calibrate natmo's extra scores on the training clips,
+  // then set the threshold on the combined score they produce.
   bundle->clear_calibration();
+  std::vector<const FeatureSequence*> clips;
+  for (const auto& clip : data.clips) clips.push_back(&clip.features);
+  NATMO_ASSIGN_OR_RETURN(const TempoModel tempo_model,
+                         FitTempoModel(clips, kTempoClusters, bundle->provenance().seed() * 7919 + 17));
   NATMO_ASSIGN_OR_RETURN(auto plain, BuildEnsemble(*bundle, bundle->name()));
   // Each clip is scored once; only the summary depends on the calibration.
   std::vector<SequenceScore> sequences;
   std::vector<double> windows, tempos;
   for (const auto& clip : data.clips) {
     NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(*plain, clip.features));
-    TempoAccumulator tempo;
+    TempoAccumulator tempo(&tempo_model);
     tempo.Add(clip.features);
     sequences.push_back(s);
-    const ClipScore cs = Summarize(*plain, std::move(s), clip.features.splits, tempo.Statistic());
-    windows.push_back(cs.window_score);
-    tempos.push_back(cs.tempo);
+    windows.push_back(Summarize(*plain, std::move(s), clip.features.splits, 0.0).window_score);
+    tempos.push_back(tempo.Statistic());
   }
   double wsd = 0, tsd = 0;
   auto* cal = bundle->mutable_calibration();
@@ -427,6 +430,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   cal->set_window_stddev(std::max(wsd, 1e-6));
   cal->set_tempo_mean(TrimmedMeanStd(tempos, 0.05, &tsd));
   cal->set_tempo_stddev(std::max(tsd, 1e-6));
+  TempoModelToProto(tempo_model, cal->mutable_tempo_model());
   NATMO_ASSIGN_OR_RETURN(auto ensemble, BuildEnsemble(*bundle, bundle->name()));
   std::vector<double> scores;
   for (size_t i = 0; i < data.clips.size(); ++i)

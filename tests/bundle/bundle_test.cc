@@ -106,6 +106,32 @@ TEST_F(BundleTest, ForeignNewerTruncatedAndCorruptFilesAreClearErrors) {
   EXPECT_EQ(LoadEnsembleFile(dir_->File("absent.natmo")).status().code(), StatusCode::kNotFound);
 }
 
+TEST_F(BundleTest, TempoModelRoundTripsAndInconsistentOnesAreDataLoss) {
+  ASSERT_TRUE(bundle_->calibration().has_tempo_model());
+  auto e = BuildEnsemble(*ParseBundle(Bytes(*bundle_), "m.natmo"), "m.natmo");
+  ASSERT_TRUE(e.ok()) << e.status().ToString();
+  const TempoModel& t = (*e)->info().calibration.tempo;
+  ASSERT_FALSE(t.empty());
+  EXPECT_EQ(t.centroids.cols(), TempoModel::kPoseDims);
+  EXPECT_EQ(t.mean.size(), t.centroids.rows());
+  EXPECT_EQ(t.mean[0], bundle_->calibration().tempo_model().mean(0));
+  auto expect_data_loss = [](const v1::ModelBundle& b, const std::string& text) {
+    auto r = BuildEnsemble(b, "t.natmo");
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.status().code(), StatusCode::kDataLoss) << r.status().ToString();
+    EXPECT_NE(r.status().message().find(text), std::string::npos) << r.status().message();
+  };
+  v1::ModelBundle short_stats = *bundle_;
+  short_stats.mutable_calibration()->mutable_tempo_model()->mutable_stddev()->RemoveLast();
+  expect_data_loss(short_stats, "tempo model");
+  v1::ModelBundle zero_spread = *bundle_;
+  zero_spread.mutable_calibration()->mutable_tempo_model()->set_stddev(0, 0.0);
+  expect_data_loss(zero_spread, "spread that is not positive");
+  v1::ModelBundle wrong_dims = *bundle_;
+  wrong_dims.mutable_calibration()->mutable_tempo_model()->mutable_centroids()->set_cols(71);
+  expect_data_loss(wrong_dims, "tempo model centroids");
+}
+
 // tests/golden/bundle-v1.natmo was written by natmo 0.1 (format 1) with
 // NATMO_WRITE_GOLDEN=1; its score of a fixed synthetic clip is recorded beside it.
 TEST(GoldenBundleTest, FormatV1StillLoadsAndScoresAsRecorded) {

@@ -1,0 +1,116 @@
+// The tempo statistic (core/features/tempo.h): log omega measures a frequency in the
+// right units, a time stretch moves it by log 2, and the pose-conditioned model fitted on
+// natural clips puts half-speed copies of unseen clips below every natural one.
+#include "core/features/tempo.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/motion/resample.h"
+#include "core/train/fit.h"
+#include "tests/fixtures.h"
+
+namespace natmo {
+namespace {
+
+// Feature rows of joint 0 swinging theta(t) = amp sin(2 pi hz t) about x (30 Hz): the
+// velocity quaternion spans t-1 -> t+1, as ComputeFeatureRow writes it.
+std::vector<FeatureRow> SwingRows(double hz, double amp, int frames) {
+  std::vector<FeatureRow> rows;
+  auto theta = [&](int f) { return amp * std::sin(2 * M_PI * hz * f / kFeatureRate); };
+  for (int f = 1; f <= frames; ++f) {
+    FeatureRow r = FeatureRow::Zero();
+    for (int c = 0; c < kNumCanonicalJoints; ++c) r[kRotationOffset + 4 * c] = r[kVelocityOffset + 4 * c] = 1.0;
+    const double d = theta(f + 1) - theta(f - 1);
+    r[kVelocityOffset] = std::cos(d / 2);
+    r[kVelocityOffset + 1] = std::sin(d / 2);
+    r[kRotationOffset] = std::cos(theta(f) / 2);
+    r[kRotationOffset + 1] = std::sin(theta(f) / 2);
+    rows.push_back(r);
+  }
+  return rows;
+}
+
+double MeanLogOmega(const std::vector<FeatureRow>& rows) {
+  LogOmegaTracker tracker;
+  double sum = 0;
+  int n = 0;
+  for (const auto& r : rows)
+    if (auto lo = tracker.Add(r)) sum += *lo, ++n;
+  return sum / n;
+}
+
+TEST(TempoTest, LogOmegaIsTheSwingFrequencyAndHalvesWithHalfSpeed) {
+  // For a sinusoid |a| / |v| = omega |sin(phase - d)| / |cos(phase)| (d: the backward
+  // difference's half frame), whose log averages to log omega over phases. The frequency is
+  // incommensurate with 30 Hz so that the frames sample phases evenly.
+  const double hz = 1.07;
+  const double full = MeanLogOmega(SwingRows(hz, 0.6, 3000));
+  EXPECT_NEAR(full, std::log(2 * M_PI * hz), 0.05);
+  const double half = MeanLogOmega(SwingRows(hz / 2, 0.6, 6000));
+  EXPECT_NEAR(full - half, std::log(2.0), 0.05);
+  // The first row has no acceleration; still frames stay finite.
+  LogOmegaTracker tracker;
+  FeatureRow still = SwingRows(1.0, 0.0, 1)[0];
+  EXPECT_FALSE(tracker.Add(still).has_value());
+  auto lo = tracker.Add(still);
+  ASSERT_TRUE(lo.has_value());
+  EXPECT_TRUE(std::isfinite(*lo));
+}
+
+FeatureSequence Features(const Motion& m) {
+  auto f = ExtractFeaturesAtModelRate(m, *MatchAnyProfile(m.skeleton));
+  EXPECT_TRUE(f.ok()) << f.status().ToString();
+  return std::move(f).value();
+}
+
+TEST(TempoTest, ModelFittedOnNaturalClipsPutsHalfSpeedCopiesBelowNaturalOnes) {
+  std::vector<FeatureSequence> train;
+  for (int i = 0; i < 12; ++i) train.push_back(Features(natmo::testing::SyntheticWalk(100 + i, 240)));
+  std::vector<const FeatureSequence*> ptrs;
+  for (const auto& f : train) ptrs.push_back(&f);
+  auto model = FitTempoModel(ptrs, 8, 1);
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  ASSERT_TRUE(model->Validate().ok());
+  EXPECT_EQ(model->centroids.rows(), 8);
+  auto statistic = [&](const FeatureSequence& f) {
+    TempoAccumulator acc(&*model);
+    acc.Add(f);
+    return acc.Statistic();
+  };
+  double highest_slow = -1e9, lowest_natural = 1e9;
+  for (int i = 0; i < 6; ++i) {
+    const Motion clip = natmo::testing::SyntheticWalk(500 + i, 240);
+    lowest_natural = std::min(lowest_natural, statistic(Features(clip)));
+    auto slow = TimeScale(clip, 0.5);
+    ASSERT_TRUE(slow.ok());
+    highest_slow = std::max(highest_slow, statistic(Features(*slow)));
+  }
+  std::printf("natural clips >= %.3f, half-speed copies <= %.3f\n", lowest_natural, highest_slow);
+  EXPECT_LT(highest_slow, lowest_natural);
+  // Deterministic for a seed.
+  auto again = FitTempoModel(ptrs, 8, 1);
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->centroids, model->centroids);
+  EXPECT_EQ(again->stddev, model->stddev);
+}
+
+TEST(TempoTest, TinyDataShrinksTheClusterCountAndNoModelMeansNoTest) {
+  const FeatureSequence f = Features(natmo::testing::SyntheticWalk(7, 45));
+  auto model = FitTempoModel({&f}, 64, 1);
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  EXPECT_EQ(model->centroids.rows(), 2);  // 44 frames with an acceleration / 20 per cluster
+  EXPECT_GT(model->stddev.minCoeff(), 0.0);
+  FeatureSequence one = f;
+  one.pieces[0].data.conservativeResize(1, Eigen::NoChange);
+  EXPECT_EQ(FitTempoModel({&one}, 64, 1).status().code(), StatusCode::kInvalidArgument);
+  TempoAccumulator off(nullptr);
+  off.Add(f);
+  EXPECT_EQ(off.Statistic(), 0.0);
+  EXPECT_EQ(off.frames(), 0);
+}
+
+}  // namespace
+}  // namespace natmo
