@@ -22,6 +22,7 @@ add_library(natmo_runtime
   features/features.cc
   features/groups.cc
   features/tempo.cc
+  features/coordination.cc
   models/model.cc
   models/gaussian.cc
   models/pca.cc
@@ -48,6 +49,7 @@ add_library(natmo_offline
   train/fit_hmm.cc
   train/fit_slds.cc
   train/fit_tempo.cc
+  train/fit_coordination.cc
   train/trainer.cc
 )
 target_link_libraries(natmo_offline PUBLIC natmo_runtime Threads::Threads)

@@ -97,6 +97,9 @@ void FillResponse(const Ensemble& e, const ClipScore& s, const v1::ScoreOptions&
   out->set_window_z(s.window_z);
   out->set_tempo(s.tempo);
   out->set_tempo_z(s.tempo_z);
+  out->set_coordination(s.coordination);
+  out->set_coordination_z(s.coordination_z);
+  if (s.coordination_joint >= 0) out->set_coordination_joint(std::string(CanonicalJointName(s.coordination_joint)));
   out->set_threshold(e.info().threshold);
   out->set_natural(s.natural(e));
   out->set_worst_member(s.sequence.worst_member >= 0 ? e.members()[s.sequence.worst_member].name : "");

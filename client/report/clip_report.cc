@@ -227,6 +227,7 @@ json ScoreJson(const v1::ScoreSequenceResponse& r) {
           {"sequence_score", r.sequence_score()}, {"window_score", r.window_score()},
           {"window_z", r.window_z()},     {"tempo", r.tempo()},
           {"tempo_z", r.tempo_z()},       {"frames_scored", r.frames_scored()},
+          {"coordination_z", r.coordination_z()}, {"coordination_joint", r.coordination_joint()},
           {"flagged", flagged},           {"members", members},
           {"warnings", warnings}};
 }

@@ -86,7 +86,7 @@ natmo::Result<std::vector<Entry>> ReadManifest(const std::string& path) {
 struct ClipResult {
   bool ok = false;
   std::string error;
-  double score = 0, sequence = 0, window_z = 0, tempo_z = 0;
+  double score = 0, sequence = 0, window_z = 0, tempo_z = 0, coordination_z = 0;
   std::vector<double> members;
   std::vector<std::string> flagged;  // at the EER threshold, filled later
   int worst_frame = -1;
@@ -170,7 +170,7 @@ int main(int argc, char** argv) {
   report["categories"] = categories;
   nlohmann::json methods = nlohmann::json::array();
   std::ofstream csv(fs::path(out) / "scores.csv");
-  csv << "method,path,label,category,score,sequence_score,window_z,tempo_z,natural_at_eer,flagged\n";
+  csv << "method,path,label,category,score,sequence_score,window_z,tempo_z,coordination_z,natural_at_eer,flagged\n";
   nlohmann::json clips_json = nlohmann::json::array();
 
   for (const auto& model_path : models) {
@@ -196,6 +196,7 @@ int main(int argc, char** argv) {
           r.sequence = s->sequence.score;
           r.window_z = s->window_z;
           r.tempo_z = s->tempo_z;
+          r.coordination_z = s->coordination_z;
           for (const auto& ms : s->sequence.members) r.members.push_back(ms.normalized);
           const auto it = std::min_element(s->frame_score.begin(), s->frame_score.end());
           r.worst_frame = static_cast<int>(it - s->frame_score.begin());
@@ -310,15 +311,16 @@ int main(int argc, char** argv) {
         const size_t i = index[k];
         std::string flagged;
         for (const auto& f : results[i].flagged) flagged += (flagged.empty() ? "" : ";") + f;
-        csv << fmt::format("{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{},{}\n", name, entries[i].path,
+        csv << fmt::format("{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{},{}\n", name, entries[i].path,
                            entries[i].natural ? "natural" : "unnatural", entries[i].category, scores[k],
-                           results[i].sequence, results[i].window_z, results[i].tempo_z,
+                           results[i].sequence, results[i].window_z, results[i].tempo_z, results[i].coordination_z,
                            scores[k] >= roc.eer_threshold ? 1 : 0, variant == 0 ? flagged : "");
         if (variant == 0)
           clips_json.push_back({{"method", name}, {"path", entries[i].path}, {"label", entries[i].natural ? "natural" : "unnatural"},
                                 {"category", entries[i].category}, {"score", results[i].score},
                                 {"sequence_score", results[i].sequence}, {"window_z", results[i].window_z},
-                                {"tempo_z", results[i].tempo_z}, {"members", results[i].members},
+                                {"tempo_z", results[i].tempo_z}, {"coordination_z", results[i].coordination_z},
+                                {"members", results[i].members},
                                 {"verdict", scores[k] >= roc.eer_threshold ? "natural" : "unnatural"},
                                 {"flagged", results[i].flagged}});
       }

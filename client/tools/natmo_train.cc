@@ -84,6 +84,12 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--trim", train.trim_fraction, "Fraction of each tail trimmed for the normalization statistics")
       ->capture_default_str();
+  app.add_option("--calibration-fraction", load.calibration_fraction,
+                 "Natural clips held out of fitting to set normalization, calibration and threshold (0 = use "
+                 "the training clips, as the paper; applies from " +
+                     std::to_string(natmo::kMinClipsToHoldOut) + " clips)")
+      ->check(CLI::Range(0.0, 0.5))
+      ->capture_default_str();
   bool raw_pca = false;
   app.add_flag("--raw-pca", raw_pca, "PCA on raw features as in the paper (default: standardized features)");
   app.add_option("--checkpoint-dir", train.checkpoint_dir, "Save each finished member here; a rerun resumes");
@@ -110,8 +116,11 @@ int main(int argc, char** argv) {
   auto data_or = natmo::LoadTrainingData(data, load);
   if (!data_or.ok()) return Fail(data_or.status());
   const natmo::TrainingData& td = *data_or;
-  spdlog::info("training data: {} clips, {} pieces, {} frames at 30 Hz ({:.1f} min), profile {}", td.clips.size(),
-               td.pieces, td.frames, td.frames / 30.0 / 60.0, td.profile.name);
+  spdlog::info("training data: {} clips, {} pieces, {} frames at 30 Hz ({:.1f} min), profile {}; {}", td.clips.size(),
+               td.pieces, td.frames, td.frames / 30.0 / 60.0, td.profile.name,
+               td.calibration.empty() ? std::string("normalization and threshold from these clips")
+                                      : fmt::format("{} more held out for normalization and threshold",
+                                                    td.calibration.size()));
 
   natmo::v1::ModelBundle bundle;
   if (merge->parsed()) {

@@ -129,6 +129,19 @@ void TempoModelToProto(const TempoModel& tempo, v1::TempoModel* out) {
   FromVector(tempo.stddev, out->mutable_stddev());
 }
 
+void CoordinationModelToProto(const CoordinationModel& m, v1::CoordinationModel* out) {
+  out->Clear();
+  out->set_window_frames(m.window_frames);
+  for (const auto& j : m.joints) {
+    auto* pj = out->add_joints();
+    pj->set_canonical_joint(j.canonical);
+    ToProto(j.weights, pj->mutable_weights());
+    ToProto(j.inverse_covariance, pj->mutable_inverse_covariance());
+    pj->set_max_mean(j.max_mean);
+    pj->set_max_stddev(j.max_stddev);
+  }
+}
+
 void ModelToProto(const SequenceModel& model, v1::Member* out) {
   switch (model.family()) {
     case ModelFamily::kNaiveBayes: {
@@ -281,13 +294,38 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
     const auto& c = b.calibration();
     if (!(c.window_stddev() > 0) || !(c.tempo_stddev() > 0) || !std::isfinite(c.window_mean()) || !std::isfinite(c.tempo_mean()))
       return DataLoss(source + ": calibration statistics are invalid");
-    info.calibration = {true, c.window_mean(), c.window_stddev(), c.tempo_mean(), c.tempo_stddev(), {}};
+    Calibration& cal = info.calibration;
+    cal.enabled = true;
+    cal.window_mean = c.window_mean();
+    cal.window_stddev = c.window_stddev();
+    cal.tempo_mean = c.tempo_mean();
+    cal.tempo_stddev = c.tempo_stddev();
     if (c.has_tempo_model()) {
       TempoModel& t = info.calibration.tempo;
       NATMO_ASSIGN_OR_RETURN(t.centroids, FromProto(c.tempo_model().centroids(), source + ": tempo model centroids"));
       t.mean = ToVector(c.tempo_model().mean());
       t.stddev = ToVector(c.tempo_model().stddev());
       NATMO_RETURN_IF_ERROR(t.Validate().WithContext(source));
+    }
+    if (c.has_coordination_model()) {
+      if (!c.has_tempo_model()) return DataLoss(source + ": coordination model without the tempo model's pose clusters");
+      if (!(c.coordination_stddev() > 0) || !std::isfinite(c.coordination_mean()))
+        return DataLoss(source + ": coordination calibration statistics are invalid");
+      info.calibration.coordination_mean = c.coordination_mean();
+      info.calibration.coordination_stddev = c.coordination_stddev();
+      CoordinationModel& m = info.calibration.coordination;
+      m.window_frames = c.coordination_model().window_frames();
+      for (const auto& pj : c.coordination_model().joints()) {
+        CoordinationModel::Joint j;
+        j.canonical = pj.canonical_joint();
+        const std::string what = source + ": coordination joint " + std::to_string(j.canonical);
+        NATMO_ASSIGN_OR_RETURN(j.weights, FromProto(pj.weights(), what + " weights"));
+        NATMO_ASSIGN_OR_RETURN(j.inverse_covariance, FromProto(pj.inverse_covariance(), what + " precision"));
+        j.max_mean = pj.max_mean();
+        j.max_stddev = pj.max_stddev();
+        m.joints.push_back(std::move(j));
+      }
+      NATMO_RETURN_IF_ERROR(m.Validate(static_cast<int>(info.calibration.tempo.centroids.rows())).WithContext(source));
     }
   }
   return std::shared_ptr<const Ensemble>(std::make_shared<Ensemble>(std::move(info), std::move(profile), std::move(members)));

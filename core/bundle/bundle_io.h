@@ -38,6 +38,7 @@ Result<std::shared_ptr<const Ensemble>> LoadEnsembleFile(const std::string& path
 void ModelToProto(const SequenceModel& model, v1::Member* out);
 void PcaToProto(const Pca& pca, v1::Pca* out);
 void TempoModelToProto(const TempoModel& tempo, v1::TempoModel* out);
+void CoordinationModelToProto(const CoordinationModel& coordination, v1::CoordinationModel* out);
 
 // Matrix <-> proto, row-major. FromProto checks rows*cols == data size.
 void ToProto(const Eigen::MatrixXd& m, v1::Matrix* out);

@@ -18,7 +18,20 @@ double TrailingWindowScore(const Member& m, const Eigen::VectorXd& prefix, Eigen
 }
 }  // namespace
 
-ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits, double tempo) {
+void ClipStatisticsAccumulator::Add(const FeatureSequence& seq) {
+  for (const auto& piece : seq.pieces)
+    for (Eigen::Index t = 0; t < piece.data.rows(); ++t) Add(FeatureRow(piece.data.row(t)));
+}
+
+ClipStatistics ClipStatisticsAccumulator::Get() const {
+  ClipStatistics s;
+  s.tempo = tempo_.Statistic();
+  s.coordination = coordination_.Statistic(&s.coordination_joint);
+  return s;
+}
+
+ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits,
+                    const ClipStatistics& stats) {
   ClipScore out;
   const auto& members = ensemble.members();
   const Eigen::Index t_len = sequence.frame_log_likelihood.rows();
@@ -52,13 +65,24 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
       out.flagged.push_back(static_cast<int>(i));
   std::sort(out.flagged.begin(), out.flagged.end(),
             [&](int a, int b) { return sequence.members[a].normalized < sequence.members[b].normalized; });
-  out.tempo = tempo;
+  out.tempo = stats.tempo;
+  out.coordination = stats.coordination;
+  out.coordination_joint = stats.coordination_joint;
   out.score = sequence.score;
   const Calibration& cal = ensemble.info().calibration;
   if (cal.enabled) {
     out.window_z = (out.window_score - cal.window_mean) / cal.window_stddev;
-    if (!cal.tempo.empty()) out.tempo_z = -std::abs(tempo - cal.tempo_mean) / cal.tempo_stddev;
-    out.score = std::min({out.score, out.window_z, out.tempo_z});
+    if (!cal.tempo.empty()) out.tempo_z = -std::abs(stats.tempo - cal.tempo_mean) / cal.tempo_stddev;
+    if (!cal.coordination.empty())
+      out.coordination_z = -(stats.coordination - cal.coordination_mean) / cal.coordination_stddev;
+    out.score = std::min({out.score, out.window_z, out.tempo_z, out.coordination_z});
+    // A joint out of coordination is localized like a member: its joint group is flagged.
+    if (out.coordination_z < ensemble.info().threshold && out.coordination_joint >= 0) {
+      for (int i = 0; i < static_cast<int>(members.size()); ++i)
+        if (members[i].active && members[i].group_id == out.coordination_joint &&  // groups 0..17: the joints
+            std::find(out.flagged.begin(), out.flagged.end(), i) == out.flagged.end())
+          out.flagged.push_back(i);
+    }
   }
   out.sequence = std::move(sequence);
   out.splits = std::move(splits);
@@ -77,9 +101,9 @@ Result<ClipScore> ScoreCanonicalFramesFromFeatures(const Ensemble& ensemble, con
   if (cancel && cancel()) return Cancelled("scoring cancelled");
   NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(ensemble, fs));
   if (cancel && cancel()) return Cancelled("scoring cancelled");
-  TempoAccumulator tempo(&ensemble.info().calibration.tempo);
-  tempo.Add(fs);
-  return Summarize(ensemble, std::move(s), fs.splits, tempo.Statistic());
+  ClipStatisticsAccumulator stats(ensemble);
+  stats.Add(fs);
+  return Summarize(ensemble, std::move(s), fs.splits, stats.Get());
 }
 
 Result<ClipScore> ScoreMotion(const Ensemble& ensemble, const Motion& motion, const CancelFn& cancel) {
@@ -97,7 +121,7 @@ StreamScorer::StreamScorer(std::shared_ptr<const Ensemble> ensemble, double inpu
     : ensemble_(std::move(ensemble)),
       input_rate_(input_rate),
       step_(input_rate / kFeatureRate),
-      tempo_(&ensemble_->info().calibration.tempo) {
+      stats_(*ensemble_) {
   const auto& members = ensemble_->members();
   states_.resize(members.size());
   cumulative_.assign(members.size(), 0.0);
@@ -158,7 +182,7 @@ Status StreamScorer::ScoreFrame(const CanonicalFrame* prev, const CanonicalFrame
   }
   ComputeFeatureRow(prev, cur, next, kFeatureRate, &row_);
   if (!row_.allFinite()) return InvalidArgument("frame " + std::to_string(t) + ": features are not finite");
-  tempo_.Add(row_);
+  stats_.Add(row_);
   if (frame_ll_.rows() <= t) frame_ll_.conservativeResize(std::max<Eigen::Index>(64, 2 * frame_ll_.rows()), nm);
   FrameResult r;
   r.frame = t;
@@ -219,7 +243,7 @@ Result<ClipScore> StreamScorer::Summary() const {
       s.worst_member = static_cast<int>(i);
     }
   }
-  return Summarize(*ensemble_, std::move(s), splits_, tempo_.Statistic());
+  return Summarize(*ensemble_, std::move(s), splits_, stats_.Get());
 }
 
 }  // namespace natmo

@@ -17,12 +17,15 @@
 namespace natmo {
 
 struct ClipScore {
-  // The verdict's score: min(sequence, window_z, tempo_z) when the ensemble is calibrated,
-  // else the paper's sequence score.
+  // The verdict's score: min(sequence, window_z, tempo_z, coordination_z) when the
+  // ensemble is calibrated, else the paper's sequence score.
   double score = 0.0;
   double window_z = 0.0;              // window_score as a z-score of training clips (calibrated only)
   double tempo = 0.0;                 // TempoAccumulator statistic (0 without a tempo model)
   double tempo_z = 0.0;               // -|tempo - mean| / stddev (with a tempo model only)
+  double coordination = 0.0;          // CoordinationAccumulator statistic (0 without the model)
+  double coordination_z = 0.0;        // -(coordination - mean) / stddev (with the model only)
+  int coordination_joint = -1;        // canonical joint of the worst coordination window
   SequenceScore sequence;             // the paper's min rule (sequence.score), per member, per frame
   Eigen::MatrixXd windowed;           // T x members trailing-window normalized scores
   std::vector<double> frame_score;    // per frame: min over members of `windowed`
@@ -47,9 +50,33 @@ Result<ClipScore> ScoreCanonicalFrames(const Ensemble& ensemble, const std::vect
 // The same from already extracted features (training, evaluation).
 Result<ClipScore> ScoreCanonicalFramesFromFeatures(const Ensemble& ensemble, const FeatureSequence& features,
                                                    const CancelFn& cancel = {});
+// The clip-level statistics that are not ensemble members, gathered frame by frame.
+struct ClipStatistics {
+  double tempo = 0.0;
+  double coordination = 0.0;
+  int coordination_joint = -1;
+};
+class ClipStatisticsAccumulator {
+ public:
+  explicit ClipStatisticsAccumulator(const Ensemble& ensemble)
+      : tempo_(&ensemble.info().calibration.tempo),
+        coordination_(&ensemble.info().calibration.coordination, &ensemble.info().calibration.tempo) {}
+  void Add(const FeatureRow& row) {
+    tempo_.Add(row);
+    coordination_.Add(row);
+  }
+  void Add(const FeatureSequence& seq);
+  ClipStatistics Get() const;
+
+ private:
+  TempoAccumulator tempo_;
+  CoordinationAccumulator coordination_;
+};
+
 // Derives the per-frame, running, flagged and combined parts from a SequenceScore and the
-// clip's tempo statistic.
-ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits, double tempo);
+// clip's other statistics.
+ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits,
+                    const ClipStatistics& stats);
 
 // Incremental scoring, one CanonicalFrame at a time at `input_rate` (resampled to 30 Hz
 // on the fly). Not thread-safe; one per stream. Holds the ensemble alive.
@@ -90,7 +117,7 @@ class StreamScorer {
   int scored_ = 0;
   bool finished_ = false;
   std::vector<int> splits_;
-  TempoAccumulator tempo_;
+  ClipStatisticsAccumulator stats_;
   Eigen::MatrixXd frame_ll_;  // grows by rows: frames x members
   // Scratch, sized once.
   FeatureRow row_;

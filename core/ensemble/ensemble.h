@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/common/status.h"
+#include "core/features/coordination.h"
 #include "core/features/features.h"
 #include "core/features/tempo.h"
 #include "core/models/model.h"
@@ -37,15 +38,18 @@ struct Member {
   Normalization norm;
 };
 
-// natmo's extensions beyond the paper's min rule, calibrated on the training clips:
-// the windowed minimum (short glitches are not averaged away) and the pose-conditioned
-// tempo statistic (time-stretched motion), both as z-scores; the final score is the
+// natmo's extensions beyond the paper's min rule, calibrated on the calibration clips:
+// the windowed minimum (short glitches are not averaged away), the pose-conditioned
+// tempo statistic (time-stretched motion) and the coordination statistic (a joint pushed
+// away from where the rest of the body puts it), as z-scores; the final score is the
 // minimum of the sequence score and these.
 struct Calibration {
   bool enabled = false;
   double window_mean = 0.0, window_stddev = 1.0;
   double tempo_mean = 0.0, tempo_stddev = 1.0;
   TempoModel tempo;  // empty: no tempo test
+  double coordination_mean = 0.0, coordination_stddev = 1.0;
+  CoordinationModel coordination;  // empty: no coordination test
 };
 
 struct EnsembleInfo {

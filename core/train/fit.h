@@ -3,6 +3,7 @@
 #pragma once
 
 #include "core/common/status.h"
+#include "core/features/coordination.h"
 #include "core/features/tempo.h"
 #include "core/models/hmm.h"
 #include "core/models/mixture.h"
@@ -44,5 +45,15 @@ Result<SldsParams> FitSlds(const Sequences& seqs, int states, const FitOptions& 
 // frame's log omega pooled by its nearest centre. Clusters with fewer than 20 frames take
 // the pooled statistics; spreads are floored at 0.05.
 Result<TempoModel> FitTempoModel(const std::vector<const FeatureSequence*>& clips, int clusters, uint64_t seed);
+
+// The coordination model (core/features/coordination.h) for `joints` (canonical ids):
+// per pose cluster of `clusters`, a ridge regression (penalty 0.3 on summed squares, the
+// constant unpenalized) of each joint's rotation on the other joints', from one Gram
+// matrix per cluster; residual covariances floored at (0.003)^2. Clusters with fewer than
+// 200 frames use the pooled regression. Its calibration (max_mean, max_stddev) is left
+// to the caller, which holds the calibration clips.
+Result<CoordinationModel> FitCoordinationModel(const std::vector<const FeatureSequence*>& clips,
+                                               const TempoModel& clusters, const std::vector<int>& joints,
+                                               int window_frames);
 
 }  // namespace natmo

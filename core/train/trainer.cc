@@ -151,6 +151,7 @@ Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, con
   NATMO_RETURN_IF_ERROR(ParallelFor(static_cast<int>(files.size()) - 1, options.threads,
                                     [&](int i) { return load_one(i + 1); }));
   std::string all_digests;
+  std::vector<TrainingClip> usable;
   for (size_t i = 0; i < files.size(); ++i) {
     if (!loaded[i].ok()) {
       if (!options.skip_bad_files) return loaded[i].status();
@@ -158,12 +159,29 @@ Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, con
       continue;
     }
     all_digests += digests[i];
-    TrainingClip clip = std::move(loaded[i]).value();
-    data.frames += clip.features.num_frames;
-    data.pieces += static_cast<int>(clip.features.pieces.size());
-    data.clips.push_back(std::move(clip));
+    usable.push_back(std::move(loaded[i]).value());
   }
-  if (data.clips.empty()) return NotFound("no usable training clip");
+  if (usable.empty()) return NotFound("no usable training clip");
+  // Held-out clips: the smallest hashes of the file names.
+  std::vector<bool> held_out(usable.size(), false);
+  if (options.calibration_fraction > 0 && static_cast<int>(usable.size()) >= kMinClipsToHoldOut) {
+    std::vector<std::pair<std::string, size_t>> by_hash;
+    for (size_t i = 0; i < usable.size(); ++i)
+      by_hash.emplace_back(Sha256Hex("calibration\n" + fs::path(usable[i].path).filename().string()), i);
+    std::sort(by_hash.begin(), by_hash.end());
+    const size_t n = std::min(usable.size() - 1, static_cast<size_t>(std::lround(
+                                                     options.calibration_fraction * static_cast<double>(usable.size()))));
+    for (size_t k = 0; k < n; ++k) held_out[by_hash[k].second] = true;
+  }
+  for (size_t i = 0; i < usable.size(); ++i) {
+    if (held_out[i]) {
+      data.calibration.push_back(std::move(usable[i]));
+      continue;
+    }
+    data.frames += usable[i].features.num_frames;
+    data.pieces += static_cast<int>(usable[i].features.pieces.size());
+    data.clips.push_back(std::move(usable[i]));
+  }
   data.profile = *profile;
   data.digest = Sha256Hex(all_digests);
   return data;
@@ -272,26 +290,32 @@ Result<v1::Member> TrainMember(const TrainingData& data, int id, const TrainOpti
   }
   ModelToProto(*model, &out);
 
-  // Normalization: scores of the training clips, trimmed.
+  // Normalization: scores of the calibration clips (held out, or the training clips), trimmed.
   std::vector<double> clip_scores, window_means;
-  double total_ll = 0;
   const int w = std::max(1, o.window_frames);
   Eigen::VectorXd per_frame;
-  size_t seq_index = 0;
-  for (const auto& clip : data.clips) {
+  const bool held_out = !data.calibration.empty();
+  double total_ll = 0;  // over the fitted clips
+  if (held_out)
+    for (const auto& s : seqs) total_ll += model->LogLikelihood(s, &per_frame);
+  for (const auto& clip : data.CalibrationClips()) {
     double ll = 0;
     Eigen::VectorXd frames(clip.features.num_frames);
     for (const auto& piece : clip.features.pieces) {
-      ll += model->LogLikelihood(seqs[seq_index++], &per_frame);
+      Eigen::MatrixXd x = SelectColumns(piece.data, columns);
+      if (use_pca) x = pca.Project(x);
+      ll += model->LogLikelihood(x, &per_frame);
       frames.segment(piece.start_frame, per_frame.size()) = per_frame;
     }
-    if (!std::isfinite(ll)) return Internal(label + ": a training clip scores non-finite: " + clip.path);
-    total_ll += ll;
+    if (!std::isfinite(ll))
+      return Internal(label + ": a " + (held_out ? "calibration" : "training") + " clip scores non-finite: " + clip.path);
+    if (!held_out) total_ll += ll;
     clip_scores.push_back(ll / clip.features.num_frames);
     for (Eigen::Index s = 0; s + w <= frames.size(); s += std::max(1, w / 2))
       window_means.push_back(frames.segment(s, w).mean());
     if (frames.size() < w) window_means.push_back(frames.mean());
   }
+  if (!std::isfinite(total_ll)) return Internal(label + ": the training clips score non-finite");
   auto* n = out.mutable_normalization();
   double sd = 0, wsd = 0;
   n->set_mean(TrimmedMeanStd(clip_scores, o.trim_fraction, &sd));
@@ -329,6 +353,7 @@ v1::ModelBundle BundleSkeleton(const TrainingData& data, const TrainOptions& o) 
   p->set_frames(data.frames);
   p->set_sequences(data.pieces);
   p->set_files(static_cast<int>(data.clips.size()));
+  p->set_calibration_files(static_cast<int>(data.calibration.size()));
   p->set_seed(o.seed);
   p->set_code_version(NATMO_VERSION);
   for (const auto& r : data.roots) p->add_data_roots(r);
@@ -412,29 +437,66 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   for (const auto& clip : data.clips) clips.push_back(&clip.features);
   NATMO_ASSIGN_OR_RETURN(const TempoModel tempo_model,
                          FitTempoModel(clips, kTempoClusters, bundle->provenance().seed() * 7919 + 17));
+  std::vector<int> joints;
+  for (int c = 0; c < kNumCanonicalJoints; ++c)
+    if (!data.profile.joint_names[c].empty()) joints.push_back(c);
+  CoordinationModel coordination;
+  if (auto fitted = FitCoordinationModel(clips, tempo_model, joints, kCoordinationWindowFrames); fitted.ok()) {
+    coordination = std::move(fitted).value();
+  } else if (fitted.status().code() == StatusCode::kInvalidArgument) {
+    spdlog::warn("no coordination test in this model: {}", fitted.status().message());
+    joints.clear();
+  } else {
+    return fitted.status();
+  }
   NATMO_ASSIGN_OR_RETURN(auto plain, BuildEnsemble(*bundle, bundle->name()));
-  // Each clip is scored once; only the summary depends on the calibration.
+  // Each calibration clip is scored once; only the summary depends on the calibration.
   std::vector<SequenceScore> sequences;
   std::vector<double> windows, tempos;
-  for (const auto& clip : data.clips) {
+  std::vector<std::vector<double>> worst_windows(joints.size());
+  const auto& calibration = data.CalibrationClips();
+  for (const auto& clip : calibration) {
     NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(*plain, clip.features));
     TempoAccumulator tempo(&tempo_model);
     tempo.Add(clip.features);
+    CoordinationAccumulator coordinated(&coordination, &tempo_model);
+    coordinated.Add(clip.features);
+    const std::vector<double> worst = coordinated.WorstWindows();
+    for (size_t j = 0; j < joints.size(); ++j) worst_windows[j].push_back(worst[j]);
     sequences.push_back(s);
-    windows.push_back(Summarize(*plain, std::move(s), clip.features.splits, 0.0).window_score);
+    windows.push_back(Summarize(*plain, std::move(s), clip.features.splits, {}).window_score);
     tempos.push_back(tempo.Statistic());
   }
-  double wsd = 0, tsd = 0;
+  for (size_t j = 0; j < joints.size(); ++j) {
+    double sd = 0;
+    coordination.joints[j].max_mean = TrimmedMeanStd(worst_windows[j], 0.05, &sd);
+    coordination.joints[j].max_stddev = std::max(sd, 1e-6);
+  }
+  std::vector<ClipStatistics> stats(calibration.size());
+  std::vector<double> coordinations;
+  for (size_t i = 0; i < calibration.size(); ++i) {
+    CoordinationAccumulator coordinated(&coordination, &tempo_model);
+    coordinated.Add(calibration[i].features);
+    stats[i].tempo = tempos[i];
+    stats[i].coordination = coordinated.Statistic(&stats[i].coordination_joint);
+    coordinations.push_back(stats[i].coordination);
+  }
+  double wsd = 0, tsd = 0, csd = 0;
   auto* cal = bundle->mutable_calibration();
   cal->set_window_mean(TrimmedMeanStd(windows, 0.05, &wsd));
   cal->set_window_stddev(std::max(wsd, 1e-6));
   cal->set_tempo_mean(TrimmedMeanStd(tempos, 0.05, &tsd));
   cal->set_tempo_stddev(std::max(tsd, 1e-6));
   TempoModelToProto(tempo_model, cal->mutable_tempo_model());
+  if (!coordination.empty()) {
+    cal->set_coordination_mean(TrimmedMeanStd(coordinations, 0.05, &csd));
+    cal->set_coordination_stddev(std::max(csd, 1e-6));
+    CoordinationModelToProto(coordination, cal->mutable_coordination_model());
+  }
   NATMO_ASSIGN_OR_RETURN(auto ensemble, BuildEnsemble(*bundle, bundle->name()));
   std::vector<double> scores;
-  for (size_t i = 0; i < data.clips.size(); ++i)
-    scores.push_back(Summarize(*ensemble, std::move(sequences[i]), data.clips[i].features.splits, tempos[i]).score);
+  for (size_t i = 0; i < calibration.size(); ++i)
+    scores.push_back(Summarize(*ensemble, std::move(sequences[i]), calibration[i].features.splits, stats[i]).score);
   std::sort(scores.begin(), scores.end());
   const size_t at = std::min(scores.size() - 1, static_cast<size_t>(quantile * static_cast<double>(scores.size())));
   bundle->set_threshold(scores[at]);

@@ -22,10 +22,16 @@ struct TrainingClip {
 
 struct TrainingData {
   SkeletonProfile profile;
-  std::vector<TrainingClip> clips;
+  std::vector<TrainingClip> clips;  // the models are fitted to these
+  // Natural clips held out of fitting: the normalization, the calibration of natmo's
+  // extra scores and the threshold come from them, so that a natural clip the models
+  // have not seen scores near 0 (in-sample statistics flatter the overfitted members,
+  // which then dominate the min rule). Empty: those come from `clips`, the paper's way.
+  std::vector<TrainingClip> calibration;
+  const std::vector<TrainingClip>& CalibrationClips() const { return calibration.empty() ? clips : calibration; }
   std::vector<std::string> roots;
   std::string digest;  // SHA-256 over (relative path, bytes) of every file, in order
-  int64_t frames = 0;  // at the feature rate
+  int64_t frames = 0;  // at the feature rate, of `clips`
   int pieces = 0;
   // Every piece of every clip, for fitting.
   std::vector<const FeaturePiece*> AllPieces() const;
@@ -37,7 +43,12 @@ struct LoadOptions {
   int threads = 2;
   // Files that fail to parse are an error (default) or skipped with a warning.
   bool skip_bad_files = false;
+  // Fraction of the clips held out as TrainingData::calibration, chosen by a hash of the
+  // file name (the same files whatever the roots' location or thread count). Applies
+  // only from kMinClipsToHoldOut clips; 0 = none.
+  double calibration_fraction = 0.2;
 };
+constexpr int kMinClipsToHoldOut = 100;  // so that at least 20 are held out
 
 // Reads every .bvh/.amc under `roots` (recursive, sorted) with one profile.
 Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, const LoadOptions& options);
@@ -90,6 +101,8 @@ v1::ModelBundle BundleSkeleton(const TrainingData& data, const TrainOptions& opt
 // clusters separated half-speed clips from natural ones with AUC 0.98 (one global
 // distribution of the same statistic: 0.91).
 constexpr int kTempoClusters = 64;
+// Window (30 Hz frames) of the coordination statistic: an edit lasts 0.8-2 s.
+constexpr int kCoordinationWindowFrames = 30;
 
 // Fits the tempo model, calibrates the windowed and tempo scores, and sets the decision
 // threshold from a quantile of the training clips' ensemble scores (used until an

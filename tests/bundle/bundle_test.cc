@@ -106,7 +106,7 @@ TEST_F(BundleTest, ForeignNewerTruncatedAndCorruptFilesAreClearErrors) {
   EXPECT_EQ(LoadEnsembleFile(dir_->File("absent.natmo")).status().code(), StatusCode::kNotFound);
 }
 
-TEST_F(BundleTest, TempoModelRoundTripsAndInconsistentOnesAreDataLoss) {
+TEST_F(BundleTest, TempoAndCoordinationModelsRoundTripAndInconsistentOnesAreDataLoss) {
   ASSERT_TRUE(bundle_->calibration().has_tempo_model());
   auto e = BuildEnsemble(*ParseBundle(Bytes(*bundle_), "m.natmo"), "m.natmo");
   ASSERT_TRUE(e.ok()) << e.status().ToString();
@@ -130,6 +130,21 @@ TEST_F(BundleTest, TempoModelRoundTripsAndInconsistentOnesAreDataLoss) {
   v1::ModelBundle wrong_dims = *bundle_;
   wrong_dims.mutable_calibration()->mutable_tempo_model()->mutable_centroids()->set_cols(71);
   expect_data_loss(wrong_dims, "tempo model centroids");
+  // The coordination model rides on the tempo model's pose clusters.
+  ASSERT_TRUE(bundle_->calibration().has_coordination_model());
+  const CoordinationModel& c = (*e)->info().calibration.coordination;
+  ASSERT_FALSE(c.empty());
+  EXPECT_EQ(c.joints[0].weights.rows(), 4 * t.centroids.rows());
+  EXPECT_EQ(c.joints[0].max_mean, bundle_->calibration().coordination_model().joints(0).max_mean());
+  v1::ModelBundle orphan = *bundle_;
+  orphan.mutable_calibration()->clear_tempo_model();
+  expect_data_loss(orphan, "coordination model without the tempo model");
+  v1::ModelBundle short_weights = *bundle_;
+  short_weights.mutable_calibration()->mutable_coordination_model()->mutable_joints(3)->mutable_weights()->set_rows(4);
+  expect_data_loss(short_weights, "coordination joint");
+  v1::ModelBundle bad_spread = *bundle_;
+  bad_spread.mutable_calibration()->set_coordination_stddev(-1);
+  expect_data_loss(bad_spread, "coordination calibration");
 }
 
 // tests/golden/bundle-v1.natmo was written by natmo 0.1 (format 1) with

@@ -51,6 +51,7 @@
   document.getElementById('summary').textContent =
     'score ' + fmt(R.score) + ' (threshold ' + fmt(threshold) + '); sequence ' + fmt(R.sequence_score) +
     ', windowed minimum ' + fmt(R.window_score) + ' (z ' + fmt(R.window_z) + '), tempo z ' + fmt(R.tempo_z) +
+    ', coordination z ' + fmt(R.coordination_z) + (R.coordination_joint ? ' (' + R.coordination_joint + ')' : '') +
     '; worst member ' + R.worst_member + '; ' + T + ' frames at ' + D.fps + ' Hz';
   if (D.index_href) {
     const a = document.getElementById('index-link');
