@@ -306,6 +306,7 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
       t.mean = ToVector(c.tempo_model().mean());
       t.stddev = ToVector(c.tempo_model().stddev());
       NATMO_RETURN_IF_ERROR(t.Validate().WithContext(source));
+      t.Prepare();
     }
     if (c.has_coordination_model()) {
       if (!c.has_tempo_model()) return DataLoss(source + ": coordination model without the tempo model's pose clusters");
@@ -325,7 +326,9 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
         j.max_stddev = pj.max_stddev();
         m.joints.push_back(std::move(j));
       }
-      NATMO_RETURN_IF_ERROR(m.Validate(static_cast<int>(info.calibration.tempo.centroids.rows())).WithContext(source));
+      const int clusters = static_cast<int>(info.calibration.tempo.centroids.rows());
+      NATMO_RETURN_IF_ERROR(m.Validate(clusters).WithContext(source));
+      m.Prepare(clusters);
     }
   }
   return std::shared_ptr<const Ensemble>(std::make_shared<Ensemble>(std::move(info), std::move(profile), std::move(members)));

@@ -59,16 +59,20 @@ struct ClipStatistics {
 class ClipStatisticsAccumulator {
  public:
   explicit ClipStatisticsAccumulator(const Ensemble& ensemble)
-      : tempo_(&ensemble.info().calibration.tempo),
-        coordination_(&ensemble.info().calibration.coordination, &ensemble.info().calibration.tempo) {}
+      : clusters_(&ensemble.info().calibration.tempo),
+        tempo_(clusters_),
+        coordination_(&ensemble.info().calibration.coordination, clusters_) {}
   void Add(const FeatureRow& row) {
-    tempo_.Add(row);
-    coordination_.Add(row);
+    // Both statistics condition on the pose cluster: found once per frame.
+    const int k = clusters_->empty() ? 0 : clusters_->Nearest(row);
+    tempo_.Add(row, k);
+    coordination_.Add(row, k);
   }
   void Add(const FeatureSequence& seq);
   ClipStatistics Get() const;
 
  private:
+  const TempoModel* clusters_;
   TempoAccumulator tempo_;
   CoordinationAccumulator coordination_;
 };

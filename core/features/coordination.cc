@@ -7,19 +7,38 @@
 
 namespace natmo {
 
-double CoordinationModel::FrameResidual(size_t s, int k, const FeatureRow& row) const {
-  const Joint& j = joints[s];
-  Eigen::Matrix<double, kInputs, 1> x;
-  int at = 0;
-  for (int c = 0; c < kNumCanonicalJoints; ++c) {
-    if (c == j.canonical) continue;
-    x.segment<4>(at) = row.segment<4>(kRotationOffset + 4 * c).transpose();
-    at += 4;
+void CoordinationModel::Prepare(int clusters) {
+  const int n = static_cast<int>(joints.size());
+  predict_.setZero(4 * n, kZ * clusters);
+  precision_.resize(4, 4 * n * clusters);
+  for (int s = 0; s < n; ++s) {
+    const Joint& j = joints[s];
+    for (int k = 0; k < clusters; ++k) {
+      const auto w = j.weights.middleRows<4>(4 * k);  // 4 x kInputs over the other joints and 1
+      int at = 0;
+      for (int c = 0; c < kNumCanonicalJoints; ++c) {
+        if (c == j.canonical) continue;
+        predict_.block<4, 4>(4 * s, kZ * k + 4 * c) = w.middleCols<4>(at);
+        at += 4;
+      }
+      predict_.block<4, 1>(4 * s, kZ * k + kZ - 1) = w.col(kInputs - 1);
+      precision_.block<4, 4>(0, 4 * (k * n + s)) = j.inverse_covariance.middleRows<4>(4 * k);
+    }
   }
-  x[kInputs - 1] = 1.0;
-  const Eigen::Vector4d r =
-      row.segment<4>(kRotationOffset + 4 * j.canonical).transpose() - j.weights.middleRows<4>(4 * k) * x;
-  return std::log1p(r.dot(j.inverse_covariance.middleRows<4>(4 * k) * r));
+}
+
+void CoordinationModel::FrameResiduals(int k, const FeatureRow& row, double* out) const {
+  const int n = static_cast<int>(joints.size());
+  Eigen::Matrix<double, kZ, 1> z;
+  z.head<TempoModel::kPoseDims>() = row.segment<TempoModel::kPoseDims>(kRotationOffset).transpose();
+  z[kZ - 1] = 1.0;
+  // Fixed capacity: no allocation per frame.
+  Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 4 * kNumCanonicalJoints, 1> r(4 * n);
+  r.noalias() = -predict_.middleCols<kZ>(kZ * k) * z;
+  for (int s = 0; s < n; ++s) {
+    const Eigen::Vector4d rs = r.segment<4>(4 * s) + row.segment<4>(kRotationOffset + 4 * joints[s].canonical).transpose();
+    out[s] = std::log1p(rs.dot(precision_.block<4, 4>(0, 4 * (k * n + s)) * rs));
+  }
 }
 
 Status CoordinationModel::Validate(int clusters) const {
@@ -47,16 +66,17 @@ CoordinationAccumulator::CoordinationAccumulator(const CoordinationModel* model,
   window_sum_.assign(n, 0.0);
   worst_.assign(n, -std::numeric_limits<double>::infinity());
   total_.assign(n, 0.0);
+  frame_.assign(n, 0.0);
 }
 
-void CoordinationAccumulator::Add(const FeatureRow& row) {
+void CoordinationAccumulator::Add(const FeatureRow& row, int k) {
   if (!model_) return;
-  const int k = clusters_->Nearest(row);
+  model_->FrameResiduals(k, row, frame_.data());
   const int w = model_->window_frames;
   const size_t slot = static_cast<size_t>(frames_ % w);
   ++frames_;
   for (size_t s = 0; s < model_->joints.size(); ++s) {
-    const double d = model_->FrameResidual(s, k, row);
+    const double d = frame_[s];
     total_[s] += d;
     double& oldest = ring_[s * static_cast<size_t>(w) + slot];
     window_sum_[s] += d - oldest;  // oldest is 0 until the window has filled

@@ -30,17 +30,29 @@ struct CoordinationModel {
   std::vector<Joint> joints;
 
   bool empty() const { return joints.empty(); }
-  // log(1 + r' P r) for joint slot `s` in cluster `k`.
-  double FrameResidual(size_t s, int k, const FeatureRow& row) const;
   // `clusters`: the tempo model's cluster count.
   Status Validate(int clusters) const;
+  // Builds the layout FrameResiduals reads (one GEMV per frame for all joints); call
+  // after filling `joints`' weights and precisions.
+  void Prepare(int clusters);
+  // log(1 + r' P r) of every joint slot, in cluster `k`, into out[0 .. joints.size()).
+  void FrameResiduals(int k, const FeatureRow& row, double* out) const;
+
+ private:
+  static constexpr int kZ = TempoModel::kPoseDims + 1;  // all rotations and a constant
+  // Cluster k: rows 4s..4s+3 of columns [kZ k, kZ k + kZ) predict joint slot s from the
+  // whole pose, with zeros on the joint's own rotation.
+  Eigen::MatrixXd predict_;
+  Eigen::MatrixXd precision_;  // 4 x (4 J K): slot s, cluster k at columns 4 (k J + s)
 };
 
 class CoordinationAccumulator {
  public:
   // Off (statistic 0) without a model or clusters.
   CoordinationAccumulator(const CoordinationModel* model, const TempoModel* clusters);
-  void Add(const FeatureRow& row);
+  void Add(const FeatureRow& row) { Add(row, clusters_ ? clusters_->Nearest(row) : 0); }
+  // With the row's pose cluster already found (ClipStatisticsAccumulator shares it).
+  void Add(const FeatureRow& row, int cluster);
   void Add(const FeatureSequence& seq);
   // Per joint slot: the largest window mean of the frame residuals (the clip's mean when
   // it is shorter than the window).
@@ -55,7 +67,7 @@ class CoordinationAccumulator {
   int frames_ = 0;
   // Per joint slot s: the last window_frames residuals at ring_[s * window + (frame % window)].
   std::vector<double> ring_;
-  std::vector<double> window_sum_, worst_, total_;
+  std::vector<double> window_sum_, worst_, total_, frame_;
 };
 
 }  // namespace natmo

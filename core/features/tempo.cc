@@ -15,15 +15,18 @@ Eigen::Vector3d RotationVector(const FeatureRow& row, int at) {
 }
 }  // namespace
 
+void TempoModel::Prepare() {
+  half_norms_ = 0.5 * centroids.rowwise().squaredNorm();
+}
+
 int TempoModel::Nearest(const FeatureRow& row) const {
-  const auto pose = row.segment<kPoseDims>(kRotationOffset);
+  const Eigen::Matrix<double, kPoseDims, 1> pose = row.segment<kPoseDims>(kRotationOffset).transpose();
   Eigen::Index best = 0;
-  (centroids.rowwise() - pose).rowwise().squaredNorm().minCoeff(&best);
+  (half_norms_ - centroids * pose).minCoeff(&best);
   return static_cast<int>(best);
 }
 
-double TempoModel::FrameZ(const FeatureRow& row, double log_omega) const {
-  const int k = Nearest(row);
+double TempoModel::FrameZ(int k, double log_omega) const {
   return std::clamp((log_omega - mean[k]) / stddev[k], -kMaxZ, kMaxZ);
 }
 
@@ -40,26 +43,28 @@ Status TempoModel::Validate() const {
   return Status::Ok();
 }
 
-std::optional<double> LogOmegaTracker::Add(const FeatureRow& row) {
+std::optional<TempoSample> LogOmegaTracker::Add(const FeatureRow& row) {
   // Angular velocities in rad/s: the velocity quaternions span two frames.
   Eigen::Matrix<double, 3, kNumCanonicalJoints> v;
   for (int c = 0; c < kNumCanonicalJoints; ++c) v.col(c) = RotationVector(row, kVelocityOffset + 4 * c) * (rate_ / 2.0);
-  std::optional<double> out;
+  std::optional<TempoSample> out;
   if (have_previous_) {
     const double speed = v.norm();
     const double acc = (v - previous_).norm() * rate_;
     // The offsets keep still frames finite and make them neither fast nor slow.
-    out = std::log(acc + 0.01) - std::log(speed + 0.001);
+    out = TempoSample{std::log(acc + 0.01) - std::log(speed + 0.001), speed};
   }
   previous_ = v;
   have_previous_ = true;
   return out;
 }
 
-void TempoAccumulator::Add(const FeatureRow& row) {
-  const std::optional<double> lo = omega_.Add(row);
-  if (!lo || !model_) return;
-  z_sum_ += model_->FrameZ(row, *lo);
+void TempoAccumulator::Add(const FeatureRow& row, int cluster) {
+  const std::optional<TempoSample> sample = omega_.Add(row);
+  if (!sample || !model_) return;
+  const double weight = sample->speed / (sample->speed + kHalfWeightSpeed);
+  z_sum_ += weight * model_->FrameZ(cluster, sample->log_omega);
+  weight_sum_ += weight;
   ++frames_;
 }
 

@@ -69,6 +69,7 @@ Result<CoordinationModel> FitCoordinationModel(const std::vector<const FeatureSe
     model.joints.push_back(std::move(j));
   }
   NATMO_RETURN_IF_ERROR(model.Validate(k_count));
+  model.Prepare(k_count);
   return model;
 }
 

@@ -20,9 +20,9 @@ Result<TempoModel> FitTempoModel(const std::vector<const FeatureSequence*>& clip
     for (const auto& piece : seq->pieces)
       for (Eigen::Index t = 0; t < piece.data.rows(); ++t) {
         const FeatureRow row = piece.data.row(t);
-        if (const auto lo = tracker.Add(row)) {
+        if (const auto sample = tracker.Add(row)) {
           pose.row(static_cast<Eigen::Index>(log_omega.size())) = row.segment<TempoModel::kPoseDims>(kRotationOffset);
-          log_omega.push_back(*lo);
+          log_omega.push_back(sample->log_omega);
         }
       }
   }
@@ -58,6 +58,7 @@ Result<TempoModel> FitTempoModel(const std::vector<const FeatureSequence*>& clip
     m.stddev[j] = std::max(std::sqrt(std::max(0.0, sq[j] / count[j] - m.mean[j] * m.mean[j])), kMinSpread);
   }
   NATMO_RETURN_IF_ERROR(m.Validate());
+  m.Prepare();
   return m;
 }
 

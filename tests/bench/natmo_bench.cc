@@ -155,16 +155,27 @@ std::shared_ptr<const Ensemble> PaperSizeHmmEnsemble() {
   return ensemble;
 }
 
-// Scoring a clip offline on one core: the 100,000 frames/s bar.
-void BM_HmmEnsembleOffline(benchmark::State& state) {
+// A 3,000-frame clip scored offline on one core by `score(ensemble, features)`.
+template <class Score>
+void OfflineClip(benchmark::State& state, Score score) {
   const std::shared_ptr<const Ensemble> ensemble = PaperSizeHmmEnsemble();
   const Motion m = natmo::testing::SyntheticWalk(99, 3000);
-  auto match = MatchAnyProfile(m.skeleton);
-  auto fs = ExtractFeatures(m, *match);
-  for (auto _ : state) benchmark::DoNotOptimize(ScoreFeatures(*ensemble, *fs));
+  auto fs = ExtractFeatures(m, *MatchAnyProfile(m.skeleton));
+  for (auto _ : state) benchmark::DoNotOptimize(score(*ensemble, *fs));
   state.SetItemsProcessed(state.iterations() * m.num_frames);
 }
+
+// The 26 members' sequence and per-frame scores: the 100,000 frames/s bar.
+void BM_HmmEnsembleOffline(benchmark::State& state) {
+  OfflineClip(state, [](const Ensemble& e, const FeatureSequence& f) { return ScoreFeatures(e, f); });
+}
 BENCHMARK(BM_HmmEnsembleOffline)->Unit(benchmark::kMillisecond);
+
+// The whole verdict: members plus the windowed, tempo and coordination statistics.
+void BM_HmmEnsembleOfflineVerdict(benchmark::State& state) {
+  OfflineClip(state, [](const Ensemble& e, const FeatureSequence& f) { return ScoreCanonicalFramesFromFeatures(e, f); });
+}
+BENCHMARK(BM_HmmEnsembleOfflineVerdict)->Unit(benchmark::kMillisecond);
 
 // One stream's per-frame cost in the daemon: StreamScorer over the whole ensemble, frame by
 // frame (every member's transition matrix is touched once per frame).

@@ -122,9 +122,11 @@ TEST_F(CoordinationTest, ShortClipsUseTheirMeanAndMissingModelsAreOff) {
   const FeatureSequence f = Features(natmo::testing::SyntheticWalk(77, 10));
   acc.Add(f);
   double mean = 0;
+  std::vector<double> residuals(model_.joints.size());
   for (Eigen::Index t = 0; t < f.pieces[0].data.rows(); ++t) {
     const FeatureRow row = f.pieces[0].data.row(t);
-    mean += model_.FrameResidual(0, clusters_.Nearest(row), row);
+    model_.FrameResiduals(clusters_.Nearest(row), row, residuals.data());
+    mean += residuals[0];
   }
   EXPECT_NEAR(acc.WorstWindows()[0], mean / f.pieces[0].data.rows(), 1e-12);
   CoordinationAccumulator off(nullptr, &clusters_);

@@ -38,7 +38,7 @@ double MeanLogOmega(const std::vector<FeatureRow>& rows) {
   double sum = 0;
   int n = 0;
   for (const auto& r : rows)
-    if (auto lo = tracker.Add(r)) sum += *lo, ++n;
+    if (auto sample = tracker.Add(r)) sum += sample->log_omega, ++n;
   return sum / n;
 }
 
@@ -55,9 +55,10 @@ TEST(TempoTest, LogOmegaIsTheSwingFrequencyAndHalvesWithHalfSpeed) {
   LogOmegaTracker tracker;
   FeatureRow still = SwingRows(1.0, 0.0, 1)[0];
   EXPECT_FALSE(tracker.Add(still).has_value());
-  auto lo = tracker.Add(still);
-  ASSERT_TRUE(lo.has_value());
-  EXPECT_TRUE(std::isfinite(*lo));
+  auto sample = tracker.Add(still);
+  ASSERT_TRUE(sample.has_value());
+  EXPECT_TRUE(std::isfinite(sample->log_omega));
+  EXPECT_EQ(sample->speed, 0.0);
 }
 
 FeatureSequence Features(const Motion& m) {
