@@ -21,8 +21,11 @@ void TempoModel::Prepare() {
 
 int TempoModel::Nearest(const FeatureRow& row) const {
   const Eigen::Matrix<double, kPoseDims, 1> pose = row.segment<kPoseDims>(kRotationOffset).transpose();
+  // Fixed capacity: no allocation per frame on the streaming path.
+  Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxClusters, 1> distance(centroids.rows());
+  distance.noalias() = centroids * pose;
   Eigen::Index best = 0;
-  (half_norms_ - centroids * pose).minCoeff(&best);
+  (half_norms_ - distance).minCoeff(&best);
   return static_cast<int>(best);
 }
 
@@ -32,6 +35,9 @@ double TempoModel::FrameZ(int k, double log_omega) const {
 
 Status TempoModel::Validate() const {
   if (empty()) return Status::Ok();
+  if (centroids.rows() > kMaxClusters)
+    return DataLoss("tempo model: " + std::to_string(centroids.rows()) + " clusters, at most " +
+                    std::to_string(kMaxClusters));
   if (centroids.cols() != kPoseDims)
     return DataLoss("tempo model: centroids are " + std::to_string(centroids.cols()) + "-D, want " +
                     std::to_string(kPoseDims));

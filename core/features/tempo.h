@@ -21,6 +21,7 @@ namespace natmo {
 // Pose-conditioned log-omega statistics. Immutable once built; validated on load.
 struct TempoModel {
   static constexpr int kPoseDims = kVelocityOffset - kRotationOffset;  // 72 rotation features
+  static constexpr int kMaxClusters = 256;  // Nearest's scratch lives on the stack
   Eigen::MatrixXd centroids;  // K x 72, rows are cluster centres of the rotation features
   Eigen::VectorXd mean;       // K: mean log omega of the cluster's training frames
   Eigen::VectorXd stddev;     // K: their spread (floored)
