@@ -56,6 +56,7 @@ endif()
 # Deployment files, checked against the real binaries (Python: Debian's python3-yaml).
 add_test(NAME deploy_manifests
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/deploy_test.py ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} ${PROJECT_VERSION})
+set_tests_properties(deploy_manifests PROPERTIES LABELS deploy)
 natmo_test(distributed_training_test train/distributed_training_test.cc LIBS natmo_offline)
 add_dependencies(distributed_training_test natmo-train natmo)
 
