@@ -134,6 +134,11 @@ int main(int argc, char** argv) {
     if (!merged.ok()) return Fail(merged.status());
     if (merged->provenance().data_digest() != td.digest)
       return Fail(natmo::FailedPrecondition("--data differs from the data the members were trained on (digest)"));
+    if (merged->provenance().calibration_files() != static_cast<int>(td.calibration.size()))
+      return Fail(natmo::FailedPrecondition(
+          "the members held out " + std::to_string(merged->provenance().calibration_files()) +
+          " calibration clips, this run holds out " + std::to_string(td.calibration.size()) +
+          " (give the same --calibration-fraction)"));
     bundle = std::move(merged).value();
     if (auto s = natmo::SetTrainingThreshold(td, 0.05, &bundle); !s.ok()) return Fail(s);
   } else if (member != -2) {

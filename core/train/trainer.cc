@@ -368,10 +368,11 @@ std::string CheckpointPath(const TrainOptions& o, int id) {
       .string();
 }
 
-// A checkpoint is reused only if it came from the same data, method, seed and sizes.
+// A checkpoint is reused only if it came from the same data, hold-out, method, seed and sizes.
 bool CheckpointMatches(const v1::ModelBundle& cp, const v1::ModelBundle& want, const TrainOptions& o, int id) {
   return cp.members_size() == 1 && cp.members(0).group_id() == id && cp.method() == want.method() &&
          cp.provenance().data_digest() == want.provenance().data_digest() && cp.provenance().seed() == o.seed &&
+         cp.provenance().calibration_files() == want.provenance().calibration_files() &&
          cp.profile_name() == want.profile_name() && cp.threshold_source() == fmt::format("size:{}", MemberSize(o, id));
 }
 
@@ -514,9 +515,10 @@ Result<v1::ModelBundle> MergeMemberBundles(const std::vector<v1::ModelBundle>& p
     const auto& p = parts[i];
     if (p.method() != out.method() || p.provenance().data_digest() != out.provenance().data_digest() ||
         p.provenance().seed() != out.provenance().seed() || p.profile_name() != out.profile_name() ||
-        p.ensemble() != out.ensemble())
+        p.ensemble() != out.ensemble() || p.provenance().calibration_files() != out.provenance().calibration_files())
       return FailedPrecondition("member file " + std::to_string(i) +
-                                " was trained with different data, method, seed or profile than the first");
+                                " was trained with different data, method, seed, profile or calibration hold-out "
+                                "than the first");
     for (const auto& m : p.members()) {
       if (!by_id.emplace(m.group_id(), m).second)
         return InvalidArgument("member " + m.group_name() + " appears in two member files");

@@ -53,7 +53,7 @@ TEST(DistributedTrainingTest, MemberByMemberPlusMergeScoresLikeOneProcess) {
   mixed.replace(mixed.find(dir.File("member-0.natmo")), dir.File("member-0.natmo").size(), dir.File("other.natmo"));
   auto bad = RunCommand(train + " --data " + data + " -q --out " + dir.File("bad.natmo") + " merge" + mixed);
   EXPECT_EQ(bad.exit_code, 2);
-  EXPECT_NE(bad.output.find("different data, method, seed or profile"), std::string::npos) << bad.output;
+  EXPECT_NE(bad.output.find("different data, method, seed, profile or calibration hold-out"), std::string::npos) << bad.output;
 }
 
 }  // namespace
