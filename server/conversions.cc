@@ -100,6 +100,9 @@ void FillResponse(const Ensemble& e, const ClipScore& s, const v1::ScoreOptions&
   out->set_coordination(s.coordination);
   out->set_coordination_z(s.coordination_z);
   if (s.coordination_joint >= 0) out->set_coordination_joint(std::string(CanonicalJointName(s.coordination_joint)));
+  out->set_coordination_frame(s.coordination_frame);
+  out->set_smoothness(s.smoothness);
+  out->set_smoothness_z(s.smoothness_z);
   out->set_threshold(e.info().threshold);
   out->set_natural(s.natural(e));
   out->set_worst_member(s.sequence.worst_member >= 0 ? e.members()[s.sequence.worst_member].name : "");

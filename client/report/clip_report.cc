@@ -228,6 +228,8 @@ json ScoreJson(const v1::ScoreSequenceResponse& r) {
           {"window_z", r.window_z()},     {"tempo", r.tempo()},
           {"tempo_z", r.tempo_z()},       {"frames_scored", r.frames_scored()},
           {"coordination_z", r.coordination_z()}, {"coordination_joint", r.coordination_joint()},
+          {"coordination_frame", r.coordination_frame()}, {"smoothness", r.smoothness()},
+          {"smoothness_z", r.smoothness_z()},
           {"flagged", flagged},           {"members", members},
           {"warnings", warnings}};
 }

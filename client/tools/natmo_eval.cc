@@ -86,7 +86,9 @@ natmo::Result<std::vector<Entry>> ReadManifest(const std::string& path) {
 struct ClipResult {
   bool ok = false;
   std::string error;
-  double score = 0, sequence = 0, window_z = 0, tempo_z = 0, coordination_z = 0;
+  double score = 0, sequence = 0, window_z = 0, tempo_z = 0, coordination_z = 0, smoothness_z = 0;
+  std::string coordination_joint;
+  int coordination_frame = -1;
   std::vector<double> members;
   std::vector<std::string> flagged;  // at the EER threshold, filled later
   int worst_frame = -1;
@@ -170,7 +172,7 @@ int main(int argc, char** argv) {
   report["categories"] = categories;
   nlohmann::json methods = nlohmann::json::array();
   std::ofstream csv(fs::path(out) / "scores.csv");
-  csv << "method,path,label,category,score,sequence_score,window_z,tempo_z,coordination_z,natural_at_eer,flagged\n";
+  csv << "method,path,label,category,score,sequence_score,window_z,tempo_z,coordination_z,smoothness_z,coordination_joint,coordination_frame,natural_at_eer,flagged\n";
   nlohmann::json clips_json = nlohmann::json::array();
 
   for (const auto& model_path : models) {
@@ -197,6 +199,9 @@ int main(int argc, char** argv) {
           r.window_z = s->window_z;
           r.tempo_z = s->tempo_z;
           r.coordination_z = s->coordination_z;
+          r.smoothness_z = s->smoothness_z;
+          if (s->coordination_joint >= 0) r.coordination_joint = std::string(natmo::CanonicalJointName(s->coordination_joint));
+          r.coordination_frame = s->coordination_frame;
           for (const auto& ms : s->sequence.members) r.members.push_back(ms.normalized);
           const auto it = std::min_element(s->frame_score.begin(), s->frame_score.end());
           r.worst_frame = static_cast<int>(it - s->frame_score.begin());
@@ -311,15 +316,19 @@ int main(int argc, char** argv) {
         const size_t i = index[k];
         std::string flagged;
         for (const auto& f : results[i].flagged) flagged += (flagged.empty() ? "" : ";") + f;
-        csv << fmt::format("{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{},{}\n", name, entries[i].path,
+        csv << fmt::format("{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{},{},{},{}\n", name, entries[i].path,
                            entries[i].natural ? "natural" : "unnatural", entries[i].category, scores[k],
                            results[i].sequence, results[i].window_z, results[i].tempo_z, results[i].coordination_z,
+                           results[i].smoothness_z, results[i].coordination_joint, results[i].coordination_frame,
                            scores[k] >= roc.eer_threshold ? 1 : 0, variant == 0 ? flagged : "");
         if (variant == 0)
           clips_json.push_back({{"method", name}, {"path", entries[i].path}, {"label", entries[i].natural ? "natural" : "unnatural"},
                                 {"category", entries[i].category}, {"score", results[i].score},
                                 {"sequence_score", results[i].sequence}, {"window_z", results[i].window_z},
                                 {"tempo_z", results[i].tempo_z}, {"coordination_z", results[i].coordination_z},
+                                {"smoothness_z", results[i].smoothness_z},
+                                {"coordination_joint", results[i].coordination_joint},
+                                {"coordination_frame", results[i].coordination_frame},
                                 {"members", results[i].members},
                                 {"verdict", scores[k] >= roc.eer_threshold ? "natural" : "unnatural"},
                                 {"flagged", results[i].flagged}});

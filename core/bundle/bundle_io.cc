@@ -132,6 +132,7 @@ void TempoModelToProto(const TempoModel& tempo, v1::TempoModel* out) {
 void CoordinationModelToProto(const CoordinationModel& m, v1::CoordinationModel* out) {
   out->Clear();
   out->set_window_frames(m.window_frames);
+  out->set_statistic(CoordinationModel::kStatistic);
   for (const auto& j : m.joints) {
     auto* pj = out->add_joints();
     pj->set_canonical_joint(j.canonical);
@@ -139,6 +140,8 @@ void CoordinationModelToProto(const CoordinationModel& m, v1::CoordinationModel*
     ToProto(j.inverse_covariance, pj->mutable_inverse_covariance());
     pj->set_max_mean(j.max_mean);
     pj->set_max_stddev(j.max_stddev);
+    pj->set_energy_mean(j.energy_mean);
+    pj->set_energy_stddev(j.energy_stddev);
   }
 }
 
@@ -300,6 +303,13 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
     cal.window_stddev = c.window_stddev();
     cal.tempo_mean = c.tempo_mean();
     cal.tempo_stddev = c.tempo_stddev();
+    if (c.smoothness_stddev() != 0) {
+      if (!(c.smoothness_stddev() > 0) || !std::isfinite(c.smoothness_stddev()) || !std::isfinite(c.smoothness_mean()))
+        return DataLoss(source + ": smoothness calibration statistics are invalid");
+      cal.smoothness = true;
+      cal.smoothness_mean = c.smoothness_mean();
+      cal.smoothness_stddev = c.smoothness_stddev();
+    }
     if (c.has_tempo_model()) {
       TempoModel& t = info.calibration.tempo;
       NATMO_ASSIGN_OR_RETURN(t.centroids, FromProto(c.tempo_model().centroids(), source + ": tempo model centroids"));
@@ -314,6 +324,12 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
         return DataLoss(source + ": coordination calibration statistics are invalid");
       info.calibration.coordination_mean = c.coordination_mean();
       info.calibration.coordination_stddev = c.coordination_stddev();
+      if (c.coordination_model().statistic() != CoordinationModel::kStatistic)
+        return FailedPrecondition(
+            source + ": its coordination test is calibrated for statistic " +
+            std::to_string(c.coordination_model().statistic()) + " and this natmo computes statistic " +
+            std::to_string(CoordinationModel::kStatistic) +
+            "; recalibrate it on its training data with `natmo-train --data DIR --out NEW merge FILE`");
       CoordinationModel& m = info.calibration.coordination;
       m.window_frames = c.coordination_model().window_frames();
       for (const auto& pj : c.coordination_model().joints()) {
@@ -324,6 +340,8 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
         NATMO_ASSIGN_OR_RETURN(j.inverse_covariance, FromProto(pj.inverse_covariance(), what + " precision"));
         j.max_mean = pj.max_mean();
         j.max_stddev = pj.max_stddev();
+        j.energy_mean = pj.energy_mean();
+        j.energy_stddev = pj.energy_stddev();
         m.joints.push_back(std::move(j));
       }
       const int clusters = static_cast<int>(info.calibration.tempo.centroids.rows());

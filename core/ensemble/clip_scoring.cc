@@ -26,7 +26,8 @@ void ClipStatisticsAccumulator::Add(const FeatureSequence& seq) {
 ClipStatistics ClipStatisticsAccumulator::Get() const {
   ClipStatistics s;
   s.tempo = tempo_.Statistic();
-  s.coordination = coordination_.Statistic(&s.coordination_joint);
+  s.smoothness = tempo_.Smoothness();
+  s.coordination = coordination_.Statistic(&s.coordination_joint, &s.coordination_frame);
   return s;
 }
 
@@ -68,6 +69,8 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
   out.tempo = stats.tempo;
   out.coordination = stats.coordination;
   out.coordination_joint = stats.coordination_joint;
+  out.coordination_frame = stats.coordination_frame;
+  out.smoothness = stats.smoothness;
   out.score = sequence.score;
   const Calibration& cal = ensemble.info().calibration;
   if (cal.enabled) {
@@ -75,7 +78,8 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
     if (!cal.tempo.empty()) out.tempo_z = -std::abs(stats.tempo - cal.tempo_mean) / cal.tempo_stddev;
     if (!cal.coordination.empty())
       out.coordination_z = -(stats.coordination - cal.coordination_mean) / cal.coordination_stddev;
-    out.score = std::min({out.score, out.window_z, out.tempo_z, out.coordination_z});
+    if (cal.smoothness) out.smoothness_z = -std::abs(stats.smoothness - cal.smoothness_mean) / cal.smoothness_stddev;
+    out.score = std::min({out.score, out.window_z, out.tempo_z, out.coordination_z, out.smoothness_z});
     // A joint out of coordination is localized like a member: its joint group is flagged.
     if (out.coordination_z < ensemble.info().threshold && out.coordination_joint >= 0) {
       for (int i = 0; i < static_cast<int>(members.size()); ++i)

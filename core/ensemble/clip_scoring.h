@@ -26,6 +26,9 @@ struct ClipScore {
   double coordination = 0.0;          // CoordinationAccumulator statistic (0 without the model)
   double coordination_z = 0.0;        // -(coordination - mean) / stddev (with the model only)
   int coordination_joint = -1;        // canonical joint of the worst coordination window
+  int coordination_frame = -1;        // its first frame (30 Hz)
+  double smoothness = 0.0;            // TempoAccumulator::Smoothness
+  double smoothness_z = 0.0;          // -|smoothness - mean| / stddev (calibrated models only)
   SequenceScore sequence;             // the paper's min rule (sequence.score), per member, per frame
   Eigen::MatrixXd windowed;           // T x members trailing-window normalized scores
   std::vector<double> frame_score;    // per frame: min over members of `windowed`
@@ -55,6 +58,8 @@ struct ClipStatistics {
   double tempo = 0.0;
   double coordination = 0.0;
   int coordination_joint = -1;
+  int coordination_frame = -1;
+  double smoothness = 0.0;
 };
 class ClipStatisticsAccumulator {
  public:

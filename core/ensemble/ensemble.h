@@ -50,6 +50,8 @@ struct Calibration {
   TempoModel tempo;  // empty: no tempo test
   double coordination_mean = 0.0, coordination_stddev = 1.0;
   CoordinationModel coordination;  // empty: no coordination test
+  bool smoothness = false;         // false: no smoothness test (files before it)
+  double smoothness_mean = 0.0, smoothness_stddev = 1.0;
 };
 
 struct EnsembleInfo {

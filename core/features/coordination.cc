@@ -1,16 +1,19 @@
 #include "core/features/coordination.h"
 
 #include <algorithm>
+#include <bitset>
 #include <cmath>
 #include <limits>
 #include <string>
+
+#include <Eigen/Cholesky>
 
 namespace natmo {
 
 void CoordinationModel::Prepare(int clusters) {
   const int n = static_cast<int>(joints.size());
   predict_.setZero(4 * n, kZ * clusters);
-  precision_.resize(4, 4 * n * clusters);
+  whiten_.resize(4, 4 * n * clusters);
   for (int s = 0; s < n; ++s) {
     const Joint& j = joints[s];
     for (int k = 0; k < clusters; ++k) {
@@ -22,12 +25,14 @@ void CoordinationModel::Prepare(int clusters) {
         at += 4;
       }
       predict_.block<4, 1>(4 * s, kZ * k + kZ - 1) = w.col(kInputs - 1);
-      precision_.block<4, 4>(0, 4 * (k * n + s)) = j.inverse_covariance.middleRows<4>(4 * k);
+      // Validate() checked the precision is positive definite.
+      const Eigen::Matrix4d precision = j.inverse_covariance.middleRows<4>(4 * k);
+      whiten_.block<4, 4>(0, 4 * (k * n + s)) = Eigen::LLT<Eigen::Matrix4d>(precision).matrixU();
     }
   }
 }
 
-void CoordinationModel::FrameResiduals(int k, const FeatureRow& row, double* out) const {
+void CoordinationModel::FrameResiduals(int k, const FeatureRow& row, float* out) const {
   const int n = static_cast<int>(joints.size());
   Eigen::Matrix<double, kZ, 1> z;
   z.head<TempoModel::kPoseDims>() = row.segment<TempoModel::kPoseDims>(kRotationOffset).transpose();
@@ -37,22 +42,43 @@ void CoordinationModel::FrameResiduals(int k, const FeatureRow& row, double* out
   r.noalias() = -predict_.middleCols<kZ>(kZ * k) * z;
   for (int s = 0; s < n; ++s) {
     const Eigen::Vector4d rs = r.segment<4>(4 * s) + row.segment<4>(kRotationOffset + 4 * joints[s].canonical).transpose();
-    out[s] = std::log1p(rs.dot(precision_.block<4, 4>(0, 4 * (k * n + s)) * rs));
+    const Eigen::Vector4d e = whiten_.block<4, 4>(0, 4 * (k * n + s)) * rs;  // U r with P = U'U: |e|^2 = r'Pr
+    for (int d = 0; d < 4; ++d) out[4 * s + d] = static_cast<float>(e[d]);
   }
+}
+
+double CoordinationModel::ClipStatistic(const WorstWindows& worst, int* slot, int* start) const {
+  double best = -std::numeric_limits<double>::infinity();
+  *slot = *start = -1;
+  const size_t n = std::min({joints.size(), worst.offset.size(), worst.energy.size()});
+  for (size_t s = 0; s < n; ++s) {
+    const double offset = (worst.offset[s] - joints[s].max_mean) / joints[s].max_stddev;
+    const double energy = (worst.energy[s] - joints[s].energy_mean) / joints[s].energy_stddev;
+    if (offset > best) best = offset, *slot = static_cast<int>(s), *start = worst.offset_start[s];
+    if (energy > best) best = energy, *slot = static_cast<int>(s), *start = worst.energy_start[s];
+  }
+  return best;
 }
 
 Status CoordinationModel::Validate(int clusters) const {
   if (empty()) return Status::Ok();
   if (window_frames < 1) return DataLoss("coordination model: window of " + std::to_string(window_frames) + " frames");
+  std::bitset<kNumCanonicalJoints> seen;
   for (const Joint& j : joints) {
     const std::string what = "coordination model, joint " + std::to_string(j.canonical);
     if (j.canonical < 0 || j.canonical >= kNumCanonicalJoints) return DataLoss(what + ": not a canonical joint");
+    if (seen[j.canonical]) return DataLoss(what + ": listed twice");
+    seen[j.canonical] = true;
     if (j.weights.rows() != 4 * clusters || j.weights.cols() != kInputs || j.inverse_covariance.rows() != 4 * clusters ||
         j.inverse_covariance.cols() != 4)
       return DataLoss(what + ": regression sizes do not match " + std::to_string(clusters) + " pose clusters");
     if (!j.weights.allFinite() || !j.inverse_covariance.allFinite() || !std::isfinite(j.max_mean) ||
-        !(j.max_stddev > 0) || !std::isfinite(j.max_stddev))
+        !(j.max_stddev > 0) || !std::isfinite(j.max_stddev) || !std::isfinite(j.energy_mean) ||
+        !(j.energy_stddev > 0) || !std::isfinite(j.energy_stddev))
       return DataLoss(what + ": non-finite statistics or a spread that is not positive");
+    for (int k = 0; k < clusters; ++k)
+      if (Eigen::LLT<Eigen::Matrix4d>(Eigen::Matrix4d(j.inverse_covariance.middleRows<4>(4 * k))).info() != Eigen::Success)
+        return DataLoss(what + ": residual precision of pose cluster " + std::to_string(k) + " is not positive definite");
   }
   return Status::Ok();
 }
@@ -61,28 +87,14 @@ CoordinationAccumulator::CoordinationAccumulator(const CoordinationModel* model,
   if (!model || model->empty() || !clusters || clusters->empty()) return;
   model_ = model;
   clusters_ = clusters;
-  const size_t n = model->joints.size();
-  ring_.assign(n * static_cast<size_t>(model->window_frames), 0.0);
-  window_sum_.assign(n, 0.0);
-  worst_.assign(n, -std::numeric_limits<double>::infinity());
-  total_.assign(n, 0.0);
-  frame_.assign(n, 0.0);
 }
 
 void CoordinationAccumulator::Add(const FeatureRow& row, int k) {
   if (!model_) return;
-  model_->FrameResiduals(k, row, frame_.data());
-  const int w = model_->window_frames;
-  const size_t slot = static_cast<size_t>(frames_ % w);
+  const size_t width = 4 * model_->joints.size();
+  residuals_.resize(residuals_.size() + width);
+  model_->FrameResiduals(k, row, residuals_.data() + residuals_.size() - width);
   ++frames_;
-  for (size_t s = 0; s < model_->joints.size(); ++s) {
-    const double d = frame_[s];
-    total_[s] += d;
-    double& oldest = ring_[s * static_cast<size_t>(w) + slot];
-    window_sum_[s] += d - oldest;  // oldest is 0 until the window has filled
-    oldest = d;
-    if (frames_ >= w) worst_[s] = std::max(worst_[s], window_sum_[s] / w);
-  }
 }
 
 void CoordinationAccumulator::Add(const FeatureSequence& seq) {
@@ -90,27 +102,69 @@ void CoordinationAccumulator::Add(const FeatureSequence& seq) {
     for (Eigen::Index t = 0; t < piece.data.rows(); ++t) Add(FeatureRow(piece.data.row(t)));
 }
 
-std::vector<double> CoordinationAccumulator::WorstWindows() const {
-  std::vector<double> out = worst_;
-  if (frames_ > 0 && frames_ < model_->window_frames)
-    for (size_t s = 0; s < out.size(); ++s) out[s] = total_[s] / frames_;
+WorstWindows SustainedOffsets(const std::vector<float>& residuals, int slots, int window) {
+  WorstWindows out;
+  const size_t n = static_cast<size_t>(std::max(slots, 0)), width = 4 * n;
+  if (n == 0 || residuals.size() < width) return out;
+  const size_t t_len = residuals.size() / width;
+  const size_t w = std::min(t_len, static_cast<size_t>(std::max(window, 1)));
+  out.offset.assign(n, 0.0);
+  out.energy.assign(n, 0.0);
+  out.offset_start.assign(n, 0);
+  out.energy_start.assign(n, 0);
+  std::vector<float> column(t_len);
+  std::vector<double> centred(4 * t_len), prefix(4 * (t_len + 1)), energy(t_len + 1);
+  for (size_t s = 0; s < n; ++s) {
+    for (size_t d = 0; d < 4; ++d) {
+      for (size_t t = 0; t < t_len; ++t) column[t] = residuals[t * width + 4 * s + d];
+      // The clip's median: the performer's static offset, not an edit (which covers less
+      // than half of any clip the window fits in twice).
+      auto mid = column.begin() + static_cast<std::ptrdiff_t>(t_len / 2);
+      std::nth_element(column.begin(), mid, column.end());
+      const double median = *mid;
+      for (size_t t = 0; t < t_len; ++t) centred[4 * t + d] = residuals[t * width + 4 * s + d] - median;
+    }
+    for (size_t t = 0; t < t_len; ++t) {
+      double sq = 0.0;
+      for (size_t d = 0; d < 4; ++d) {
+        prefix[4 * (t + 1) + d] = prefix[4 * t + d] + centred[4 * t + d];
+        sq += centred[4 * t + d] * centred[4 * t + d];
+      }
+      energy[t + 1] = energy[t] + std::log1p(sq);
+    }
+    double best_offset = -1.0, best_energy = -1.0;
+    for (size_t t = 0; t + w <= t_len; ++t) {
+      double sq = 0.0;
+      for (size_t d = 0; d < 4; ++d) {
+        const double sum = prefix[4 * (t + w) + d] - prefix[4 * t + d];
+        sq += sum * sum;
+      }
+      if (sq > best_offset) best_offset = sq, out.offset_start[s] = static_cast<int>(t);
+      const double e = energy[t + w] - energy[t];
+      if (e > best_energy) best_energy = e, out.energy_start[s] = static_cast<int>(t);
+    }
+    out.offset[s] = std::log1p(best_offset / static_cast<double>(w));  // w |window mean|^2
+    out.energy[s] = best_energy / static_cast<double>(w);
+  }
   return out;
 }
 
-double CoordinationAccumulator::Statistic(int* worst_joint) const {
+CoordinationAccumulator::Worst CoordinationAccumulator::WorstWindows() const {
+  if (!model_) return {};
+  return SustainedOffsets(residuals_, static_cast<int>(model_->joints.size()), model_->window_frames);
+}
+
+double CoordinationAccumulator::Statistic(int* worst_joint, int* worst_frame) const {
   if (worst_joint) *worst_joint = -1;
+  if (worst_frame) *worst_frame = -1;
   if (!model_ || frames_ == 0) return 0.0;
-  const std::vector<double> worst = WorstWindows();
-  double best = -std::numeric_limits<double>::infinity();
-  for (size_t s = 0; s < worst.size(); ++s) {
-    const auto& j = model_->joints[s];
-    const double z = (worst[s] - j.max_mean) / j.max_stddev;
-    if (z > best) {
-      best = z;
-      if (worst_joint) *worst_joint = j.canonical;
-    }
+  int slot = -1, start = -1;
+  const double z = model_->ClipStatistic(WorstWindows(), &slot, &start);
+  if (slot >= 0) {
+    if (worst_joint) *worst_joint = model_->joints[slot].canonical;
+    if (worst_frame) *worst_frame = start;
   }
-  return best;
+  return z;
 }
 
 }  // namespace natmo

@@ -3,9 +3,16 @@
 // (shoulder, hip, neck) moved that far is still a plausible pose on its own, so the
 // per-group models of the paper miss it (0.46 correct on the Bandai split). Here each
 // joint's rotation is predicted from the other joints' rotations by a ridge regression
-// local to the frame's pose cluster (the tempo model's k-means centres), and the
-// residual's Mahalanobis distance d, as log(1 + d), is averaged over a window. A clip's
-// statistic is, over joints, the largest z-score of that joint's worst window.
+// local to the frame's pose cluster (the tempo model's k-means centres), and the residual
+// is whitened by that cluster's residual precision.
+//
+// An edit is a *sustained* offset over a window; a performer the training data lacks
+// shows a *static* one (another actor's marker placement moves a joint's rotations by a
+// constant over the whole clip). So the clip's median whitened residual is removed first.
+// Two channels per joint then look for the worst window: the offset, log(1 + w |window
+// mean|^2) (chi-square with 4 dof for independent frames), for edits; and the energy,
+// the window mean of log(1 + |residual|^2), for jitter and noise that a mean cancels.
+// A clip's statistic is the largest z-score over joints and channels.
 #pragma once
 
 #include <Eigen/Core>
@@ -20,11 +27,17 @@ namespace natmo {
 struct CoordinationModel {
   // A joint's regressors: the other 17 joints' rotations and a constant.
   static constexpr int kInputs = TempoModel::kPoseDims - 4 + 1;
+  // The clip statistic the joints' max_mean/max_stddev calibrate (1: sustained offset from
+  // the median; 0 was session 3's window mean of log(1 + d)). Bundles with another value
+  // are refused: their calibration describes a different number.
+  static constexpr int kStatistic = 1;
   struct Joint {
     int canonical = -1;
     Eigen::MatrixXd weights;             // (K*4) x kInputs: rows 4k..4k+3 predict the quaternion in cluster k
     Eigen::MatrixXd inverse_covariance;  // (K*4) x 4: cluster k's residual precision
-    double max_mean = 0.0, max_stddev = 1.0;  // of the worst-window residual on calibration clips
+    // The worst windows' spread on calibration clips, per channel.
+    double max_mean = 0.0, max_stddev = 1.0;        // offset
+    double energy_mean = 0.0, energy_stddev = 1.0;  // energy
   };
   int window_frames = 30;
   std::vector<Joint> joints;
@@ -35,16 +48,29 @@ struct CoordinationModel {
   // Builds the layout FrameResiduals reads (one GEMV per frame for all joints); call
   // after filling `joints`' weights and precisions.
   void Prepare(int clusters);
-  // log(1 + r' P r) of every joint slot, in cluster `k`, into out[0 .. joints.size()).
-  void FrameResiduals(int k, const FeatureRow& row, double* out) const;
+  // Whitened residuals L' r (P = L L') of every joint slot in cluster `k`: out[4s .. 4s+3].
+  void FrameResiduals(int k, const FeatureRow& row, float* out) const;
+  // max over joint slots and both channels of the calibrated z; `slot` gets the joint slot
+  // and `start` the first frame of its window.
+  double ClipStatistic(const struct WorstWindows& worst, int* slot, int* start) const;
 
  private:
   static constexpr int kZ = TempoModel::kPoseDims + 1;  // all rotations and a constant
   // Cluster k: rows 4s..4s+3 of columns [kZ k, kZ k + kZ) predict joint slot s from the
   // whole pose, with zeros on the joint's own rotation.
   Eigen::MatrixXd predict_;
-  Eigen::MatrixXd precision_;  // 4 x (4 J K): slot s, cluster k at columns 4 (k J + s)
+  Eigen::MatrixXd whiten_;  // 4 x (4 J K): L' of slot s, cluster k at columns 4 (k J + s)
 };
+
+// The windowed channels of whitened residuals, one joint slot of 4 dims at a time: the
+// clip's median of each dimension removed, the largest offset and energy over windows of
+// `window` frames (all frames when fewer) and where each starts. `residuals` is
+// frames x (4 slots), row-major.
+struct WorstWindows {
+  std::vector<double> offset, energy;           // per slot
+  std::vector<int> offset_start, energy_start;  // per slot
+};
+WorstWindows SustainedOffsets(const std::vector<float>& residuals, int slots, int window);
 
 class CoordinationAccumulator {
  public:
@@ -54,20 +80,21 @@ class CoordinationAccumulator {
   // With the row's pose cluster already found (ClipStatisticsAccumulator shares it).
   void Add(const FeatureRow& row, int cluster);
   void Add(const FeatureSequence& seq);
-  // Per joint slot: the largest window mean of the frame residuals (the clip's mean when
-  // it is shorter than the window).
-  std::vector<double> WorstWindows() const;
+  using Worst = natmo::WorstWindows;
+  // SustainedOffsets of the clip so far, per joint slot. O(frames) per call: the median
+  // needs every frame.
+  Worst WorstWindows() const;
   // max over joints of (worst window - max_mean) / max_stddev; `worst_joint` gets its
-  // canonical joint (-1 when off).
-  double Statistic(int* worst_joint = nullptr) const;
+  // canonical joint and `worst_frame` the window's first frame (-1 when off).
+  double Statistic(int* worst_joint = nullptr, int* worst_frame = nullptr) const;
 
  private:
   const CoordinationModel* model_ = nullptr;
   const TempoModel* clusters_ = nullptr;
   int frames_ = 0;
-  // Per joint slot s: the last window_frames residuals at ring_[s * window + (frame % window)].
-  std::vector<double> ring_;
-  std::vector<double> window_sum_, worst_, total_, frame_;
+  // frames x (4 J) whitened residuals, row-major, in float: the median is not streamable,
+  // and 288 bytes a frame is what the per-frame member scores already cost.
+  std::vector<float> residuals_;
 };
 
 }  // namespace natmo

@@ -54,21 +54,29 @@ std::optional<TempoSample> LogOmegaTracker::Add(const FeatureRow& row) {
   Eigen::Matrix<double, 3, kNumCanonicalJoints> v;
   for (int c = 0; c < kNumCanonicalJoints; ++c) v.col(c) = RotationVector(row, kVelocityOffset + 4 * c) * (rate_ / 2.0);
   std::optional<TempoSample> out;
-  if (have_previous_) {
+  if (seen_ >= 1) {
     const double speed = v.norm();
-    const double acc = (v - previous_).norm() * rate_;
+    const Eigen::Matrix<double, 3, kNumCanonicalJoints> a = (v - previous_) * rate_;
+    const double acc = a.norm();
     // The offsets keep still frames finite and make them neither fast nor slow.
-    out = TempoSample{std::log(acc + 0.01) - std::log(speed + 0.001), speed};
+    out = TempoSample{std::log(acc + 0.01) - std::log(speed + 0.001), speed, std::nullopt};
+    if (seen_ >= 2) out->log_roughness = std::log((a - previous_acceleration_).norm() * rate_ + 0.1) - std::log(acc + 0.01);
+    previous_acceleration_ = a;
   }
   previous_ = v;
-  have_previous_ = true;
+  seen_ = std::min(seen_ + 1, 2);
   return out;
 }
 
 void TempoAccumulator::Add(const FeatureRow& row, int cluster) {
   const std::optional<TempoSample> sample = omega_.Add(row);
-  if (!sample || !model_) return;
+  if (!sample) return;
   const double weight = sample->speed / (sample->speed + kHalfWeightSpeed);
+  if (sample->log_roughness) {
+    rough_sum_ += weight * *sample->log_roughness;
+    rough_weight_sum_ += weight;
+  }
+  if (!model_) return;
   z_sum_ += weight * model_->FrameZ(cluster, sample->log_omega);
   weight_sum_ += weight;
   ++frames_;

@@ -49,6 +49,11 @@ struct TempoModel {
 struct TempoSample {
   double log_omega = 0.0;
   double speed = 0.0;  // |v| over all joints, rad/s
+  // log(|jerk| + 0.1) - log(|a| + 0.01), from the third frame on: how much of the motion
+  // sits in the top octave (7.5-15 Hz at 30 Hz). Captured motion always has some (tremor,
+  // marker noise); motion slowed by interpolation has almost none, its spectrum squeezed
+  // below 7.5 Hz, and keyframed motion little; jitter has too much.
+  std::optional<double> log_roughness;
 };
 class LogOmegaTracker {
  public:
@@ -57,8 +62,8 @@ class LogOmegaTracker {
 
  private:
   double rate_;
-  bool have_previous_ = false;
-  Eigen::Matrix<double, 3, kNumCanonicalJoints> previous_;
+  int seen_ = 0;
+  Eigen::Matrix<double, 3, kNumCanonicalJoints> previous_, previous_acceleration_;
 };
 
 class TempoAccumulator {
@@ -76,6 +81,11 @@ class TempoAccumulator {
   // Bandai split the weighting took half-speed vs natural AUC 0.94 -> 0.96). 0 before two
   // frames.
   double Statistic() const { return weight_sum_ > 0 ? z_sum_ / weight_sum_ : 0.0; }
+  // Mean log roughness (TempoSample), weighted the same way; needs no model, 0 before
+  // three frames. On the Bandai split half-speed clips sit about 20 calibration spreads
+  // below natural ones (prototype), far past what HMM self-loops or the pose-conditioned
+  // tempo (about 4) reach.
+  double Smoothness() const { return rough_weight_sum_ > 0 ? rough_sum_ / rough_weight_sum_ : 0.0; }
   int frames() const { return frames_; }
 
  private:
@@ -83,6 +93,7 @@ class TempoAccumulator {
   const TempoModel* model_;
   LogOmegaTracker omega_;
   double z_sum_ = 0.0, weight_sum_ = 0.0;
+  double rough_sum_ = 0.0, rough_weight_sum_ = 0.0;
   int frames_ = 0;
 };
 

@@ -453,8 +453,10 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   NATMO_ASSIGN_OR_RETURN(auto plain, BuildEnsemble(*bundle, bundle->name()));
   // Each calibration clip is scored once; only the summary depends on the calibration.
   std::vector<SequenceScore> sequences;
-  std::vector<double> windows, tempos;
-  std::vector<std::vector<double>> worst_windows(joints.size());
+  std::vector<double> windows, tempos, smoothness;
+  // Per calibration clip, each joint's worst window: the joints' spreads come from all
+  // clips, then each clip's statistic from its own windows (no second pass).
+  std::vector<CoordinationAccumulator::Worst> worst_windows;
   const auto& calibration = data.CalibrationClips();
   for (const auto& clip : calibration) {
     NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(*plain, clip.features));
@@ -462,32 +464,41 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
     tempo.Add(clip.features);
     CoordinationAccumulator coordinated(&coordination, &tempo_model);
     coordinated.Add(clip.features);
-    const std::vector<double> worst = coordinated.WorstWindows();
-    for (size_t j = 0; j < joints.size(); ++j) worst_windows[j].push_back(worst[j]);
+    worst_windows.push_back(coordinated.WorstWindows());
     sequences.push_back(s);
     windows.push_back(Summarize(*plain, std::move(s), clip.features.splits, {}).window_score);
     tempos.push_back(tempo.Statistic());
+    smoothness.push_back(tempo.Smoothness());
   }
   for (size_t j = 0; j < joints.size(); ++j) {
+    std::vector<double> offsets, energies;
+    for (const auto& w : worst_windows)
+      if (j < w.offset.size()) offsets.push_back(w.offset[j]), energies.push_back(w.energy[j]);  // none without frames
     double sd = 0;
-    coordination.joints[j].max_mean = TrimmedMeanStd(worst_windows[j], 0.05, &sd);
+    coordination.joints[j].max_mean = TrimmedMeanStd(offsets, 0.05, &sd);
     coordination.joints[j].max_stddev = std::max(sd, 1e-6);
+    coordination.joints[j].energy_mean = TrimmedMeanStd(energies, 0.05, &sd);
+    coordination.joints[j].energy_stddev = std::max(sd, 1e-6);
   }
   std::vector<ClipStatistics> stats(calibration.size());
   std::vector<double> coordinations;
   for (size_t i = 0; i < calibration.size(); ++i) {
-    CoordinationAccumulator coordinated(&coordination, &tempo_model);
-    coordinated.Add(calibration[i].features);
     stats[i].tempo = tempos[i];
-    stats[i].coordination = coordinated.Statistic(&stats[i].coordination_joint);
+    stats[i].smoothness = smoothness[i];
+    if (coordination.empty() || worst_windows[i].offset.empty()) continue;
+    int slot = -1;
+    stats[i].coordination = coordination.ClipStatistic(worst_windows[i], &slot, &stats[i].coordination_frame);
+    if (slot >= 0) stats[i].coordination_joint = coordination.joints[slot].canonical;
     coordinations.push_back(stats[i].coordination);
   }
-  double wsd = 0, tsd = 0, csd = 0;
+  double wsd = 0, tsd = 0, csd = 0, ssd = 0;
   auto* cal = bundle->mutable_calibration();
   cal->set_window_mean(TrimmedMeanStd(windows, 0.05, &wsd));
   cal->set_window_stddev(std::max(wsd, 1e-6));
   cal->set_tempo_mean(TrimmedMeanStd(tempos, 0.05, &tsd));
   cal->set_tempo_stddev(std::max(tsd, 1e-6));
+  cal->set_smoothness_mean(TrimmedMeanStd(smoothness, 0.05, &ssd));
+  cal->set_smoothness_stddev(std::max(ssd, 1e-6));
   TempoModelToProto(tempo_model, cal->mutable_tempo_model());
   if (!coordination.empty()) {
     cal->set_coordination_mean(TrimmedMeanStd(coordinations, 0.05, &csd));

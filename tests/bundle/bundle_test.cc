@@ -145,6 +145,37 @@ TEST_F(BundleTest, TempoAndCoordinationModelsRoundTripAndInconsistentOnesAreData
   v1::ModelBundle bad_spread = *bundle_;
   bad_spread.mutable_calibration()->set_coordination_stddev(-1);
   expect_data_loss(bad_spread, "coordination calibration");
+  // A file calibrated for another coordination statistic (session 3's) is refused, with
+  // the way out named: its calibration describes a different number.
+  EXPECT_EQ(bundle_->calibration().coordination_model().statistic(), CoordinationModel::kStatistic);
+  v1::ModelBundle old_statistic = *bundle_;
+  old_statistic.mutable_calibration()->mutable_coordination_model()->set_statistic(0);
+  auto old = BuildEnsemble(old_statistic, "old.natmo");
+  ASSERT_FALSE(old.ok());
+  EXPECT_EQ(old.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(old.status().message().find("old.natmo: its coordination test is calibrated for statistic 0"),
+            std::string::npos)
+      << old.status().message();
+  EXPECT_NE(old.status().message().find("merge"), std::string::npos);
+  v1::ModelBundle twice = *bundle_;
+  *twice.mutable_calibration()->mutable_coordination_model()->add_joints() =
+      twice.calibration().coordination_model().joints(0);
+  expect_data_loss(twice, "listed twice");
+  // The smoothness test: calibrated in new files, off in files from before it.
+  EXPECT_GT(bundle_->calibration().smoothness_stddev(), 0);
+  EXPECT_TRUE((*e)->info().calibration.smoothness);
+  v1::ModelBundle before = *bundle_;
+  before.mutable_calibration()->clear_smoothness_mean();
+  before.mutable_calibration()->clear_smoothness_stddev();
+  auto older = BuildEnsemble(before, "older.natmo");
+  ASSERT_TRUE(older.ok()) << older.status().ToString();
+  EXPECT_FALSE((*older)->info().calibration.smoothness);
+  v1::ModelBundle bad_smoothness = *bundle_;
+  bad_smoothness.mutable_calibration()->set_smoothness_stddev(-2);
+  expect_data_loss(bad_smoothness, "smoothness calibration");
+  bad_smoothness.mutable_calibration()->set_smoothness_stddev(1);
+  bad_smoothness.mutable_calibration()->set_smoothness_mean(std::nan(""));
+  expect_data_loss(bad_smoothness, "smoothness calibration");
 }
 
 // tests/golden/bundle-v1.natmo was written by natmo 0.1 (format 1) with

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "core/motion/resample.h"
@@ -70,23 +71,27 @@ class CoordinationTest : public ::testing::Test {
     model_ = std::move(model).value();
     // Calibrate each joint's worst window on the training clips, as the trainer does on
     // its calibration clips.
-    std::vector<std::vector<double>> worst(joints_.size());
+    std::vector<std::vector<double>> offsets(joints_.size()), energies(joints_.size());
     for (const auto& f : train_) {
       CoordinationAccumulator acc(&model_, &clusters_);
       acc.Add(f);
       const auto w = acc.WorstWindows();
-      for (size_t s = 0; s < w.size(); ++s) worst[s].push_back(w[s]);
+      for (size_t s = 0; s < w.offset.size(); ++s) offsets[s].push_back(w.offset[s]), energies[s].push_back(w.energy[s]);
     }
-    for (size_t s = 0; s < worst.size(); ++s) {
-      const Eigen::Map<const Eigen::VectorXd> v(worst[s].data(), static_cast<Eigen::Index>(worst[s].size()));
-      model_.joints[s].max_mean = v.mean();
-      model_.joints[s].max_stddev = std::sqrt((v.array() - v.mean()).square().mean()) + 1e-3;
+    const auto spread = [](const std::vector<double>& x, double* mean, double* sd) {
+      const Eigen::Map<const Eigen::VectorXd> v(x.data(), static_cast<Eigen::Index>(x.size()));
+      *mean = v.mean();
+      *sd = std::sqrt((v.array() - v.mean()).square().mean()) + 1e-3;
+    };
+    for (size_t s = 0; s < offsets.size(); ++s) {
+      spread(offsets[s], &model_.joints[s].max_mean, &model_.joints[s].max_stddev);
+      spread(energies[s], &model_.joints[s].energy_mean, &model_.joints[s].energy_stddev);
     }
   }
-  double Statistic(const Motion& m, int* joint = nullptr) const {
+  double Statistic(const Motion& m, int* joint = nullptr, int* frame = nullptr) const {
     CoordinationAccumulator acc(&model_, &clusters_);
     acc.Add(Features(m));
-    return acc.Statistic(joint);
+    return acc.Statistic(joint, frame);
   }
   std::vector<FeatureSequence> train_;
   std::vector<const FeatureSequence*> ptrs_;
@@ -106,10 +111,13 @@ TEST_F(CoordinationTest, FindsAndNamesAJointPushedOffItsCapture) {
     const Motion clip = Clip(performer, i);
     natural_max = std::max(natural_max, Statistic(clip));
     for (int joint : {lhumerus, rfemur}) {
-      int found = -1;
-      const double edited = Statistic(Edit(clip, joint, 35, 80, 45), &found);
+      int found = -1, frame = -1;
+      const double edited = Statistic(Edit(clip, joint, 35, 80, 45), &found, &frame);
       edited_min = std::min(edited_min, edited);
       EXPECT_EQ(found, joint) << "clip " << i;
+      // Located in time too: the worst 30-frame window lies inside the 45-frame edit.
+      EXPECT_GE(frame, 80) << "clip " << i;
+      EXPECT_LE(frame + 30, 80 + 45) << "clip " << i;
     }
   }
   std::printf("coordination statistic: unseen natural clips <= %.2f, edited copies >= %.2f\n", natural_max,
@@ -117,18 +125,75 @@ TEST_F(CoordinationTest, FindsAndNamesAJointPushedOffItsCapture) {
   EXPECT_GT(edited_min, 10 * natural_max);
 }
 
+// Another performer's marker placement turns a joint by a constant over the whole clip:
+// the clip's median removes it, so it is not mistaken for an edit of the same size.
+// Another performer's marker placement shifts a joint's residual by a constant over the
+// whole clip; an edit shifts it over a window. The clip's median takes the first away.
+TEST(SustainedOffsetsTest, AConstantShiftIsRemovedAndAWindowedOneIsFoundWhereItIs) {
+  const int frames = 200, slots = 2, window = 30;
+  std::vector<float> noise(static_cast<size_t>(frames) * 4 * slots);
+  uint64_t state = 12345;
+  for (float& x : noise) {  // small deterministic pseudo-noise in [-0.5, 0.5)
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    x = static_cast<float>((state >> 40) / double(1 << 24) - 0.5);
+  }
+  const WorstWindows natural = SustainedOffsets(noise, slots, window);
+  std::vector<float> shifted = noise, edited = noise;
+  for (int t = 0; t < frames; ++t) shifted[static_cast<size_t>(t) * 8 + 1] += 3.0f;  // slot 0, dim 1, every frame
+  for (int t = 120; t < 160; ++t) edited[static_cast<size_t>(t) * 8 + 4 + 2] += 3.0f;  // slot 1, dim 2, 40 frames
+  const WorstWindows s = SustainedOffsets(shifted, slots, window), e = SustainedOffsets(edited, slots, window);
+  EXPECT_NEAR(s.offset[0], natural.offset[0], 0.05 * natural.offset[0]);
+  EXPECT_NEAR(s.energy[0], natural.energy[0], 0.05 * natural.energy[0]);
+  EXPECT_EQ(s.offset[1], natural.offset[1]);
+  EXPECT_GT(e.offset[1], std::log1p(window * 2.0 * 2.0));  // window mean >= 2 of the 3 after the median
+  EXPECT_GT(e.offset[1], 3 * natural.offset[1]);
+  EXPECT_GE(e.offset_start[1], 120);
+  EXPECT_LE(e.offset_start[1] + window, 160);
+  EXPECT_EQ(e.offset[0], natural.offset[0]);
+  // Jitter: a mean cancels it, the energy does not.
+  std::vector<float> jitter = noise;
+  for (int t = 40; t < 70; ++t) jitter[static_cast<size_t>(t) * 8 + 3] += (t % 2 ? 3.0f : -3.0f);  // slot 0, dim 3
+  const WorstWindows j = SustainedOffsets(jitter, slots, window);
+  EXPECT_LT(j.offset[0], 1.5 * natural.offset[0]);
+  EXPECT_GT(j.energy[0], std::log1p(2.5 * 2.5));
+  EXPECT_EQ(j.energy_start[0], 40);
+  // Degenerate inputs give empty answers, not reads past the end.
+  EXPECT_TRUE(SustainedOffsets({}, slots, window).offset.empty());
+  EXPECT_TRUE(SustainedOffsets(noise, 0, window).energy.empty());
+}
+
 TEST_F(CoordinationTest, ShortClipsUseTheirMeanAndMissingModelsAreOff) {
   CoordinationAccumulator acc(&model_, &clusters_);
   const FeatureSequence f = Features(natmo::testing::SyntheticWalk(77, 10));
   acc.Add(f);
-  double mean = 0;
-  std::vector<double> residuals(model_.joints.size());
-  for (Eigen::Index t = 0; t < f.pieces[0].data.rows(); ++t) {
+  // By hand for joint slot 0: whitened residuals, minus each dimension's median, summed
+  // over the one window the 10-frame clip has; log(1 + |sum|^2 / T).
+  const Eigen::Index t_len = f.pieces[0].data.rows();
+  std::vector<std::vector<float>> dims(4);
+  std::vector<float> residuals(4 * model_.joints.size());
+  for (Eigen::Index t = 0; t < t_len; ++t) {
     const FeatureRow row = f.pieces[0].data.row(t);
     model_.FrameResiduals(clusters_.Nearest(row), row, residuals.data());
-    mean += residuals[0];
+    for (int d = 0; d < 4; ++d) dims[d].push_back(residuals[d]);
   }
-  EXPECT_NEAR(acc.WorstWindows()[0], mean / f.pieces[0].data.rows(), 1e-12);
+  double squared = 0, energy = 0;
+  std::vector<double> frame_squared(static_cast<size_t>(t_len));
+  for (auto& v : dims) {
+    std::vector<float> sorted = v;
+    std::sort(sorted.begin(), sorted.end());
+    double sum = 0;
+    for (size_t t = 0; t < v.size(); ++t) {
+      const double c = v[t] - sorted[sorted.size() / 2];
+      sum += c;
+      frame_squared[t] += c * c;
+    }
+    squared += sum * sum;
+  }
+  for (double f2 : frame_squared) energy += std::log1p(f2) / static_cast<double>(t_len);
+  const auto worst = acc.WorstWindows();
+  EXPECT_NEAR(worst.offset[0], std::log1p(squared / static_cast<double>(t_len)), 1e-6);  // float residuals
+  EXPECT_NEAR(worst.energy[0], energy, 1e-6);
+  EXPECT_EQ(worst.offset_start[0], 0);
   CoordinationAccumulator off(nullptr, &clusters_);
   off.Add(f);
   int joint = 5;
@@ -145,8 +210,15 @@ TEST_F(CoordinationTest, InconsistentModelsAreDataLoss) {
   bad.joints[2].max_stddev = 0;
   EXPECT_EQ(bad.Validate(4).code(), StatusCode::kDataLoss);
   bad = model_;
+  bad.joints[2].energy_stddev = -1;
+  EXPECT_EQ(bad.Validate(4).code(), StatusCode::kDataLoss);
+  bad = model_;
   bad.joints[1].inverse_covariance(0, 0) = std::nan("");
   EXPECT_EQ(bad.Validate(4).code(), StatusCode::kDataLoss);
+  bad = model_;
+  bad.joints[1].inverse_covariance.middleRows<4>(4).setIdentity();
+  bad.joints[1].inverse_covariance(4, 0) = -1;  // not positive definite: no whitening
+  EXPECT_NE(bad.Validate(4).message().find("not positive definite"), std::string::npos);
   EXPECT_EQ(FitCoordinationModel(ptrs_, TempoModel{}, joints_, 30).status().code(), StatusCode::kInvalidArgument);
 }
 

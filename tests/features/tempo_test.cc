@@ -1,6 +1,7 @@
 // The tempo statistic (core/features/tempo.h): log omega measures a frequency in the
 // right units, a time stretch moves it by log 2, and the pose-conditioned model fitted on
-// natural clips puts half-speed copies of unseen clips below every natural one.
+// natural clips puts half-speed copies of unseen clips below every natural one. The
+// roughness beside it finds the top octave a capture has and interpolated motion lacks.
 #include "core/features/tempo.h"
 
 #include <gtest/gtest.h>
@@ -15,23 +16,35 @@
 namespace natmo {
 namespace {
 
-// Feature rows of joint 0 swinging theta(t) = amp sin(2 pi hz t) about x (30 Hz): the
-// velocity quaternion spans t-1 -> t+1, as ComputeFeatureRow writes it.
-std::vector<FeatureRow> SwingRows(double hz, double amp, int frames) {
+// Feature rows of joint 0 turned by theta[f] about x (30 Hz): the velocity quaternion
+// spans f-1 -> f+1, as ComputeFeatureRow writes it.
+std::vector<FeatureRow> RowsFromAngles(const std::vector<double>& theta) {
   std::vector<FeatureRow> rows;
-  auto theta = [&](int f) { return amp * std::sin(2 * M_PI * hz * f / kFeatureRate); };
-  for (int f = 1; f <= frames; ++f) {
+  for (size_t f = 1; f + 1 < theta.size(); ++f) {
     FeatureRow r = FeatureRow::Zero();
     for (int c = 0; c < kNumCanonicalJoints; ++c) r[kRotationOffset + 4 * c] = r[kVelocityOffset + 4 * c] = 1.0;
-    const double d = theta(f + 1) - theta(f - 1);
+    const double d = theta[f + 1] - theta[f - 1];
     r[kVelocityOffset] = std::cos(d / 2);
     r[kVelocityOffset + 1] = std::sin(d / 2);
-    r[kRotationOffset] = std::cos(theta(f) / 2);
-    r[kRotationOffset + 1] = std::sin(theta(f) / 2);
+    r[kRotationOffset] = std::cos(theta[f] / 2);
+    r[kRotationOffset + 1] = std::sin(theta[f] / 2);
     rows.push_back(r);
   }
   return rows;
 }
+
+// theta(t) = amp sin(2 pi hz t), frames 0 .. frames + 1, plus uniform noise of +-noise rad.
+std::vector<double> Swing(double hz, double amp, int frames, double noise = 0.0) {
+  std::vector<double> theta;
+  uint64_t state = 99;
+  for (int f = 0; f <= frames + 1; ++f) {
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    const double u = static_cast<double>(state >> 11) / static_cast<double>(1ULL << 53) - 0.5;
+    theta.push_back(amp * std::sin(2 * M_PI * hz * f / kFeatureRate) + 2 * noise * u);
+  }
+  return theta;
+}
+std::vector<FeatureRow> SwingRows(double hz, double amp, int frames) { return RowsFromAngles(Swing(hz, amp, frames)); }
 
 double MeanLogOmega(const std::vector<FeatureRow>& rows) {
   LogOmegaTracker tracker;
@@ -59,6 +72,39 @@ TEST(TempoTest, LogOmegaIsTheSwingFrequencyAndHalvesWithHalfSpeed) {
   ASSERT_TRUE(sample.has_value());
   EXPECT_TRUE(std::isfinite(sample->log_omega));
   EXPECT_EQ(sample->speed, 0.0);
+}
+
+double MeanLogRoughness(const std::vector<FeatureRow>& rows) {
+  TempoAccumulator acc(nullptr);
+  for (const auto& r : rows) acc.Add(r);
+  return acc.Smoothness();
+}
+
+TEST(TempoTest, RoughnessIsAFrequencyAndInterpolatedSlowMotionLacksTheCapturesTopOctave) {
+  // Smooth swing: |jerk| / |a| scales with the frequency (the speed weighting favours the
+  // phases where it is above omega, so the level itself is not log omega).
+  const double hz = 1.07;
+  const double full = MeanLogRoughness(SwingRows(hz, 0.6, 3000));
+  const double half_speed_swing = MeanLogRoughness(SwingRows(hz / 2, 0.6, 6000));
+  EXPECT_NEAR(full - half_speed_swing, std::log(2.0), 0.2);
+  // A capture: the same swing with a noise floor of +-0.3 degrees, and its half-speed copy
+  // made the way editors make one, by interpolating between the captured frames.
+  const std::vector<double> captured = Swing(hz, 0.6, 3000, 0.3 * M_PI / 180);
+  std::vector<double> slowed;
+  for (size_t f = 0; f + 1 < captured.size(); ++f) {
+    slowed.push_back(captured[f]);
+    slowed.push_back(0.5 * (captured[f] + captured[f + 1]));
+  }
+  const double noisy = MeanLogRoughness(RowsFromAngles(captured)), slow = MeanLogRoughness(RowsFromAngles(slowed));
+  std::printf("log roughness: smooth swing %.2f, captured %.2f, its interpolated half-speed copy %.2f\n", full, noisy,
+              slow);
+  EXPECT_GT(noisy, full);                      // the noise floor adds to the top octave
+  EXPECT_GT(noisy - slow, 2 * std::log(2.0));  // far more than the time stretch alone
+  EXPECT_LT(slow, half_speed_swing - 1.0);     // smoother than the motion performed slowly
+  // Needs no model; nothing before three frames.
+  TempoAccumulator two(nullptr);
+  for (const auto& r : SwingRows(hz, 0.6, 2)) two.Add(r);
+  EXPECT_EQ(two.Smoothness(), 0.0);
 }
 
 FeatureSequence Features(const Motion& m) {
