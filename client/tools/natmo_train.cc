@@ -3,6 +3,7 @@
 //   natmo-train --data DIR... --method hmm --out model.natmo
 //   natmo-train --data DIR... --method hmm --member 7 --out part-7.natmo   (one member)
 //   natmo-train merge --data DIR... --out model.natmo part-*.natmo
+//   natmo-train combine --data DIR... --out mixed.natmo slds-single.natmo hmm-ensemble.natmo
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
@@ -105,6 +106,11 @@ int main(int argc, char** argv) {
   std::vector<std::string> parts;
   CLI::App* merge = app.add_subcommand("merge", "Assemble a bundle from member files trained separately");
   merge->add_option("parts", parts, "Member files written with --member")->required();
+  std::vector<std::string> combined;
+  CLI::App* combine = app.add_subcommand(
+      "combine", "One ensemble from whole model files of different families trained on the same data (min rule over all "
+                 "their members), recalibrated on that data");
+  combine->add_option("models", combined, "Model files to combine (two or more)")->required();
   CLI11_PARSE(app, argc, argv);
   spdlog::set_default_logger(spdlog::stderr_color_mt("natmo-train"));
   if (quiet) spdlog::set_level(spdlog::level::warn);
@@ -123,23 +129,28 @@ int main(int argc, char** argv) {
                                                     td.calibration.size()));
 
   natmo::v1::ModelBundle bundle;
-  if (merge->parsed()) {
+  const auto same_hold_out = [&](const natmo::v1::ModelBundle& b) -> natmo::Status {
+    if (b.provenance().data_digest() != td.digest)
+      return natmo::FailedPrecondition("--data differs from the data the members were trained on (digest)");
+    if (b.provenance().calibration_files() != static_cast<int>(td.calibration.size()))
+      return natmo::FailedPrecondition("the members held out " + std::to_string(b.provenance().calibration_files()) +
+                                       " calibration clips, this run holds out " + std::to_string(td.calibration.size()) +
+                                       " (give the same --calibration-fraction)");
+    return natmo::Status::Ok();
+  };
+  if (merge->parsed() || combine->parsed()) {
     std::vector<natmo::v1::ModelBundle> loaded;
-    for (const auto& p : parts) {
+    for (const auto& p : merge->parsed() ? parts : combined) {
       auto b = natmo::ReadBundleFile(p);
       if (!b.ok()) return Fail(b.status());
       loaded.push_back(std::move(b).value());
     }
-    auto merged = natmo::MergeMemberBundles(loaded);
-    if (!merged.ok()) return Fail(merged.status());
-    if (merged->provenance().data_digest() != td.digest)
-      return Fail(natmo::FailedPrecondition("--data differs from the data the members were trained on (digest)"));
-    if (merged->provenance().calibration_files() != static_cast<int>(td.calibration.size()))
-      return Fail(natmo::FailedPrecondition(
-          "the members held out " + std::to_string(merged->provenance().calibration_files()) +
-          " calibration clips, this run holds out " + std::to_string(td.calibration.size()) +
-          " (give the same --calibration-fraction)"));
-    bundle = std::move(merged).value();
+    auto assembled = merge->parsed() ? natmo::MergeMemberBundles(loaded) : natmo::CombineBundles(loaded);
+    if (!assembled.ok()) return Fail(assembled.status());
+    if (auto s = same_hold_out(*assembled); !s.ok()) return Fail(s);
+    bundle = std::move(assembled).value();
+    if (!train.name.empty()) bundle.set_name(train.name);
+    if (combine->parsed()) bundle.set_version(train.version > 0 ? train.version : static_cast<int64_t>(std::time(nullptr)));
     if (auto s = natmo::SetTrainingThreshold(td, 0.05, &bundle); !s.ok()) return Fail(s);
   } else if (member != -2) {
     const auto ids = natmo::MemberIds(train);

@@ -8,6 +8,7 @@
 #include <ctime>
 #include <filesystem>
 #include <mutex>
+#include <set>
 #include <thread>
 
 #include "core/bundle/bundle_io.h"
@@ -514,6 +515,48 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   bundle->set_threshold(scores[at]);
   bundle->set_threshold_source(fmt::format("training-quantile:{}", quantile));
   return Status::Ok();
+}
+
+Result<v1::ModelBundle> CombineBundles(const std::vector<v1::ModelBundle>& bundles) {
+  if (bundles.size() < 2) return InvalidArgument("combine needs at least two model files");
+  v1::ModelBundle out = bundles[0];
+  out.clear_members();
+  out.clear_calibration();
+  out.clear_threshold();
+  out.clear_threshold_source();
+  std::vector<std::string> methods, names;
+  std::set<std::string> member_names;
+  std::set<std::pair<std::string, int>> family_groups;
+  double wall = 0;
+  for (size_t i = 0; i < bundles.size(); ++i) {
+    const auto& b = bundles[i];
+    const auto& p = b.provenance();
+    if (p.data_digest() != out.provenance().data_digest() || b.profile_name() != out.profile_name() ||
+        p.calibration_files() != out.provenance().calibration_files())
+      return FailedPrecondition("model file " + std::to_string(i) + " (" + b.name() +
+                                ") was trained on different data, profile or calibration hold-out than the first (" +
+                                bundles[0].name() + "): its members' normalizations are not comparable");
+    if (std::find(methods.begin(), methods.end(), b.method()) == methods.end()) methods.push_back(b.method());
+    names.push_back(b.name());
+    for (v1::Member m : b.members()) {
+      // The same family's model of the same group twice adds nothing but a duplicate vote.
+      if (!family_groups.emplace(b.method(), m.group_id()).second)
+        return InvalidArgument("member " + m.group_name() + " of family " + b.method() +
+                               " is in two of the model files: combine different families or shapes");
+      if (member_names.count(m.group_name())) m.set_group_name(b.method() + ":" + m.group_name());
+      member_names.insert(m.group_name());
+      *out.add_members() = std::move(m);
+    }
+    wall += p.wall_seconds();
+  }
+  std::string method, name;
+  for (const auto& m : methods) method += (method.empty() ? "" : "+") + m;
+  for (const auto& n : names) name += (name.empty() ? "" : "+") + n;
+  out.set_method(method);
+  out.set_name(name);
+  out.set_ensemble(true);
+  out.mutable_provenance()->set_wall_seconds(wall);
+  return out;
 }
 
 Result<v1::ModelBundle> MergeMemberBundles(const std::vector<v1::ModelBundle>& parts) {

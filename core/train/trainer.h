@@ -94,6 +94,14 @@ Result<v1::ModelBundle> TrainBundle(const TrainingData& data, const TrainOptions
 // All must come from the same data digest, method, seed and profile.
 Result<v1::ModelBundle> MergeMemberBundles(const std::vector<v1::ModelBundle>& parts);
 
+// One ensemble from whole bundles of different families or shapes trained on the same
+// data and hold-out (e.g. the single SLDS model beside the 26 HMM members): the members
+// side by side under the paper's min rule, each keeping its own normalization; a name
+// two bundles share gets its family in front ("slds:all"). The caller recalibrates
+// (SetTrainingThreshold): the windowed, tempo, coordination and smoothness scores and
+// the threshold belong to the combination. method is the families joined by "+".
+Result<v1::ModelBundle> CombineBundles(const std::vector<v1::ModelBundle>& bundles);
+
 // Bundle header fields (everything but members and their provenance) for this run.
 v1::ModelBundle BundleSkeleton(const TrainingData& data, const TrainOptions& options);
 

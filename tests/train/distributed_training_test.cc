@@ -56,5 +56,44 @@ TEST(DistributedTrainingTest, MemberByMemberPlusMergeScoresLikeOneProcess) {
   EXPECT_NE(bad.output.find("different data, method, seed, profile or calibration hold-out"), std::string::npos) << bad.output;
 }
 
+// natmo-train combine: whole bundles of two families become one ensemble whose members
+// are both bundles' members, unchanged, under the min rule.
+TEST(DistributedTrainingTest, CombineKeepsEveryMemberAndTakesTheMinimumOverBoth) {
+  TempDir dir;
+  const std::string data = natmo::testing::WriteSyntheticClips(dir, "data", 5, 90, 78);
+  const std::string train = Binary("client/natmo-train");
+  const std::string hmm = dir.File("hmm.natmo"), nb = dir.File("nb.natmo"), mixed = dir.File("mixed.natmo");
+  ASSERT_EQ(RunCommand(train + " --data " + data + " --method hmm --states 3 --max-iterations 3 --seed 9 -q --out " + hmm).exit_code, 0);
+  ASSERT_EQ(RunCommand(train + " --data " + data + " --method nb --single --seed 9 -q --out " + nb).exit_code, 0);
+  auto c = RunCommand(train + " --data " + data + " -q --model-version 7 --out " + mixed + " combine " + hmm + " " + nb);
+  ASSERT_EQ(c.exit_code, 0) << c.output;
+  const std::string clips = data + "/walk_1.bvh " + dir.Write("new.bvh", WriteBvh(natmo::testing::SyntheticWalk(4545, 90)));
+  auto score = [&](const std::string& model) {
+    auto r = RunCommand(Binary("client/natmo") + " score --json --model-file " + model + " " + clips);
+    EXPECT_NE(r.exit_code, 2) << r.output;
+    return nlohmann::json::parse(r.output);
+  };
+  const auto a = score(hmm), b = score(nb), m = score(mixed);
+  ASSERT_EQ(m.size(), 2u);
+  for (size_t i = 0; i < m.size(); ++i) {
+    ASSERT_EQ(m[i]["members"].size(), a[i]["members"].size() + b[i]["members"].size());
+    for (size_t k = 0; k < a[i]["members"].size(); ++k) EXPECT_EQ(m[i]["members"][k], a[i]["members"][k]);
+    for (size_t k = 0; k < b[i]["members"].size(); ++k)
+      EXPECT_EQ(m[i]["members"][a[i]["members"].size() + k], b[i]["members"][k]);
+    EXPECT_EQ(m[i]["sequence_score"], std::min(a[i]["sequence_score"].get<double>(), b[i]["sequence_score"].get<double>()));
+  }
+  // Bundles trained on other data cannot be combined: their normalizations differ.
+  const std::string other_data = natmo::testing::WriteSyntheticClips(dir, "other", 5, 90, 79);
+  const std::string other = dir.File("other.natmo");
+  ASSERT_EQ(RunCommand(train + " --data " + other_data + " --method nb --single --seed 9 -q --out " + other).exit_code, 0);
+  auto bad = RunCommand(train + " --data " + data + " -q --out " + dir.File("bad.natmo") + " combine " + hmm + " " + other);
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.output.find("trained on different data, profile or calibration hold-out"), std::string::npos) << bad.output;
+  // The same family twice has nothing to tell apart.
+  auto twice = RunCommand(train + " --data " + data + " -q --out " + dir.File("twice.natmo") + " combine " + nb + " " + nb);
+  EXPECT_EQ(twice.exit_code, 2);
+  EXPECT_NE(twice.output.find("is in two of the model files"), std::string::npos) << twice.output;
+}
+
 }  // namespace
 }  // namespace natmo
