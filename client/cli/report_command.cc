@@ -108,13 +108,9 @@ int RunReport(ReportOptions o) {
     Status status = [&]() -> Status {
       NATMO_ASSIGN_OR_RETURN(Motion motion, LoadMotionFile(path, o.motion));
       NATMO_ASSIGN_OR_RETURN(v1::ScoreSequenceResponse r, (*scorer)->Score(path, motion));
-      report::ClipPage page{path, &motion, &r, &model, "../index.html"};
-      NATMO_ASSIGN_OR_RETURN(std::string html, report::RenderClipPage(page));
-      const std::string name = "clips/" + report::PageFileName(path, &taken);
-      NATMO_RETURN_IF_ERROR(WriteFileAtomic((std::filesystem::path(o.out_dir) / name).string(), html));
-      entry.href = name;
-      entry.SetScores(r);
-      return Status::Ok();
+      return report::WriteClipPage({path, &motion, &r, &model, "../index.html"},
+                                   (std::filesystem::path(o.out_dir) / "clips").string(),
+                                   report::PageFileName(path, &taken), "clips/", &entry);
     }();
     if (!status.ok()) {
       entry.error = status.ToString();

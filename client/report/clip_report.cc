@@ -9,6 +9,7 @@
 #include <span>
 
 #include "core/common/embedded.h"
+#include "core/common/file_util.h"
 #include "core/features/features.h"
 #include "core/motion/profile.h"
 #include "core/motion/resample.h"
@@ -354,6 +355,15 @@ std::string PageFileName(const std::string& title, std::vector<std::string>* tak
     name = base + "-" + std::to_string(n) + ".html";
   taken->push_back(name);
   return name;
+}
+
+Status WriteClipPage(const ClipPage& page, const std::string& dir, const std::string& file,
+                     const std::string& href_prefix, IndexEntry* entry) {
+  NATMO_ASSIGN_OR_RETURN(std::string html, RenderClipPage(page));
+  NATMO_RETURN_IF_ERROR(WriteFileAtomic(dir + "/" + file, html));
+  entry->href = href_prefix + file;
+  entry->SetScores(*page.score);
+  return Status::Ok();
 }
 
 }  // namespace natmo::report

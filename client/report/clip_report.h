@@ -54,4 +54,10 @@ std::string RenderIndexPage(const std::string& heading, const v1::ModelInfo& mod
 // (which it extends).
 std::string PageFileName(const std::string& title, std::vector<std::string>* taken);
 
+// Renders `page` into dir/file (atomically) and records it in `entry`: href =
+// href_prefix + file (relative to the index), the verdict fields from page.score. What
+// `natmo report` and natmo-eval's worst-clip pages both do per clip.
+Status WriteClipPage(const ClipPage& page, const std::string& dir, const std::string& file,
+                     const std::string& href_prefix, IndexEntry* entry);
+
 }  // namespace natmo::report

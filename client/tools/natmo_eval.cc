@@ -97,11 +97,9 @@ struct ClipResult {
 
 // Pages (natmo report's) for the worst clips listed in `worst` (category -> list), written
 // to out/clips/ with an index; each list entry gains "page" (relative to `out`).
-void WriteWorstClipPages(const std::string& model_path, const natmo::Ensemble& ens, double amc_rate,
-                         const std::string& out, nlohmann::json* worst) {
-  auto bundle = natmo::ReadBundleFile(model_path);
-  if (!bundle.ok()) return spdlog::warn("clip pages: {}", bundle.status().ToString());
-  const natmo::v1::ModelInfo info = natmo::server::DescribeModel(ens, *bundle, model_path);
+void WriteWorstClipPages(const std::string& model_path, const natmo::v1::ModelBundle& bundle, const natmo::Ensemble& ens,
+                         double amc_rate, const std::string& out, nlohmann::json* worst) {
+  const natmo::v1::ModelInfo info = natmo::server::DescribeModel(ens, bundle, model_path);
   std::vector<natmo::report::IndexEntry> index;
   std::vector<std::string> taken;
   natmo::MotionFileOptions mo;
@@ -117,13 +115,11 @@ void WriteWorstClipPages(const std::string& model_path, const natmo::Ensemble& e
         natmo::v1::ScoreOptions so;
         so.set_member_frames(true);
         NATMO_ASSIGN_OR_RETURN(natmo::v1::ScoreSequenceResponse r, natmo::server::ScoreMotionResponse(ens, m, so));
-        NATMO_ASSIGN_OR_RETURN(std::string html, natmo::report::RenderClipPage({path, &m, &r, &info, "index.html"}));
         const std::string file = fs::path(path).filename().string();
         const std::string name =  // test-set files already start with their category
             natmo::report::PageFileName(file.rfind(entry.category, 0) == 0 ? file : entry.category + "-" + file, &taken);
-        NATMO_RETURN_IF_ERROR(natmo::WriteFileAtomic((fs::path(out) / "clips" / name).string(), html));
-        entry.href = name;
-        entry.SetScores(r);
+        NATMO_RETURN_IF_ERROR(natmo::report::WriteClipPage({path, &m, &r, &info, "index.html"},
+                                                           (fs::path(out) / "clips").string(), name, "", &entry));
         w["page"] = "clips/" + name;
         return natmo::Status::Ok();
       }();
@@ -176,7 +172,9 @@ int main(int argc, char** argv) {
   nlohmann::json clips_json = nlohmann::json::array();
 
   for (const auto& model_path : models) {
-    auto e = natmo::LoadEnsembleFile(model_path);
+    auto bundle = natmo::ReadBundleFile(model_path);  // read once: scoring and the clip pages' provenance
+    if (!bundle.ok()) return spdlog::error("{}", bundle.status().ToString()), 2;
+    auto e = natmo::BuildEnsemble(*bundle, model_path);
     if (!e.ok()) return spdlog::error("{}", e.status().ToString()), 2;
     const natmo::Ensemble& ens = **e;
     std::vector<ClipResult> results(entries.size());
@@ -308,7 +306,7 @@ int main(int argc, char** argv) {
           for (auto& [c, list] : worst.items())
             if (list.size() > static_cast<size_t>(clip_pages)) list.erase(list.begin() + clip_pages, list.end());
           fs::create_directories(fs::path(out) / "clips");
-          WriteWorstClipPages(model_path, ens, amc_rate, out, &worst);
+          WriteWorstClipPages(model_path, *bundle, ens, amc_rate, out, &worst);
         }
         m["worst_clips"] = worst;
       }

@@ -19,8 +19,7 @@ double TrailingWindowScore(const Member& m, const Eigen::VectorXd& prefix, Eigen
 }  // namespace
 
 void ClipStatisticsAccumulator::Add(const FeatureSequence& seq) {
-  for (const auto& piece : seq.pieces)
-    for (Eigen::Index t = 0; t < piece.data.rows(); ++t) Add(FeatureRow(piece.data.row(t)));
+  ForEachRow(seq, [this](const FeatureRow& row) { Add(row); });
 }
 
 ClipStatistics ClipStatisticsAccumulator::Get() const {

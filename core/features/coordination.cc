@@ -98,8 +98,7 @@ void CoordinationAccumulator::Add(const FeatureRow& row, int k) {
 }
 
 void CoordinationAccumulator::Add(const FeatureSequence& seq) {
-  for (const auto& piece : seq.pieces)
-    for (Eigen::Index t = 0; t < piece.data.rows(); ++t) Add(FeatureRow(piece.data.row(t)));
+  ForEachRow(seq, [this](const FeatureRow& row) { Add(row); });
 }
 
 WorstWindows SustainedOffsets(const std::vector<float>& residuals, int slots, int window) {

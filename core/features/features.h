@@ -70,6 +70,14 @@ struct FeatureSequence {
   std::vector<int> splits;
 };
 
+// Calls visit(row) for every frame, pieces concatenated in time: how the clip-level
+// statistics (tempo, smoothness, coordination) walk a clip.
+template <typename Visit>
+void ForEachRow(const FeatureSequence& seq, Visit&& visit) {
+  for (const auto& piece : seq.pieces)
+    for (Eigen::Index t = 0; t < piece.data.rows(); ++t) visit(FeatureRow(piece.data.row(t)));
+}
+
 // Features of canonical frames sampled at `frame_rate`. The one place pieces are cut.
 Result<FeatureSequence> ExtractFeaturesFromFrames(const std::vector<CanonicalFrame>& frames, double frame_rate);
 

@@ -25,7 +25,10 @@ int TempoModel::Nearest(const FeatureRow& row) const {
   Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxClusters, 1> distance(centroids.rows());
   distance.noalias() = centroids * pose;
   Eigen::Index best = 0;
-  (half_norms_ - distance).minCoeff(&best);
+  if (half_norms_.size() == centroids.rows())
+    (half_norms_ - distance).minCoeff(&best);
+  else  // Prepare() was not called (a model built by hand): the same answer, slower
+    (0.5 * centroids.rowwise().squaredNorm() - distance).minCoeff(&best);
   return static_cast<int>(best);
 }
 
@@ -83,8 +86,7 @@ void TempoAccumulator::Add(const FeatureRow& row, int cluster) {
 }
 
 void TempoAccumulator::Add(const FeatureSequence& seq) {
-  for (const auto& piece : seq.pieces)
-    for (Eigen::Index t = 0; t < piece.data.rows(); ++t) Add(FeatureRow(piece.data.row(t)));
+  ForEachRow(seq, [this](const FeatureRow& row) { Add(row); });
 }
 
 }  // namespace natmo

@@ -27,7 +27,8 @@ struct TempoModel {
   Eigen::VectorXd stddev;     // K: their spread (floored)
 
   bool empty() const { return centroids.rows() == 0; }
-  // Builds the search layout Nearest reads; call after filling `centroids`.
+  // Builds the search layout Nearest reads; call after filling `centroids` (Nearest works
+  // without it, recomputing the layout per call).
   void Prepare();
   // Nearest centre to the row's rotation features: argmin |c|^2 - 2 c.p, one GEMV.
   int Nearest(const FeatureRow& row) const;

@@ -17,14 +17,12 @@ Result<TempoModel> FitTempoModel(const std::vector<const FeatureSequence*>& clip
   log_omega.reserve(static_cast<size_t>(total));
   for (const FeatureSequence* seq : clips) {
     LogOmegaTracker tracker(seq->frame_rate);
-    for (const auto& piece : seq->pieces)
-      for (Eigen::Index t = 0; t < piece.data.rows(); ++t) {
-        const FeatureRow row = piece.data.row(t);
-        if (const auto sample = tracker.Add(row)) {
-          pose.row(static_cast<Eigen::Index>(log_omega.size())) = row.segment<TempoModel::kPoseDims>(kRotationOffset);
-          log_omega.push_back(sample->log_omega);
-        }
+    ForEachRow(*seq, [&](const FeatureRow& row) {
+      if (const auto sample = tracker.Add(row)) {
+        pose.row(static_cast<Eigen::Index>(log_omega.size())) = row.segment<TempoModel::kPoseDims>(kRotationOffset);
+        log_omega.push_back(sample->log_omega);
       }
+    });
   }
   const Eigen::Index n = static_cast<Eigen::Index>(log_omega.size());
   if (n < 2) return InvalidArgument("the tempo model needs at least 3 training frames");

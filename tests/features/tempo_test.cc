@@ -157,6 +157,12 @@ TEST(TempoTest, TinyDataShrinksTheClusterCountAndNoModelMeansNoTest) {
   off.Add(f);
   EXPECT_EQ(off.Statistic(), 0.0);
   EXPECT_EQ(off.frames(), 0);
+  // A model filled by hand without Prepare() finds the same centres.
+  TempoModel unprepared;
+  unprepared.centroids = model->centroids;
+  unprepared.mean = model->mean;
+  unprepared.stddev = model->stddev;
+  ForEachRow(f, [&](const FeatureRow& row) { EXPECT_EQ(unprepared.Nearest(row), model->Nearest(row)); });
 }
 
 }  // namespace
