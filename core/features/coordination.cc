@@ -101,7 +101,7 @@ void CoordinationAccumulator::Add(const FeatureSequence& seq) {
   ForEachRow(seq, [this](const FeatureRow& row) { Add(row); });
 }
 
-WorstWindows SustainedOffsets(const std::vector<float>& residuals, int slots, int window) {
+WorstWindows CoordinationWindows(const std::vector<float>& residuals, int slots, int window) {
   WorstWindows out;
   const size_t n = static_cast<size_t>(std::max(slots, 0)), width = 4 * n;
   if (n == 0 || residuals.size() < width) return out;
@@ -150,7 +150,7 @@ WorstWindows SustainedOffsets(const std::vector<float>& residuals, int slots, in
 
 CoordinationAccumulator::Worst CoordinationAccumulator::WorstWindows() const {
   if (!model_) return {};
-  return SustainedOffsets(residuals_, static_cast<int>(model_->joints.size()), model_->window_frames);
+  return CoordinationWindows(residuals_, static_cast<int>(model_->joints.size()), model_->window_frames);
 }
 
 double CoordinationAccumulator::Statistic(int* worst_joint, int* worst_frame) const {

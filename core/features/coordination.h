@@ -70,7 +70,7 @@ struct WorstWindows {
   std::vector<double> offset, energy;           // per slot
   std::vector<int> offset_start, energy_start;  // per slot
 };
-WorstWindows SustainedOffsets(const std::vector<float>& residuals, int slots, int window);
+WorstWindows CoordinationWindows(const std::vector<float>& residuals, int slots, int window);
 
 class CoordinationAccumulator {
  public:
@@ -81,7 +81,7 @@ class CoordinationAccumulator {
   void Add(const FeatureRow& row, int cluster);
   void Add(const FeatureSequence& seq);
   using Worst = natmo::WorstWindows;
-  // SustainedOffsets of the clip so far, per joint slot. O(frames) per call: the median
+  // CoordinationWindows of the clip so far, per joint slot. O(frames) per call: the median
   // needs every frame.
   Worst WorstWindows() const;
   // max over joints of (worst window - max_mean) / max_stddev; `worst_joint` gets its

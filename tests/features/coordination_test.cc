@@ -129,7 +129,7 @@ TEST_F(CoordinationTest, FindsAndNamesAJointPushedOffItsCapture) {
 // the clip's median removes it, so it is not mistaken for an edit of the same size.
 // Another performer's marker placement shifts a joint's residual by a constant over the
 // whole clip; an edit shifts it over a window. The clip's median takes the first away.
-TEST(SustainedOffsetsTest, AConstantShiftIsRemovedAndAWindowedOneIsFoundWhereItIs) {
+TEST(CoordinationWindowsTest, AConstantShiftIsRemovedAndAWindowedOneIsFoundWhereItIs) {
   const int frames = 200, slots = 2, window = 30;
   std::vector<float> noise(static_cast<size_t>(frames) * 4 * slots);
   uint64_t state = 12345;
@@ -137,11 +137,11 @@ TEST(SustainedOffsetsTest, AConstantShiftIsRemovedAndAWindowedOneIsFoundWhereItI
     state = state * 6364136223846793005ULL + 1442695040888963407ULL;
     x = static_cast<float>((state >> 40) / double(1 << 24) - 0.5);
   }
-  const WorstWindows natural = SustainedOffsets(noise, slots, window);
+  const WorstWindows natural = CoordinationWindows(noise, slots, window);
   std::vector<float> shifted = noise, edited = noise;
   for (int t = 0; t < frames; ++t) shifted[static_cast<size_t>(t) * 8 + 1] += 3.0f;  // slot 0, dim 1, every frame
   for (int t = 120; t < 160; ++t) edited[static_cast<size_t>(t) * 8 + 4 + 2] += 3.0f;  // slot 1, dim 2, 40 frames
-  const WorstWindows s = SustainedOffsets(shifted, slots, window), e = SustainedOffsets(edited, slots, window);
+  const WorstWindows s = CoordinationWindows(shifted, slots, window), e = CoordinationWindows(edited, slots, window);
   EXPECT_NEAR(s.offset[0], natural.offset[0], 0.05 * natural.offset[0]);
   EXPECT_NEAR(s.energy[0], natural.energy[0], 0.05 * natural.energy[0]);
   EXPECT_EQ(s.offset[1], natural.offset[1]);
@@ -153,13 +153,13 @@ TEST(SustainedOffsetsTest, AConstantShiftIsRemovedAndAWindowedOneIsFoundWhereItI
   // Jitter: a mean cancels it, the energy does not.
   std::vector<float> jitter = noise;
   for (int t = 40; t < 70; ++t) jitter[static_cast<size_t>(t) * 8 + 3] += (t % 2 ? 3.0f : -3.0f);  // slot 0, dim 3
-  const WorstWindows j = SustainedOffsets(jitter, slots, window);
+  const WorstWindows j = CoordinationWindows(jitter, slots, window);
   EXPECT_LT(j.offset[0], 1.5 * natural.offset[0]);
   EXPECT_GT(j.energy[0], std::log1p(2.5 * 2.5));
   EXPECT_EQ(j.energy_start[0], 40);
   // Degenerate inputs give empty answers, not reads past the end.
-  EXPECT_TRUE(SustainedOffsets({}, slots, window).offset.empty());
-  EXPECT_TRUE(SustainedOffsets(noise, 0, window).energy.empty());
+  EXPECT_TRUE(CoordinationWindows({}, slots, window).offset.empty());
+  EXPECT_TRUE(CoordinationWindows(noise, 0, window).energy.empty());
 }
 
 TEST_F(CoordinationTest, ShortClipsUseTheirMeanAndMissingModelsAreOff) {

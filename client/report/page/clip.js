@@ -51,7 +51,9 @@
   document.getElementById('summary').textContent =
     'score ' + fmt(R.score) + ' (threshold ' + fmt(threshold) + '); sequence ' + fmt(R.sequence_score) +
     ', windowed minimum ' + fmt(R.window_score) + ' (z ' + fmt(R.window_z) + '), tempo z ' + fmt(R.tempo_z) +
-    ', coordination z ' + fmt(R.coordination_z) + (R.coordination_joint ? ' (' + R.coordination_joint + ')' : '') +
+    ', smoothness z ' + fmt(R.smoothness_z) +
+    ', coordination z ' + fmt(R.coordination_z) +
+    (R.coordination_joint ? ' (' + R.coordination_joint + ' from ' + fmt(R.coordination_frame / 30) + ' s)' : '') +
     '; worst member ' + R.worst_member + '; ' + T + ' frames at ' + D.fps + ' Hz';
   if (D.index_href) {
     const a = document.getElementById('index-link');
