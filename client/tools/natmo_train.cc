@@ -150,7 +150,10 @@ int main(int argc, char** argv) {
     if (auto s = same_hold_out(*assembled); !s.ok()) return Fail(s);
     bundle = std::move(assembled).value();
     if (!train.name.empty()) bundle.set_name(train.name);
-    if (combine->parsed()) bundle.set_version(train.version > 0 ? train.version : static_cast<int64_t>(std::time(nullptr)));
+    if (combine->parsed()) {  // a new model: its own version and the command that made it
+      bundle.set_version(train.version > 0 ? train.version : static_cast<int64_t>(std::time(nullptr)));
+      bundle.mutable_provenance()->set_command_line(train.command_line);
+    }
     if (auto s = natmo::SetTrainingThreshold(td, 0.05, &bundle); !s.ok()) return Fail(s);
   } else if (member != -2) {
     const auto ids = natmo::MemberIds(train);
