@@ -462,9 +462,12 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   for (const auto& clip : calibration) {
     NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(*plain, clip.features));
     TempoAccumulator tempo(&tempo_model);
-    tempo.Add(clip.features);
     CoordinationAccumulator coordinated(&coordination, &tempo_model);
-    coordinated.Add(clip.features);
+    ForEachRow(clip.features, [&](const FeatureRow& row) {  // one pose-cluster search serves both
+      const int k = tempo_model.Nearest(row);
+      tempo.Add(row, k);
+      coordinated.Add(row, k);
+    });
     worst_windows.push_back(coordinated.WorstWindows());
     sequences.push_back(s);
     windows.push_back(Summarize(*plain, std::move(s), clip.features.splits, {}).window_score);

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "core/motion/resample.h"
 #include "core/train/fit.h"
@@ -132,11 +133,9 @@ TEST_F(CoordinationTest, FindsAndNamesAJointPushedOffItsCapture) {
 TEST(CoordinationWindowsTest, AConstantShiftIsRemovedAndAWindowedOneIsFoundWhereItIs) {
   const int frames = 200, slots = 2, window = 30;
   std::vector<float> noise(static_cast<size_t>(frames) * 4 * slots);
-  uint64_t state = 12345;
-  for (float& x : noise) {  // small deterministic pseudo-noise in [-0.5, 0.5)
-    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
-    x = static_cast<float>((state >> 40) / double(1 << 24) - 0.5);
-  }
+  std::mt19937_64 g(12345);  // small deterministic noise in [-0.5, 0.5), as the fixtures draw theirs
+  std::uniform_real_distribution<double> u(-0.5, 0.5);
+  for (float& x : noise) x = static_cast<float>(u(g));
   const WorstWindows natural = CoordinationWindows(noise, slots, window);
   std::vector<float> shifted = noise, edited = noise;
   for (int t = 0; t < frames; ++t) shifted[static_cast<size_t>(t) * 8 + 1] += 3.0f;  // slot 0, dim 1, every frame

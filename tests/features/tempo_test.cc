@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "core/motion/resample.h"
 #include "core/train/fit.h"
@@ -36,11 +37,11 @@ std::vector<FeatureRow> RowsFromAngles(const std::vector<double>& theta) {
 // theta(t) = amp sin(2 pi hz t), frames 0 .. frames + 1, plus uniform noise of +-noise rad.
 std::vector<double> Swing(double hz, double amp, int frames, double noise = 0.0) {
   std::vector<double> theta;
-  uint64_t state = 99;
+  std::mt19937_64 g(99);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
   for (int f = 0; f <= frames + 1; ++f) {
-    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
-    const double u = static_cast<double>(state >> 11) / static_cast<double>(1ULL << 53) - 0.5;
-    theta.push_back(amp * std::sin(2 * M_PI * hz * f / kFeatureRate) + 2 * noise * u);
+    const double jitter = noise * u(g);  // drawn every frame, so the swing is the same with or without noise
+    theta.push_back(amp * std::sin(2 * M_PI * hz * f / kFeatureRate) + jitter);
   }
   return theta;
 }
