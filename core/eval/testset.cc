@@ -80,33 +80,60 @@ Motion Edited(const Motion& m, const ProfileMatch& match, Random* r, std::string
   return out;
 }
 
-Motion BadCleaning(const Motion& m, const ProfileMatch& match, Random* r, std::string* params) {
+// Largest rotation change of any joint in any frame between a clip and its copy, in degrees.
+double MaxChangeDeg(const Motion& a, const Motion& b) {
+  double worst = 0.0;
+  for (size_t i = 0; i < a.rotations.size(); ++i) worst = std::max(worst, a.rotations[i].angularDistance(b.rotations[i]));
+  return worst / kDeg;
+}
+
+// A cleaning artifact smaller than this is not one: a knee that "swings out when bent" in a
+// clip whose knees never bend leaves the capture as it was, and would label natural motion
+// unnatural.
+constexpr double kMinArtifactDeg = 15.0;
+
+// Knees: 0 = never extend past a minimum flexion; 1 = swing out when bent.
+Motion KneeArtifact(const Motion& m, const ProfileMatch& match, int kind, bool left, double min_flex, double swing) {
   Motion out = m;
-  const int kind = r->I(0, 3);
+  const int tibia = left ? kLTibia : kRTibia, femur = left ? kLFemur : kRFemur;
+  for (int f = 0; f < m.num_frames; ++f) {
+    const Eigen::AngleAxisd aa(Relative(m, match, f, tibia));
+    const double angle = aa.angle();
+    if (kind == 0 && angle < min_flex) {
+      const Eigen::Vector3d axis = angle > 1e-3 ? aa.axis() : Eigen::Vector3d::UnitX();
+      out.rotation(f, match.joints[tibia]) =
+          (match.reference[tibia] * Eigen::Quaterniond(Eigen::AngleAxisd(min_flex, axis))).normalized();
+    } else if (kind == 1) {
+      Rotate(&out, f, match.joints[femur],
+             Eigen::Quaterniond(Eigen::AngleAxisd((left ? 1 : -1) * swing * angle, Eigen::Vector3d::UnitZ())));
+    }
+  }
+  return out;
+}
+
+Motion BadCleaning(const Motion& m, const ProfileMatch& match, Random* r, std::string* params) {
+  int kind = r->I(0, 3);
   const int n = m.num_frames;
   if (kind == 0 || kind == 1) {
-    // Knees: 0 = never extend past a minimum flexion; 1 = swing out when bent.
     const bool left = r->U(0, 1) < 0.5;
-    const int tibia = left ? kLTibia : kRTibia, femur = left ? kLFemur : kRFemur;
-    if (!match.present(tibia)) return out;
     const double min_flex = r->U(25, 40) * kDeg, swing = r->U(0.5, 0.9);
-    for (int f = 0; f < n; ++f) {
-      const Eigen::AngleAxisd aa(Relative(m, match, f, tibia));
-      const double angle = aa.angle();
-      if (kind == 0 && angle < min_flex) {
-        const Eigen::Vector3d axis = angle > 1e-3 ? aa.axis() : Eigen::Vector3d::UnitX();
-        out.rotation(f, match.joints[tibia]) =
-            (match.reference[tibia] * Eigen::Quaterniond(Eigen::AngleAxisd(min_flex, axis))).normalized();
-      } else if (kind == 1 && match.present(femur)) {
-        Rotate(&out, f, match.joints[femur],
-               Eigen::Quaterniond(Eigen::AngleAxisd((left ? 1 : -1) * swing * angle, Eigen::Vector3d::UnitZ())));
-      }
+    const int tibia = left ? kLTibia : kRTibia, femur = left ? kLFemur : kRFemur;
+    // The drawn knee artifact, else the other one (a clip standing straight cannot swing its
+    // knee out; one always bent cannot fail to extend), else a joint flip below.
+    for (const int k : {kind, 1 - kind}) {
+      if (!match.present(tibia) || (k == 1 && !match.present(femur))) continue;
+      Motion out = KneeArtifact(m, match, k, left, min_flex, swing);
+      const double change = MaxChangeDeg(m, out);
+      if (change < kMinArtifactDeg) continue;
+      *params = fmt::format("kind={};side={};{};max_change_deg={:.1f}", k == 0 ? "knee_no_extend" : "knee_swing_out",
+                            left ? "left" : "right",
+                            k == 0 ? fmt::format("min_flexion_deg={:.1f}", min_flex / kDeg) : fmt::format("swing={:.2f}", swing),
+                            change);
+      return out;
     }
-    *params = fmt::format("kind={};side={};{}", kind == 0 ? "knee_no_extend" : "knee_swing_out", left ? "left" : "right",
-                          kind == 0 ? fmt::format("min_flexion_deg={:.1f}", min_flex / kDeg)
-                                    : fmt::format("swing={:.2f}", swing));
-    return out;
+    kind = 2;
   }
+  Motion out = m;
   if (kind == 2) {
     // A joint flips to a far orientation for a stretch (a solver jumping branches).
     auto joints = Present(match, {kLHumerus, kRHumerus, kLFemur, kRFemur, kLRadius, kRRadius});

@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <map>
+
 #include "tests/fixtures.h"
 
 namespace natmo {
@@ -125,6 +127,51 @@ TEST(TestSetTest, CorruptionsTouchWhatTheySayAndNothingElse) {
   const auto& bad = Find(*set, "bad_transition");
   EXPECT_LT(param(good.parameters, "pose_distance"), param(bad.parameters, "pose_distance"));
   EXPECT_GT(param(good.parameters, "blend"), param(bad.parameters, "blend"));
+}
+
+
+// A bad-cleaning clip is labelled unnatural, so its artifact must be there: the knee kinds fall
+// back to the other kind (or a joint flip) when the clip's knees cannot show the drawn one.
+TEST(TestSetTest, BadCleaningArtifactsAreMaterial) {
+  auto profile = FindProfile("cmu-bvh");
+  std::vector<SourceClip> sources;
+  for (const double knee_deg : {0.0, 60.0}) {  // knees straight throughout; knees bent throughout
+    Motion m = natmo::testing::SyntheticWalk(80, 120);
+    auto match = MatchProfile(*profile, m.skeleton);
+    ASSERT_TRUE(match.ok());
+    for (int f = 0; f < m.num_frames; ++f)
+      for (int c : {kLTibia, kRTibia})
+        m.rotation(f, match->joints[c]) =
+            match->reference[c] * Eigen::Quaterniond(Eigen::AngleAxisd(knee_deg * M_PI / 180, Eigen::Vector3d::UnitX()));
+    sources.push_back({knee_deg == 0 ? "straight" : "bent", m, *match});
+  }
+  std::map<std::string, int> kinds;
+  for (uint64_t seed = 1; seed <= 40; ++seed) {
+    TestSetOptions o;
+    o.seed = seed;
+    o.categories = {"bad_cleaning"};
+    auto set = BuildTestSet(sources, o);
+    ASSERT_TRUE(set.ok());
+    ASSERT_EQ(set->size(), 2u);
+    for (const auto& t : *set) {
+      const Motion& src = t.source == "straight" ? sources[0].motion : sources[1].motion;
+      double change = 0;
+      for (int f = 0; f < src.num_frames; ++f)
+        for (int j = 0; j < src.skeleton.num_joints(); ++j) change = std::max(change, Diff(t.motion, src, f, j));
+      const std::string kind = t.parameters.substr(0, t.parameters.find(';'));
+      ++kinds[t.source + ":" + kind];
+      if (kind == "kind=marker_jitter") {
+        EXPECT_GT(change, 1.0 * M_PI / 180) << t.parameters;
+      } else {
+        EXPECT_GE(change, 15.0 * M_PI / 180) << t.source << " " << t.parameters;
+      }
+      const std::string impossible = t.source == "straight" ? "swing_out" : "no_extend";
+      EXPECT_EQ(kind.find(impossible), std::string::npos) << t.source << " " << t.parameters;
+    }
+  }
+  // Both knee kinds still occur where the clip allows them.
+  EXPECT_GT(kinds["straight:kind=knee_no_extend"], 0);
+  EXPECT_GT(kinds["bent:kind=knee_swing_out"], 0);
 }
 
 }  // namespace
