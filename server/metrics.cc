@@ -17,8 +17,13 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
                         .Help("Time from a streamed frame's arrival to its answer's write completing")
                         .Register(*registry_)
                         .Add({}, LatencyBuckets());
-  streams_ = &prometheus::BuildGauge().Name("natmo_open_streams").Help("StreamScore calls in progress").Register(*registry_).Add({});
+  streams_ = &prometheus::BuildGauge().Name("natmo_open_streams").Help("Streams in progress: StreamScore calls and StreamScoreMany logical streams").Register(*registry_).Add({});
   models_ = &prometheus::BuildGauge().Name("natmo_models_loaded").Help("Model versions serving").Register(*registry_).Add({});
+  read_pauses_ = &prometheus::BuildCounter()
+                     .Name("natmo_stream_read_pauses_total")
+                     .Help("Times a StreamScoreMany call stopped reading because its client had 64 answers unread")
+                     .Register(*registry_)
+                     .Add({});
   reload_failures_ = &prometheus::BuildCounter()
                           .Name("natmo_model_load_failures_total")
                           .Help("Model files that failed to load (the previous version kept serving)")

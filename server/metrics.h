@@ -25,6 +25,7 @@ class Metrics {
   void FrameLatency(double seconds) { frame_latency_->Observe(seconds); }
   void StreamOpened() { streams_->Increment(); }
   void StreamClosed() { streams_->Decrement(); }
+  void ReadPaused() { read_pauses_->Increment(); }
   void ModelsLoaded(double n) { models_->Set(n); }
   void ReloadFailures(double n) { reload_failures_->Increment(n); }
 
@@ -37,6 +38,7 @@ class Metrics {
   prometheus::Gauge* streams_;
   prometheus::Gauge* models_;
   prometheus::Counter* reload_failures_;
+  prometheus::Counter* read_pauses_;
   std::unique_ptr<prometheus::Exposer> exposer_;
 };
 

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <deque>
 #include <mutex>
+#include <unordered_map>
 
 #include "core/features/groups.h"
 #include "core/motion/transition.h"
@@ -175,14 +176,149 @@ grpc::ServerUnaryReactor* NaturalnessService::GetModel(grpc::CallbackServerConte
 }
 
 // --------------------------------------------------------------------------------------
+// One stream's scoring, whatever carries it: the StreamStart checks, the frame limit and
+// conversion, the answers and the summary. StreamScore holds one per call, StreamScoreMany
+// one per logical stream. Not thread-safe: its reactor's reads are serialized.
+class LogicalStream {
+ public:
+  LogicalStream(const ModelRegistry* registry, const Limits& limits) : registry_(registry), limits_(limits) {}
+
+  bool started() const { return scorer_ != nullptr; }
+
+  Status Start(const v1::StreamStart& st) {
+    if (scorer_) return InvalidArgument("a second StreamStart in one stream");
+    NATMO_ASSIGN_OR_RETURN(model_, registry_->Get(st.model()));
+    if (!st.profile().empty() && st.profile() != model_->ensemble->profile().name)
+      return FailedPrecondition("stream frames follow profile '" + st.profile() + "' but model '" +
+                                model_->ensemble->info().name + "' needs '" + model_->ensemble->profile().name + "'");
+    const double rate = st.frame_rate() > 0 ? st.frame_rate() : kFeatureRate;
+    if (!std::isfinite(rate) || rate > 10000) return InvalidArgument("frame_rate must be between 0 and 10000 Hz");
+    member_frames_ = st.member_frames();
+    scorer_ = std::make_unique<StreamScorer>(model_->ensemble, rate);
+    return Status::Ok();
+  }
+
+  // Scores one input frame; `ready` receives the model frames it completed.
+  Status AddFrame(const v1::Frame& frame, std::vector<StreamScorer::FrameResult>* ready) {
+    if (!scorer_) return InvalidArgument("the first stream message must be StreamStart");
+    if (++frames_in_ > limits_.max_frames)
+      return ResourceExhausted("stream exceeds the server's limit of " + std::to_string(limits_.max_frames) + " frames");
+    NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(frame, model_->ensemble->profile(),
+                                                            "stream frame " + std::to_string(frames_in_ - 1)));
+    ready->clear();
+    return scorer_->Push(f, ready);
+  }
+
+  // No more frames: the last answers into `ready`, then the summary.
+  Status End(std::vector<StreamScorer::FrameResult>* ready, v1::ScoreSequenceResponse* summary) {
+    if (!scorer_) return InvalidArgument("the stream closed before StreamStart");
+    ready->clear();
+    NATMO_RETURN_IF_ERROR(scorer_->Finish(ready));
+    NATMO_ASSIGN_OR_RETURN(ClipScore score, scorer_->Summary());
+    v1::ScoreOptions opts;
+    opts.set_omit_frames(true);  // the frames were streamed already
+    FillResponse(*model_->ensemble, score, opts, summary);
+    return Status::Ok();
+  }
+
+  void FillFrame(const StreamScorer::FrameResult& r, v1::FrameScore* out) const {
+    FillFrameScore(*model_->ensemble, r, member_frames_, out);
+  }
+
+ private:
+  const ModelRegistry* registry_;
+  const Limits& limits_;
+  std::shared_ptr<const LoadedModel> model_;  // held for the stream's life: reloads never disturb it
+  std::unique_ptr<StreamScorer> scorer_;
+  bool member_frames_ = false;
+  int64_t frames_in_ = 0;
+};
+
+// The write side of both streaming reactors: answers queue up and go out one write at a
+// time; the call finishes once the queue has drained (or at once when the client is gone).
+// Each queued message remembers when the input that produced it arrived and how many frame
+// answers it holds, for the per-frame latency histogram. Subclasses hold mu_ around
+// Enqueue and RequestFinish.
+template <class Request, class Response>
+class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
+ public:
+  void OnWriteDone(bool ok) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    const Outgoing& front = queue_.front();
+    if (ok && front.frames > 0) {
+      const double latency = Now() - front.arrived;  // arrival -> answer written
+      for (int i = 0; i < front.frames; ++i) metrics_->FrameLatency(latency);
+    }
+    queue_.pop_front();
+    if (!ok) {  // the client went away; nothing more can be written
+      queue_.clear();
+      if (!finished_) FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "client gone"));
+      return;
+    }
+    AfterWriteLocked();
+    if (!queue_.empty()) {
+      this->StartWrite(&queue_.front().message);
+    } else if (finish_pending_ && !finished_) {
+      FinishLocked(ToGrpcStatus(final_status_));
+    }
+  }
+
+ protected:
+  explicit AnsweringReactor(Metrics* metrics) : metrics_(metrics) {}
+
+  // With mu_ held, just before the call finishes.
+  virtual void BeforeFinishLocked() {}
+  // With mu_ held, after each successful write.
+  virtual void AfterWriteLocked() {}
+
+  // With mu_ held. `arrived`: when the input behind this message arrived (0: none).
+  void Enqueue(Response resp, double arrived, int frames) {
+    if (finished_) return;
+    queue_.push_back({std::move(resp), arrived, frames});
+    if (queue_.size() == 1) this->StartWrite(&queue_.front().message);
+  }
+
+  // With mu_ held: finish with `s` once the queued writes are out.
+  void RequestFinish(const Status& s) {
+    if (finish_pending_) return;
+    final_status_ = s;
+    finish_pending_ = true;
+    if (queue_.empty() && !finished_) FinishLocked(ToGrpcStatus(s));
+  }
+
+  size_t queued() const { return queue_.size(); }
+  bool finished() const { return finished_; }
+  const Status& final_status() const { return final_status_; }
+
+  Metrics* metrics_;
+  std::mutex mu_;
+
+ private:
+  struct Outgoing {
+    Response message;
+    double arrived = 0;
+    int frames = 0;
+  };
+  void FinishLocked(const grpc::Status& s) {
+    finished_ = true;
+    BeforeFinishLocked();
+    this->Finish(s);
+  }
+  std::deque<Outgoing> queue_;
+  bool finish_pending_ = false, finished_ = false;
+  Status final_status_;
+};
+
+// --------------------------------------------------------------------------------------
 // StreamScore: one reactor per call. Reads and writes run on gRPC's threads; the mutex
 // guards the write queue and the finish state.
-class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamScoreRequest, v1::StreamScoreResponse> {
+class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::StreamScoreResponse> {
  public:
-  StreamReactor(NaturalnessService* service, grpc::CallbackServerContext* ctx) : service_(service), ctx_(ctx) {
+  StreamReactor(NaturalnessService* service, grpc::CallbackServerContext* ctx)
+      : AnsweringReactor(service->metrics_), service_(service), ctx_(ctx), stream_(service->registry_, service->limits_) {
     t0_ = Now();
     const int open = ++service_->open_streams_;
-    service_->metrics_->StreamOpened();
+    metrics_->StreamOpened();
     if (open > service_->limits_.max_streams) {
       Fail(ResourceExhausted("too many concurrent streams (limit " + std::to_string(service_->limits_.max_streams) + ")"));
       return;
@@ -204,33 +340,9 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamScoreReques
     StartRead(&request_);
   }
 
-  void OnWriteDone(bool ok) override {
-    std::lock_guard<std::mutex> lock(mu_);
-    // A frame answer is out: its latency runs from the frame's arrival to here.
-    if (ok && queue_.front().arrived > 0) service_->metrics_->FrameLatency(Now() - queue_.front().arrived);
-    queue_.pop_front();
-    if (!ok) {
-      // The client went away; nothing more can be written.
-      queue_.clear();
-      if (!finished_) {
-        finished_ = true;
-        ReleaseSlot();
-        Finish(grpc::Status(grpc::StatusCode::CANCELLED, "client gone"));
-      }
-      return;
-    }
-    if (!queue_.empty()) {
-      StartWrite(&queue_.front().message);
-    } else if (finish_pending_ && !finished_) {
-      finished_ = true;
-      ReleaseSlot();
-      Finish(ToGrpcStatus(final_status_));
-    }
-  }
-
   void OnDone() override {
-    service_->metrics_->StreamClosed();
-    service_->metrics_->Request("StreamScore", CodeName(final_status_), Now() - t0_);
+    metrics_->StreamClosed();
+    metrics_->Request("StreamScore", CodeName(final_status()), Now() - t0_);
     {
       std::lock_guard<std::mutex> lock(mu_);
       ReleaseSlot();
@@ -241,29 +353,15 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamScoreReques
   void OnCancel() override {}
 
  private:
+  // The stream's slot under --max-streams is freed when the server finishes the call, not
+  // in OnDone: the client can see the status (and open its next stream) before gRPC runs
+  // OnDone.
+  void BeforeFinishLocked() override { ReleaseSlot(); }
+
   Status HandleRequest(double arrived) {
-    if (request_.has_start()) {
-      if (scorer_) return InvalidArgument("a second StreamStart in one stream");
-      const auto& st = request_.start();
-      NATMO_ASSIGN_OR_RETURN(model_, service_->registry_->Get(st.model()));
-      if (!st.profile().empty() && st.profile() != model_->ensemble->profile().name)
-        return FailedPrecondition("stream frames follow profile '" + st.profile() + "' but model '" +
-                                  model_->ensemble->info().name + "' needs '" + model_->ensemble->profile().name + "'");
-      const double rate = st.frame_rate() > 0 ? st.frame_rate() : kFeatureRate;
-      if (!std::isfinite(rate) || rate > 10000) return InvalidArgument("frame_rate must be between 0 and 10000 Hz");
-      member_frames_ = st.member_frames();
-      scorer_ = std::make_unique<StreamScorer>(model_->ensemble, rate);
-      return Status::Ok();
-    }
+    if (request_.has_start()) return stream_.Start(request_.start());
     if (!request_.has_frame()) return InvalidArgument("empty stream message: send StreamStart, then frames");
-    if (!scorer_) return InvalidArgument("the first stream message must be StreamStart");
-    if (++frames_in_ > service_->limits_.max_frames)
-      return ResourceExhausted("stream exceeds the server's limit of " + std::to_string(service_->limits_.max_frames) +
-                               " frames");
-    NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(request_.frame(), model_->ensemble->profile(),
-                                                            "stream frame " + std::to_string(frames_in_ - 1)));
-    ready_.clear();
-    NATMO_RETURN_IF_ERROR(scorer_->Push(f, &ready_));
+    NATMO_RETURN_IF_ERROR(stream_.AddFrame(request_.frame(), &ready_));
     Emit(arrived);
     return Status::Ok();
   }
@@ -273,57 +371,26 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamScoreReques
     std::lock_guard<std::mutex> lock(mu_);
     for (const auto& r : ready_) {
       v1::StreamScoreResponse resp;
-      FillFrameScore(*model_->ensemble, r, member_frames_, resp.mutable_frame());
-      Enqueue(std::move(resp), arrived);
+      stream_.FillFrame(r, resp.mutable_frame());
+      Enqueue(std::move(resp), arrived, 1);
     }
-    service_->metrics_->FramesScored(static_cast<double>(ready_.size()));
+    metrics_->FramesScored(static_cast<double>(ready_.size()));
   }
 
   void OnClientDone() {
-    if (!scorer_) {
-      Fail(InvalidArgument("the stream closed before StreamStart"));
-      return;
-    }
-    ready_.clear();
-    Status s = scorer_->Finish(&ready_);
-    if (s.ok()) Emit(Now());
-    auto summary = s.ok() ? scorer_->Summary() : Result<ClipScore>(s);
-    if (!summary.ok()) {
-      Fail(summary.status());
-      return;
-    }
     v1::StreamScoreResponse resp;
-    v1::ScoreOptions opts;
-    opts.set_omit_frames(true);  // the frames were streamed already
-    FillResponse(*model_->ensemble, *summary, opts, resp.mutable_summary());
+    Status s = stream_.End(&ready_, resp.mutable_summary());
+    if (!s.ok()) {
+      Fail(s);
+      return;
+    }
+    Emit(Now());
     std::lock_guard<std::mutex> lock(mu_);
-    Enqueue(std::move(resp));
+    Enqueue(std::move(resp), 0, 0);
     RequestFinish(Status::Ok());
   }
 
-  // Call with mu_ held.
-  // `arrived`: when the frame that produced this answer arrived (0 for the summary).
-  void Enqueue(v1::StreamScoreResponse resp, double arrived = 0) {
-    if (finished_) return;
-    queue_.push_back({std::move(resp), arrived});
-    if (queue_.size() == 1) StartWrite(&queue_.front().message);
-  }
-
-  // Call with mu_ held: finish once the queued writes are out.
-  void RequestFinish(const Status& s) {
-    if (finish_pending_) return;
-    final_status_ = s;
-    finish_pending_ = true;
-    if (queue_.empty() && !finished_) {
-      finished_ = true;
-      ReleaseSlot();
-      Finish(ToGrpcStatus(s));
-    }
-  }
-
-  // Call with mu_ held. The stream's slot under --max-streams is freed when the server
-  // finishes the call, not in OnDone: the client can see the status (and open its next
-  // stream) before gRPC runs OnDone.
+  // With mu_ held.
   void ReleaseSlot() {
     if (slot_released_) return;
     slot_released_ = true;
@@ -340,24 +407,178 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::StreamScoreReques
   grpc::CallbackServerContext* ctx_;
   double t0_ = 0;
   v1::StreamScoreRequest request_;
-  std::shared_ptr<const LoadedModel> model_;
-  std::unique_ptr<StreamScorer> scorer_;
-  bool member_frames_ = false;
-  int64_t frames_in_ = 0;
+  LogicalStream stream_;
   std::vector<StreamScorer::FrameResult> ready_;
-  std::mutex mu_;
-  struct Outgoing {
-    v1::StreamScoreResponse message;
-    double arrived;
-  };
-  std::deque<Outgoing> queue_;
-  bool finish_pending_ = false, finished_ = false, slot_released_ = false;
-  Status final_status_;
+  bool slot_released_ = false;  // guarded by mu_
+};
+
+// --------------------------------------------------------------------------------------
+// StreamScoreMany: many logical streams per call, each a LogicalStream with its own slot
+// under --max-streams. One response per request message that produced answers. When more
+// than kMaxQueued responses wait for a client that does not read, reading pauses until
+// the queue has half drained, so a slow reader costs bounded memory.
+class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v1::StreamManyResponse> {
+ public:
+  static constexpr size_t kMaxQueued = 64;
+
+  StreamManyReactor(NaturalnessService* service, grpc::CallbackServerContext* ctx)
+      : AnsweringReactor(service->metrics_), service_(service), ctx_(ctx) {
+    t0_ = Now();
+    StartRead(&request_);
+  }
+
+  void OnReadDone(bool ok) override {
+    const double arrived = Now();
+    v1::StreamManyResponse resp;
+    int frames = 0;
+    if (!ok) {  // the client half-closed: every logical stream still open ends now
+      for (auto& [id, stream] : streams_) End(id, stream.get(), &resp, &frames);
+      CloseAll();
+      std::lock_guard<std::mutex> lock(mu_);
+      if (resp.answers_size() > 0) Enqueue(std::move(resp), arrived, frames);
+      RequestFinish(Status::Ok());
+      return;
+    }
+    for (const auto& item : request_.items()) Handle(item, &resp, &frames);
+    metrics_->FramesScored(frames);
+    std::lock_guard<std::mutex> lock(mu_);
+    if (resp.answers_size() > 0) Enqueue(std::move(resp), arrived, frames);
+    if (finished()) return;
+    if (queued() >= kMaxQueued) {
+      read_paused_ = true;
+      metrics_->ReadPaused();
+    } else {
+      StartRead(&request_);
+    }
+  }
+
+  void OnDone() override {
+    CloseAll();  // a cancelled call's logical streams give their slots back
+    metrics_->Request("StreamScoreMany", CodeName(final_status()), Now() - t0_);
+    delete this;
+  }
+
+  void OnCancel() override {}
+
+ private:
+  using Streams = std::unordered_map<uint64_t, std::unique_ptr<LogicalStream>>;
+
+  void Handle(const v1::StreamItem& item, v1::StreamManyResponse* resp, int* frames) {
+    const uint64_t id = item.stream();
+    auto it = streams_.find(id);
+    switch (item.message_case()) {
+      case v1::StreamItem::kStart: {
+        if (it != streams_.end()) return Error(id, InvalidArgument("a second StreamStart for logical stream " + std::to_string(id)), resp);
+        const int open = ++service_->open_streams_;
+        if (open > service_->limits_.max_streams) {
+          --service_->open_streams_;
+          return Error(id, ResourceExhausted("too many concurrent streams (limit " +
+                                             std::to_string(service_->limits_.max_streams) + ")"), resp, false);
+        }
+        metrics_->StreamOpened();
+        auto stream = std::make_unique<LogicalStream>(service_->registry_, service_->limits_);
+        it = streams_.emplace(id, std::move(stream)).first;
+        Status s = it->second->Start(item.start());
+        if (!s.ok()) Error(id, s, resp);
+        return;
+      }
+      case v1::StreamItem::kFrame: {
+        if (it == streams_.end()) return Error(id, NotOpen(id), resp, false);
+        Status s = it->second->AddFrame(item.frame(), &ready_);
+        if (!s.ok()) return Error(id, s, resp);
+        AddFrames(id, *it->second, resp, frames);
+        return;
+      }
+      case v1::StreamItem::kEnd: {
+        if (it == streams_.end()) return Error(id, NotOpen(id), resp, false);
+        End(id, it->second.get(), resp, frames);
+        Close(it);
+        return;
+      }
+      case v1::StreamItem::MESSAGE_NOT_SET:
+        return Error(id, InvalidArgument("empty item for logical stream " + std::to_string(id) +
+                                         ": send start, then frames, then end"), resp, it != streams_.end());
+    }
+  }
+
+  static Status NotOpen(uint64_t id) {
+    return InvalidArgument("logical stream " + std::to_string(id) + " is not open: send its StreamStart first");
+  }
+
+  void AddFrames(uint64_t id, const LogicalStream& stream, v1::StreamManyResponse* resp, int* frames) {
+    for (const auto& r : ready_) {
+      auto* a = resp->add_answers();
+      a->set_stream(id);
+      stream.FillFrame(r, a->mutable_frame());
+    }
+    *frames += static_cast<int>(ready_.size());
+  }
+
+  void End(uint64_t id, LogicalStream* stream, v1::StreamManyResponse* resp, int* frames) {
+    v1::ScoreSequenceResponse summary;
+    Status s = stream->End(&ready_, &summary);
+    if (!s.ok()) {
+      resp->add_answers()->set_stream(id);
+      FillError(s, resp->mutable_answers(resp->answers_size() - 1)->mutable_error());
+      return;
+    }
+    AddFrames(id, *stream, resp, frames);
+    auto* a = resp->add_answers();
+    a->set_stream(id);
+    *a->mutable_summary() = std::move(summary);
+  }
+
+  // The logical stream `id` ends with `s` (and gives its slot back, when it has one).
+  void Error(uint64_t id, const Status& s, v1::StreamManyResponse* resp, bool open = true) {
+    if (s.code() != StatusCode::kCancelled) spdlog::info("StreamScoreMany from {}: stream {}: {}", ctx_->peer(), id, s.ToString());
+    auto* a = resp->add_answers();
+    a->set_stream(id);
+    FillError(s, a->mutable_error());
+    if (open) {
+      auto it = streams_.find(id);
+      if (it != streams_.end()) Close(it);
+    }
+  }
+
+  static void FillError(const Status& s, v1::StreamError* e) {
+    e->set_code(static_cast<int>(ToGrpcStatus(s).error_code()));
+    e->set_message(s.message());
+  }
+
+  void Close(Streams::iterator it) {
+    streams_.erase(it);
+    --service_->open_streams_;
+    metrics_->StreamClosed();
+  }
+
+  void CloseAll() {
+    while (!streams_.empty()) Close(streams_.begin());
+  }
+
+  void AfterWriteLocked() override {
+    if (read_paused_ && queued() <= kMaxQueued / 2) {
+      read_paused_ = false;
+      StartRead(&request_);
+    }
+  }
+
+  NaturalnessService* service_;
+  grpc::CallbackServerContext* ctx_;
+  double t0_ = 0;
+  v1::StreamManyRequest request_;
+  Streams streams_;  // touched by OnReadDone (reads are serialized) and OnDone only
+  std::vector<StreamScorer::FrameResult> ready_;
+  bool read_paused_ = false;  // guarded by mu_
 };
 
 grpc::ServerBidiReactor<v1::StreamScoreRequest, v1::StreamScoreResponse>* NaturalnessService::StreamScore(
     grpc::CallbackServerContext* ctx) {
   return new StreamReactor(this, ctx);
+}
+
+grpc::ServerBidiReactor<v1::StreamManyRequest, v1::StreamManyResponse>* NaturalnessService::StreamScoreMany(
+    grpc::CallbackServerContext* ctx) {
+  return new StreamManyReactor(this, ctx);
 }
 
 }  // namespace natmo::server

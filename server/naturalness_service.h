@@ -21,6 +21,8 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
                                           v1::ScoreSequenceResponse* resp) override;
   grpc::ServerBidiReactor<v1::StreamScoreRequest, v1::StreamScoreResponse>* StreamScore(
       grpc::CallbackServerContext* ctx) override;
+  grpc::ServerBidiReactor<v1::StreamManyRequest, v1::StreamManyResponse>* StreamScoreMany(
+      grpc::CallbackServerContext* ctx) override;
   grpc::ServerUnaryReactor* ScoreTransitions(grpc::CallbackServerContext* ctx, const v1::ScoreTransitionsRequest* req,
                                              v1::ScoreTransitionsResponse* resp) override;
   grpc::ServerUnaryReactor* ListModels(grpc::CallbackServerContext* ctx, const v1::ListModelsRequest* req,
@@ -32,6 +34,7 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
 
  private:
   friend class StreamReactor;
+  friend class StreamManyReactor;
   Status DoScoreSequence(grpc::CallbackServerContext* ctx, const v1::ScoreSequenceRequest& req,
                          v1::ScoreSequenceResponse* resp);
   Status DoScoreTransitions(grpc::CallbackServerContext* ctx, const v1::ScoreTransitionsRequest& req,

@@ -183,6 +183,14 @@ Result<std::unique_ptr<StreamSession>> Client::OpenStream(const v1::StreamStart&
   return s;
 }
 
+std::unique_ptr<StreamManySession> Client::OpenStreamMany() {
+  auto s = std::unique_ptr<StreamManySession>(new StreamManySession());
+  s->rw_ = stub_->StreamScoreMany(&s->ctx_);
+  return s;
+}
+
+Status StreamManySession::Finish() { return FromGrpcStatus(rw_->Finish()); }
+
 bool StreamSession::Send(const v1::Frame& frame) {
   v1::StreamScoreRequest req;
   *req.mutable_frame() = frame;

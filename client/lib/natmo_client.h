@@ -45,6 +45,7 @@ Result<v1::Clip> ClipFromFile(const std::string& path, const std::string& asf_pa
 Result<std::vector<v1::Frame>> FramesFromMotion(const Motion& motion, const SkeletonProfile& profile);
 
 class StreamSession;
+class StreamManySession;
 
 class Client {
  public:
@@ -60,6 +61,8 @@ class Client {
   Result<bool> Healthy(const std::string& service = "");
   // Opens a StreamScore call and sends its StreamStart. No deadline (streams are long).
   Result<std::unique_ptr<StreamSession>> OpenStream(const v1::StreamStart& start);
+  // Opens a StreamScoreMany call (many logical streams over one call). No deadline.
+  std::unique_ptr<StreamManySession> OpenStreamMany();
 
   const std::shared_ptr<grpc::Channel>& channel() const { return channel_; }
 
@@ -87,6 +90,23 @@ class StreamSession {
   friend class Client;
   grpc::ClientContext ctx_;
   std::unique_ptr<grpc::ClientReaderWriter<v1::StreamScoreRequest, v1::StreamScoreResponse>> rw_;
+};
+
+// One StreamScoreMany call: Send messages of items (starts, frames, ends of any logical
+// streams), Read messages of answers. Same threading rules as StreamSession.
+class StreamManySession {
+ public:
+  bool Send(const v1::StreamManyRequest& request) { return rw_->Write(request); }
+  // Half-closes: every logical stream still open ends (last frame and summary follow).
+  bool CloseSend() { return rw_->WritesDone(); }
+  bool Read(v1::StreamManyResponse* response) { return rw_->Read(response); }
+  Status Finish();
+  void Cancel() { ctx_.TryCancel(); }
+
+ private:
+  friend class Client;
+  grpc::ClientContext ctx_;
+  std::unique_ptr<grpc::ClientReaderWriter<v1::StreamManyRequest, v1::StreamManyResponse>> rw_;
 };
 
 }  // namespace natmo::client

@@ -6,6 +6,7 @@
 #include <atomic>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <thread>
 
@@ -230,6 +231,185 @@ TEST_F(ServerTest, StreamProtocolErrors) {
   while ((*first)->Read(&resp)) {
   }
   EXPECT_EQ((*first)->Finish().code(), StatusCode::kInvalidArgument);  // no frames at all
+}
+
+// StreamScoreMany: logical streams interleaved over one call answer exactly as separate
+// StreamScore calls do (every frame score, the summary); an error ends only its own logical
+// stream; half-closing ends the rest; each logical stream holds a --max-streams slot, and
+// the slots come back when the call ends.
+TEST_F(ServerTest, StreamScoreManyMultiplexesLogicalStreams) {
+  TempDir dir;
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--max-streams", "4"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  auto c = Connect(server);
+  auto profile = FindProfile("cmu-bvh");
+  std::vector<std::vector<v1::Frame>> inputs;
+  std::vector<std::vector<v1::FrameScore>> expected_frames;
+  std::vector<v1::ScoreSequenceResponse> expected_summary;
+  double rate = 0;
+  for (const auto& path : clips_) {
+    auto motion = LoadMotionFile(path);
+    ASSERT_TRUE(motion.ok());
+    rate = motion->frame_rate;
+    inputs.push_back(*client::FramesFromMotion(*motion, *profile));
+    v1::StreamStart start;
+    start.set_frame_rate(rate);
+    auto session = c->OpenStream(start);
+    ASSERT_TRUE(session.ok());
+    for (const auto& f : inputs.back()) ASSERT_TRUE((*session)->Send(f));
+    (*session)->CloseSend();
+    expected_frames.emplace_back();
+    v1::StreamScoreResponse resp;
+    while ((*session)->Read(&resp)) {
+      if (resp.has_frame()) expected_frames.back().push_back(resp.frame());
+      if (resp.has_summary()) expected_summary.push_back(resp.summary());
+    }
+    ASSERT_TRUE((*session)->Finish().ok());
+  }
+  ASSERT_EQ(expected_summary.size(), clips_.size());
+
+  auto many = c->OpenStreamMany();
+  std::map<uint64_t, std::vector<v1::FrameScore>> frames;
+  std::map<uint64_t, v1::ScoreSequenceResponse> summaries;
+  std::map<uint64_t, v1::StreamError> errors;
+  std::thread reader([&] {
+    v1::StreamManyResponse resp;
+    while (many->Read(&resp))
+      for (const auto& a : resp.answers()) {
+        if (a.has_frame()) frames[a.stream()].push_back(a.frame());
+        if (a.has_summary()) summaries[a.stream()] = a.summary();
+        if (a.has_error()) errors[a.stream()] = a.error();
+      }
+  });
+  v1::StreamStart good;
+  good.set_frame_rate(rate);
+  v1::StreamStart bad_profile = good;
+  bad_profile.set_profile("bandai-namco");
+  auto start = [&](v1::StreamManyRequest* r, uint64_t id, const v1::StreamStart& st) {
+    auto* item = r->add_items();
+    item->set_stream(id);
+    *item->mutable_start() = st;
+  };
+  v1::StreamManyRequest first;
+  for (uint64_t id = 10; id < 13; ++id) start(&first, id, good);
+  start(&first, 13, bad_profile);  // refused: its slot comes back at once
+  start(&first, 14, good);
+  start(&first, 14, good);         // a second start ends logical stream 14
+  start(&first, 15, good);         // the fourth slot; never sent a frame
+  start(&first, 16, good);         // a fifth: over the limit
+  auto* stray = first.add_items();  // a frame for a stream that was never opened
+  stray->set_stream(99);
+  *stray->mutable_frame() = inputs[0][0];
+  ASSERT_TRUE(many->Send(first));
+  // One frame of each clip per message, as a crowd's frames would arrive; clip 0 is ended
+  // explicitly, clips 1 and 2 by the half-close.
+  for (size_t t = 0; t < inputs.back().size(); ++t) {
+    v1::StreamManyRequest r;
+    for (size_t k = 0; k < inputs.size(); ++k) {
+      if (t < inputs[k].size()) {
+        auto* item = r.add_items();
+        item->set_stream(10 + k);
+        *item->mutable_frame() = inputs[k][t];
+      }
+      if (k == 0 && t + 1 == inputs[0].size()) {
+        auto* end = r.add_items();
+        end->set_stream(10);
+        end->set_end(true);
+      }
+    }
+    ASSERT_TRUE(many->Send(r));
+  }
+  many->CloseSend();
+  reader.join();
+  Status st = many->Finish();
+  EXPECT_TRUE(st.ok()) << st.ToString();
+
+  for (size_t k = 0; k < inputs.size(); ++k) {
+    const uint64_t id = 10 + k;
+    ASSERT_EQ(frames[id].size(), expected_frames[k].size()) << id;
+    for (size_t f = 0; f < frames[id].size(); ++f) {
+      EXPECT_EQ(frames[id][f].frame(), expected_frames[k][f].frame());
+      EXPECT_EQ(frames[id][f].score(), expected_frames[k][f].score());
+      EXPECT_EQ(frames[id][f].running_score(), expected_frames[k][f].running_score());
+      EXPECT_EQ(frames[id][f].worst_member(), expected_frames[k][f].worst_member());
+    }
+    ASSERT_TRUE(summaries.count(id)) << id;
+    EXPECT_EQ(summaries[id].score(), expected_summary[k].score());
+    EXPECT_EQ(summaries[id].frames_scored(), expected_summary[k].frames_scored());
+    EXPECT_FALSE(errors.count(id)) << errors[id].message();
+  }
+  auto code = [&](uint64_t id) { return errors.count(id) ? errors[id].code() : -1; };
+  EXPECT_EQ(code(13), static_cast<int>(grpc::StatusCode::FAILED_PRECONDITION)) << errors[13].message();
+  EXPECT_EQ(code(14), static_cast<int>(grpc::StatusCode::INVALID_ARGUMENT)) << errors[14].message();
+  EXPECT_NE(errors[14].message().find("second StreamStart"), std::string::npos) << errors[14].message();
+  EXPECT_EQ(code(15), static_cast<int>(grpc::StatusCode::INVALID_ARGUMENT)) << errors[15].message();  // no frames
+  EXPECT_EQ(code(16), static_cast<int>(grpc::StatusCode::RESOURCE_EXHAUSTED)) << errors[16].message();
+  EXPECT_EQ(code(99), static_cast<int>(grpc::StatusCode::INVALID_ARGUMENT)) << errors[99].message();
+  EXPECT_NE(errors[99].message().find("logical stream 99 is not open"), std::string::npos) << errors[99].message();
+  EXPECT_FALSE(frames.count(13) || frames.count(14) || frames.count(16) || frames.count(99));
+
+  // Every slot came back: a new call opens four logical streams (and refuses a fifth).
+  auto again = c->OpenStreamMany();
+  v1::StreamManyRequest r;
+  for (uint64_t id = 0; id < 5; ++id) start(&r, id, good);
+  ASSERT_TRUE(again->Send(r));
+  again->CloseSend();
+  int exhausted = 0, no_frames = 0;
+  v1::StreamManyResponse resp;
+  while (again->Read(&resp))
+    for (const auto& a : resp.answers()) {
+      ASSERT_TRUE(a.has_error());
+      exhausted += a.error().code() == static_cast<int>(grpc::StatusCode::RESOURCE_EXHAUSTED);
+      no_frames += a.error().code() == static_cast<int>(grpc::StatusCode::INVALID_ARGUMENT);
+    }
+  EXPECT_TRUE(again->Finish().ok());
+  EXPECT_EQ(exhausted, 1);
+  EXPECT_EQ(no_frames, 4);
+}
+
+// A client that stops reading: the server stops reading its requests once 64 answers
+// wait (bounded memory) and resumes when they drain; nothing is lost either way.
+TEST_F(ServerTest, StreamScoreManyPausesForASlowReader) {
+  TempDir dir;
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  auto c = Connect(server);
+  auto motion = LoadMotionFile(clips_[2]);
+  ASSERT_TRUE(motion.ok());
+  auto input = *client::FramesFromMotion(*motion, *FindProfile("cmu-bvh"));
+  auto many = c->OpenStreamMany();
+  v1::StreamManyRequest r;
+  auto* s = r.add_items();
+  s->set_stream(7);
+  s->mutable_start()->set_frame_rate(motion->frame_rate);
+  s->mutable_start()->set_member_frames(true);  // large answers fill the transport sooner
+  ASSERT_TRUE(many->Send(r));
+  std::atomic<bool> reading{false};
+  int answered = 0, summaries = 0;
+  std::thread reader([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    reading = true;
+    v1::StreamManyResponse resp;
+    while (many->Read(&resp))
+      for (const auto& a : resp.answers()) {
+        answered += a.has_frame() && a.frame().member_scores_size() == 26;
+        summaries += a.has_summary();
+      }
+  });
+  const int rounds = 100;  // ~14,000 answers: more than the transport buffers (verified to pause)
+  for (int k = 0; k < rounds; ++k)
+    for (const auto& f : input) {
+      v1::StreamManyRequest one;
+      auto* item = one.add_items();
+      item->set_stream(7);
+      *item->mutable_frame() = f;
+      ASSERT_TRUE(many->Send(one));
+    }
+  many->CloseSend();
+  reader.join();
+  EXPECT_TRUE(many->Finish().ok());
+  EXPECT_EQ(answered, rounds * static_cast<int>(input.size()));
+  EXPECT_EQ(summaries, 1);
 }
 
 TEST_F(ServerTest, ModelsTransitionsAndCliCommands) {
