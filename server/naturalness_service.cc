@@ -198,15 +198,15 @@ class LogicalStream {
     return Status::Ok();
   }
 
-  // Scores one input frame; `ready` receives the model frames it completed.
-  Status AddFrame(const v1::Frame& frame, std::vector<StreamScorer::FrameResult>* ready) {
+  // Scores one input frame; `ready` receives the model frames it completed (with a
+  // `batch`, when the batch runs).
+  Status AddFrame(const v1::Frame& frame, std::vector<StreamScorer::FrameResult>* ready, StreamBatch* batch = nullptr) {
     if (!scorer_) return InvalidArgument("the first stream message must be StreamStart");
     if (++frames_in_ > limits_.max_frames)
       return ResourceExhausted("stream exceeds the server's limit of " + std::to_string(limits_.max_frames) + " frames");
     NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(frame, model_->ensemble->profile(),
                                                             "stream frame " + std::to_string(frames_in_ - 1)));
-    ready->clear();
-    return scorer_->Push(f, ready);
+    return scorer_->Push(f, ready, batch);
   }
 
   // No more frames: the last answers into `ready`, then the summary.
@@ -224,6 +224,9 @@ class LogicalStream {
   void FillFrame(const StreamScorer::FrameResult& r, v1::FrameScore* out) const {
     FillFrameScore(*model_->ensemble, r, member_frames_, out);
   }
+
+  // After Start().
+  const std::shared_ptr<const Ensemble>& ensemble() const { return model_->ensemble; }
 
  private:
   const ModelRegistry* registry_;
@@ -361,6 +364,7 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
   Status HandleRequest(double arrived) {
     if (request_.has_start()) return stream_.Start(request_.start());
     if (!request_.has_frame()) return InvalidArgument("empty stream message: send StreamStart, then frames");
+    ready_.clear();
     NATMO_RETURN_IF_ERROR(stream_.AddFrame(request_.frame(), &ready_));
     Emit(arrived);
     return Status::Ok();
@@ -414,9 +418,12 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
 
 // --------------------------------------------------------------------------------------
 // StreamScoreMany: many logical streams per call, each a LogicalStream with its own slot
-// under --max-streams. One response per request message that produced answers. When more
-// than kMaxQueued responses wait for a client that does not read, reading pauses until
-// the queue has half drained, so a slow reader costs bounded memory.
+// under --max-streams, and one response per request message that produced answers. The
+// frames of one message are scored together (StreamBatch: member by member, so each
+// member's parameters are read once per message, not once per frame); the batch runs
+// before anything that needs a logical stream's finished state (its end, its error).
+// When more than kMaxQueued responses wait for a client that does not read, reading
+// pauses until the queue has half drained, so a slow reader costs bounded memory.
 class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v1::StreamManyResponse> {
  public:
   static constexpr size_t kMaxQueued = 64;
@@ -429,22 +436,24 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
 
   void OnReadDone(bool ok) override {
     const double arrived = Now();
-    v1::StreamManyResponse resp;
-    int frames = 0;
-    if (!ok) {  // the client half-closed: every logical stream still open ends now
-      for (auto& [id, stream] : streams_) End(id, stream.get(), &resp, &frames);
+    resp_.Clear();
+    frames_ = 0;
+    if (ok) {
+      for (const auto& item : request_.items()) Handle(item);
+      Flush();
+    } else {  // the client half-closed: every logical stream still open ends now
+      for (auto& [id, logical] : streams_) End(id, logical.get());
       CloseAll();
-      std::lock_guard<std::mutex> lock(mu_);
-      if (resp.answers_size() > 0) Enqueue(std::move(resp), arrived, frames);
-      RequestFinish(Status::Ok());
-      return;
     }
-    for (const auto& item : request_.items()) Handle(item, &resp, &frames);
-    metrics_->FramesScored(frames);
+    batches_.clear();
+    metrics_->FramesScored(frames_);
     std::lock_guard<std::mutex> lock(mu_);
-    if (resp.answers_size() > 0) Enqueue(std::move(resp), arrived, frames);
-    if (finished()) return;
-    if (queued() >= kMaxQueued) {
+    if (resp_.answers_size() > 0) Enqueue(std::move(resp_), arrived, frames_);
+    if (!ok) {
+      RequestFinish(Status::Ok());
+    } else if (finished()) {
+      return;
+    } else if (queued() >= kMaxQueued) {
       read_paused_ = true;
       metrics_->ReadPaused();
     } else {
@@ -461,43 +470,53 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   void OnCancel() override {}
 
  private:
-  using Streams = std::unordered_map<uint64_t, std::unique_ptr<LogicalStream>>;
+  struct Logical {
+    explicit Logical(NaturalnessService* s) : stream(s->registry_, s->limits_) {}
+    LogicalStream stream;
+    std::vector<StreamScorer::FrameResult> answers;  // completed by this message's batch
+    bool queued = false;                              // has frames in this message's batch
+  };
+  using Streams = std::unordered_map<uint64_t, std::unique_ptr<Logical>>;
 
-  void Handle(const v1::StreamItem& item, v1::StreamManyResponse* resp, int* frames) {
+  void Handle(const v1::StreamItem& item) {
     const uint64_t id = item.stream();
     auto it = streams_.find(id);
     switch (item.message_case()) {
       case v1::StreamItem::kStart: {
-        if (it != streams_.end()) return Error(id, InvalidArgument("a second StreamStart for logical stream " + std::to_string(id)), resp);
+        if (it != streams_.end()) return Error(id, InvalidArgument("a second StreamStart for logical stream " + std::to_string(id)));
         const int open = ++service_->open_streams_;
         if (open > service_->limits_.max_streams) {
           --service_->open_streams_;
           return Error(id, ResourceExhausted("too many concurrent streams (limit " +
-                                             std::to_string(service_->limits_.max_streams) + ")"), resp, false);
+                                             std::to_string(service_->limits_.max_streams) + ")"));
         }
         metrics_->StreamOpened();
-        auto stream = std::make_unique<LogicalStream>(service_->registry_, service_->limits_);
-        it = streams_.emplace(id, std::move(stream)).first;
-        Status s = it->second->Start(item.start());
-        if (!s.ok()) Error(id, s, resp);
+        it = streams_.emplace(id, std::make_unique<Logical>(service_)).first;
+        Status s = it->second->stream.Start(item.start());
+        if (!s.ok()) Error(id, s);
         return;
       }
       case v1::StreamItem::kFrame: {
-        if (it == streams_.end()) return Error(id, NotOpen(id), resp, false);
-        Status s = it->second->AddFrame(item.frame(), &ready_);
-        if (!s.ok()) return Error(id, s, resp);
-        AddFrames(id, *it->second, resp, frames);
+        if (it == streams_.end()) return Error(id, NotOpen(id));
+        Logical& l = *it->second;
+        Status s = l.stream.AddFrame(item.frame(), &l.answers, BatchFor(l.stream));
+        if (!s.ok()) return Error(id, s);
+        if (!l.queued) {
+          l.queued = true;
+          queued_.push_back(id);
+        }
         return;
       }
       case v1::StreamItem::kEnd: {
-        if (it == streams_.end()) return Error(id, NotOpen(id), resp, false);
-        End(id, it->second.get(), resp, frames);
+        if (it == streams_.end()) return Error(id, NotOpen(id));
+        Flush();
+        End(id, it->second.get());
         Close(it);
         return;
       }
       case v1::StreamItem::MESSAGE_NOT_SET:
         return Error(id, InvalidArgument("empty item for logical stream " + std::to_string(id) +
-                                         ": send start, then frames, then end"), resp, it != streams_.end());
+                                         ": send start, then frames, then end"));
     }
   }
 
@@ -505,39 +524,61 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     return InvalidArgument("logical stream " + std::to_string(id) + " is not open: send its StreamStart first");
   }
 
-  void AddFrames(uint64_t id, const LogicalStream& stream, v1::StreamManyResponse* resp, int* frames) {
-    for (const auto& r : ready_) {
-      auto* a = resp->add_answers();
+  StreamBatch* BatchFor(const LogicalStream& stream) {
+    for (auto& b : batches_)
+      if (b->ensemble() == stream.ensemble().get()) return b.get();
+    batches_.push_back(std::make_unique<StreamBatch>(stream.ensemble()));
+    return batches_.back().get();
+  }
+
+  // Runs the batches and answers every frame they completed.
+  void Flush() {
+    for (auto& b : batches_) b->Run();
+    for (const uint64_t id : queued_) {
+      auto it = streams_.find(id);
+      if (it == streams_.end()) continue;
+      Answer(id, it->second->stream, &it->second->answers);
+      it->second->queued = false;
+    }
+    queued_.clear();
+  }
+
+  void Answer(uint64_t id, const LogicalStream& stream, std::vector<StreamScorer::FrameResult>* results) {
+    for (const auto& r : *results) {
+      auto* a = resp_.add_answers();
       a->set_stream(id);
       stream.FillFrame(r, a->mutable_frame());
     }
-    *frames += static_cast<int>(ready_.size());
+    frames_ += static_cast<int>(results->size());
+    results->clear();
   }
 
-  void End(uint64_t id, LogicalStream* stream, v1::StreamManyResponse* resp, int* frames) {
+  // After Flush(): the last frames and the summary, or the error that ends it.
+  void End(uint64_t id, Logical* l) {
     v1::ScoreSequenceResponse summary;
-    Status s = stream->End(&ready_, &summary);
+    Status s = l->stream.End(&l->answers, &summary);
     if (!s.ok()) {
-      resp->add_answers()->set_stream(id);
-      FillError(s, resp->mutable_answers(resp->answers_size() - 1)->mutable_error());
+      auto* a = resp_.add_answers();
+      a->set_stream(id);
+      FillError(s, a->mutable_error());
       return;
     }
-    AddFrames(id, *stream, resp, frames);
-    auto* a = resp->add_answers();
+    Answer(id, l->stream, &l->answers);
+    auto* a = resp_.add_answers();
     a->set_stream(id);
     *a->mutable_summary() = std::move(summary);
   }
 
-  // The logical stream `id` ends with `s` (and gives its slot back, when it has one).
-  void Error(uint64_t id, const Status& s, v1::StreamManyResponse* resp, bool open = true) {
+  // The logical stream `id` ends with `s`: what its earlier frames completed is answered
+  // first, then the error, and its slot (when it has one) comes back.
+  void Error(uint64_t id, const Status& s) {
+    auto it = streams_.find(id);
+    if (it != streams_.end()) Flush();
     if (s.code() != StatusCode::kCancelled) spdlog::info("StreamScoreMany from {}: stream {}: {}", ctx_->peer(), id, s.ToString());
-    auto* a = resp->add_answers();
+    auto* a = resp_.add_answers();
     a->set_stream(id);
     FillError(s, a->mutable_error());
-    if (open) {
-      auto it = streams_.find(id);
-      if (it != streams_.end()) Close(it);
-    }
+    if (it != streams_.end()) Close(it);
   }
 
   static void FillError(const Status& s, v1::StreamError* e) {
@@ -566,8 +607,12 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   grpc::CallbackServerContext* ctx_;
   double t0_ = 0;
   v1::StreamManyRequest request_;
-  Streams streams_;  // touched by OnReadDone (reads are serialized) and OnDone only
-  std::vector<StreamScorer::FrameResult> ready_;
+  // Touched by OnReadDone (reads are serialized) and OnDone only.
+  Streams streams_;
+  std::vector<std::unique_ptr<StreamBatch>> batches_;  // this message's, one per model
+  std::vector<uint64_t> queued_;                       // logical streams with frames in them
+  v1::StreamManyResponse resp_;
+  int frames_ = 0;
   bool read_paused_ = false;  // guarded by mu_
 };
 

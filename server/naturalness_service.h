@@ -35,6 +35,7 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
  private:
   friend class StreamReactor;
   friend class StreamManyReactor;
+  friend class StreamManyReactor;
   Status DoScoreSequence(grpc::CallbackServerContext* ctx, const v1::ScoreSequenceRequest& req,
                          v1::ScoreSequenceResponse* resp);
   Status DoScoreTransitions(grpc::CallbackServerContext* ctx, const v1::ScoreTransitionsRequest& req,

@@ -37,6 +37,8 @@ struct BenchLoadOptions {
   double rate = 30.0;
   double seconds = 10.0;
   int channels = 0;
+  int multiplex = 0;     // logical streams per StreamScoreMany call; 0 = one StreamScore call each
+  double tick_ms = 1.0;  // with --multiplex: frames due within a tick travel in one message
   bool json = false;
 };
 
@@ -56,9 +58,71 @@ double Percentile(std::vector<double>& v, double q) {
   return v[k];
 }
 
+// What both load calls share: one write at a time (the next message is taken when the
+// last is out), the half-close after the last, the call's end (status, a waiter) and its
+// cancellation. Decisions are made under the lock, gRPC operations started outside it.
+template <class Request, class Response>
+class LoadCall : public grpc::ClientBidiReactor<Request, Response> {
+ public:
+  // Scheduler thread: no more messages; half-close once the write in flight is out.
+  void Close() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      closing_ = true;
+      if (writing_ || done_) return;
+      writing_ = true;  // no more writes
+    }
+    this->StartWritesDone();
+  }
+  void OnWriteDone(bool ok) override {
+    bool more = false, close = false;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      writing_ = false;
+      if (!ok) return;
+      if (TakeNextLocked()) {
+        writing_ = true;
+        more = true;
+      } else if (closing_) {
+        writing_ = true;
+        close = true;
+      }
+    }
+    if (more) this->StartWrite(&request_);
+    if (close) this->StartWritesDone();
+  }
+  void OnDone(const grpc::Status& s) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    status_ = s;
+    done_ = true;
+    cv_.notify_all();
+  }
+  // True when the call ended by `deadline`.
+  bool WaitUntil(Clock::time_point deadline) {
+    std::unique_lock<std::mutex> lock(mu_);
+    return cv_.wait_until(lock, deadline, [&] { return done_; });
+  }
+  void Cancel() { ctx_.TryCancel(); }
+  // After WaitUntil() returned true.
+  const grpc::Status& status() const { return status_; }
+
+ protected:
+  // With mu_ held, no write in flight: put the next message in request_ (false: none).
+  virtual bool TakeNextLocked() = 0;
+
+  grpc::ClientContext ctx_;
+  std::mutex mu_;
+  Request request_;
+  bool writing_ = false, closing_ = false, done_ = false;
+
+ private:
+  std::condition_variable cv_;
+  grpc::Status status_;
+};
+
 // One StreamScore call driven by the scheduler thread: SendNext() at each tick, answers
 // timed against the send of their triggering input frame.
-class LoadStream final : public grpc::ClientBidiReactor<v1::StreamScoreRequest, v1::StreamScoreResponse> {
+class LoadStream final : public LoadCall<v1::StreamScoreRequest, v1::StreamScoreResponse> {
  public:
   LoadStream(v1::Naturalness::Stub* stub, const v1::StreamStart& start, const std::vector<v1::Frame>* frames,
              double input_per_model_frame, size_t expected_sends)
@@ -90,34 +154,6 @@ class LoadStream final : public grpc::ClientBidiReactor<v1::StreamScoreRequest, 
     }
     StartWrite(&request_);
   }
-  void Close() {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      closing_ = true;
-      if (writing_ || done_) return;
-      writing_ = true;  // no more writes
-    }
-    StartWritesDone();
-  }
-
-  void OnWriteDone(bool ok) override {
-    bool more = false, close = false;
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      writing_ = false;
-      if (!ok) return;
-      if (due_ > 0) {
-        --due_;
-        PrepareNextLocked();
-        more = true;
-      } else if (closing_) {
-        writing_ = true;
-        close = true;
-      }
-    }
-    if (more) StartWrite(&request_);
-    if (close) StartWritesDone();
-  }
   void OnReadDone(bool ok) override {
     if (!ok) return;
     if (response_.has_frame()) {
@@ -139,21 +175,13 @@ class LoadStream final : public grpc::ClientBidiReactor<v1::StreamScoreRequest, 
     ++sent_;
     writing_ = true;
   }
-  void OnDone(const grpc::Status& s) override {
-    std::lock_guard<std::mutex> lock(mu_);
-    status_ = s;
-    done_ = true;
-    cv_.notify_all();
+  bool TakeNextLocked() override {
+    if (due_ == 0) return false;
+    --due_;
+    PrepareNextLocked();
+    return true;
   }
-  // True when the call ended by `deadline`.
-  bool WaitUntil(Clock::time_point deadline) {
-    std::unique_lock<std::mutex> lock(mu_);
-    return cv_.wait_until(lock, deadline, [&] { return done_; });
-  }
-  void Cancel() { ctx_.TryCancel(); }
-
   // After WaitUntil() returned true.
-  const grpc::Status& status() const { return status_; }
   const std::vector<double>& latencies() const { return latencies_; }
   size_t sent() const { return sent_; }
   size_t answers() const { return answers_; }
@@ -161,18 +189,115 @@ class LoadStream final : public grpc::ClientBidiReactor<v1::StreamScoreRequest, 
   bool summary() const { return summary_; }
 
  private:
-  grpc::ClientContext ctx_;
   const std::vector<v1::Frame>* frames_;
   double step_;
-  v1::StreamScoreRequest request_;
   v1::StreamScoreResponse response_;
-  std::mutex mu_;
-  std::condition_variable cv_;
-  bool writing_ = false, closing_ = false, done_ = false, summary_ = false;
+  bool summary_ = false;
   size_t sent_ = 0, answers_ = 0, queued_ = 0, due_ = 0;
   std::vector<Clock::time_point> send_times_;
   std::vector<double> latencies_;
-  grpc::Status status_;
+};
+
+// One StreamScoreMany call carrying `count` logical streams (ids 0..count-1). The scheduler
+// hands it, at each tick, the frames that fell due since the last; they go out as one
+// message, or join the next one while a write is in flight. Latency counts from when a
+// frame fell due, so the tick's batching delay is part of it.
+class LoadManyCall final : public LoadCall<v1::StreamManyRequest, v1::StreamManyResponse> {
+ public:
+  LoadManyCall(v1::Naturalness::Stub* stub, const v1::StreamStart& start, int count, double input_per_model_frame,
+               size_t expected_sends)
+      : step_(input_per_model_frame), due_(count), latencies_(count), summaries_(count, false), failed_(count, false) {
+    for (auto& d : due_) d.reserve(expected_sends + 2);
+    stub->async()->StreamScoreMany(&ctx_, this);
+    for (int i = 0; i < count; ++i) {
+      auto* item = request_.add_items();
+      item->set_stream(static_cast<uint64_t>(i));
+      *item->mutable_start() = start;
+    }
+    writing_ = true;
+    StartWrite(&request_);
+    StartRead(&response_);
+    StartCall();
+  }
+
+  // Scheduler thread: logical stream `i`'s next frame fell due at `when`.
+  void Add(int i, const v1::Frame& frame, Clock::time_point when) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (done_ || closing_ || failed_[i]) return;  // a failed logical stream sends no more
+    due_[i].push_back(when);
+    auto* item = pending_.add_items();
+    item->set_stream(static_cast<uint64_t>(i));
+    *item->mutable_frame() = frame;
+    ++sent_;
+  }
+  // Scheduler thread, after the tick's Add()s: send what is pending unless a write is out.
+  void Flush() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (done_ || writing_ || pending_.items_size() == 0) {
+        if (writing_ && pending_.items_size() > 0) ++merged_;
+        return;
+      }
+      TakePendingLocked();
+    }
+    StartWrite(&request_);
+  }
+  void OnReadDone(bool ok) override {
+    if (!ok) return;
+    const auto now = Clock::now();
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      for (const auto& a : response_.answers()) {
+        const size_t i = static_cast<size_t>(a.stream());
+        if (i >= due_.size()) {
+          ++errors_;
+          continue;
+        }
+        if (a.has_frame()) {
+          const size_t trigger = static_cast<size_t>(std::ceil((a.frame().frame() + 1) * step_ - 1e-9));
+          if (trigger < due_[i].size())
+            latencies_[i].push_back(std::chrono::duration<double, std::milli>(now - due_[i][trigger]).count());
+          ++answers_;
+        } else if (a.has_summary()) {
+          summaries_[i] = true;
+        } else if (a.has_error() && !failed_[i]) {  // one error per logical stream: it has ended
+          failed_[i] = true;
+          ++errors_;
+          if (first_error_.empty()) first_error_ = "logical stream " + std::to_string(i) + ": " + a.error().message();
+        }
+      }
+    }
+    StartRead(&response_);
+  }
+  // After WaitUntil() returned true.
+  const std::vector<std::vector<double>>& latencies() const { return latencies_; }
+  size_t sent() const { return sent_; }
+  size_t answers() const { return answers_; }
+  size_t merged() const { return merged_; }
+  size_t errors() const { return errors_; }
+  size_t summaries() const { return static_cast<size_t>(std::count(summaries_.begin(), summaries_.end(), true)); }
+  const std::string& first_error() const { return first_error_; }
+
+ private:
+  void TakePendingLocked() {
+    request_.Clear();
+    request_.Swap(&pending_);
+    writing_ = true;
+  }
+  bool TakeNextLocked() override {
+    if (pending_.items_size() == 0) return false;
+    TakePendingLocked();
+    return true;
+  }
+
+  double step_;
+  v1::StreamManyRequest pending_;
+  v1::StreamManyResponse response_;
+  size_t sent_ = 0, answers_ = 0, merged_ = 0, errors_ = 0;
+  std::vector<std::vector<Clock::time_point>> due_;
+  std::vector<std::vector<double>> latencies_;
+  std::vector<bool> summaries_, failed_;
+  std::string first_error_;
 };
 
 nlohmann::json Summarize(std::vector<double>& ms, double seconds, size_t count) {
@@ -193,7 +318,13 @@ int RunBenchLoad(const BenchLoadOptions& o) {
   if (!motion.ok()) return fail(motion.status());
   auto at_rate = Resample(*motion, o.rate);
   if (!at_rate.ok()) return fail(at_rate.status());
-  const int num_channels = o.channels > 0 ? o.channels : std::max(1, (o.streams + o.unary + 99) / 100);
+  if (o.multiplex < 0 || !(o.tick_ms > 0)) return fail(InvalidArgument("--multiplex must be >= 0 and --tick-ms positive"));
+  const int many_calls = o.multiplex > 0 ? (o.streams + o.multiplex - 1) / o.multiplex : 0;
+  // Multiplexed calls get a connection each (the server reads each call on one thread at a
+  // time); plain streams and unary clients share one per 100.
+  const int num_channels = o.channels > 0    ? o.channels
+                           : many_calls > 0 ? many_calls + (o.unary + 99) / 100
+                                            : std::max(1, (o.streams + o.unary + 99) / 100);
   std::vector<std::unique_ptr<client::Client>> clients;
   for (int c = 0; c < num_channels; ++c) {
     client::ClientOptions co = o.remote.client;
@@ -221,8 +352,16 @@ int RunBenchLoad(const BenchLoadOptions& o) {
   const double period = 1.0 / o.rate;
   const size_t ticks = static_cast<size_t>(o.seconds * o.rate);
   std::vector<std::unique_ptr<LoadStream>> streams;
-  for (int i = 0; i < o.streams; ++i)
-    streams.push_back(std::make_unique<LoadStream>(stubs[i % stubs.size()].get(), start, &*frames, o.rate / kFeatureRate, ticks));
+  std::vector<std::unique_ptr<LoadManyCall>> calls;
+  if (many_calls == 0) {
+    for (int i = 0; i < o.streams; ++i)
+      streams.push_back(std::make_unique<LoadStream>(stubs[i % stubs.size()].get(), start, &*frames, o.rate / kFeatureRate, ticks));
+  } else {
+    for (int c = 0; c < many_calls; ++c)
+      calls.push_back(std::make_unique<LoadManyCall>(stubs[c % stubs.size()].get(), start,
+                                                     std::min(o.multiplex, o.streams - c * o.multiplex),
+                                                     o.rate / kFeatureRate, ticks));
+  }
 
   // Unary clients: closed loop, one thread each.
   std::atomic<bool> stop{false};
@@ -262,6 +401,31 @@ int RunBenchLoad(const BenchLoadOptions& o) {
         std::this_thread::sleep_until(t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(at)));
         streams[i]->SendNext();
       }
+  } else if (!calls.empty()) {
+    // Logical stream g's k-th frame falls due at t0 + (k + g / N) * period, as above; each
+    // tick hands every call the frames that fell due since the last one.
+    const double tick = o.tick_ms / 1000.0;
+    std::vector<size_t> next(static_cast<size_t>(o.streams), 0);
+    size_t remaining = next.size() * ticks;
+    for (size_t tk = 1; remaining > 0; ++tk) {
+      const double now_s = static_cast<double>(tk) * tick;
+      std::this_thread::sleep_until(t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(now_s)));
+      for (size_t c = 0; c < calls.size(); ++c) {
+        const size_t first = c * static_cast<size_t>(o.multiplex);
+        const size_t last = std::min(next.size(), first + static_cast<size_t>(o.multiplex));
+        for (size_t g = first; g < last; ++g) {
+          const double offset = static_cast<double>(g) / static_cast<double>(next.size());
+          while (next[g] < ticks && (static_cast<double>(next[g]) + offset) * period <= now_s) {
+            const auto due = t0 + std::chrono::duration_cast<Clock::duration>(
+                                      std::chrono::duration<double>((static_cast<double>(next[g]) + offset) * period));
+            calls[c]->Add(static_cast<int>(g - first), (*frames)[next[g] % frames->size()], due);
+            ++next[g];
+            --remaining;
+          }
+        }
+        calls[c]->Flush();
+      }
+    }
   } else {
     std::this_thread::sleep_for(std::chrono::duration<double>(o.seconds));
   }
@@ -273,6 +437,13 @@ int RunBenchLoad(const BenchLoadOptions& o) {
     if (!s->WaitUntil(deadline)) {  // a stream that will not finish is an error, not a hang
       s->Cancel();
       s->WaitUntil(Clock::now() + std::chrono::hours(1));
+    }
+  }
+  for (auto& c : calls) c->Close();
+  for (auto& c : calls) {
+    if (!c->WaitUntil(deadline)) {
+      c->Cancel();
+      c->WaitUntil(Clock::now() + std::chrono::hours(1));
     }
   }
   for (auto& t : unary_threads) t.join();
@@ -291,6 +462,20 @@ int RunBenchLoad(const BenchLoadOptions& o) {
       if (first_error.empty()) first_error = "stream: " + client::FromGrpcStatus(s->status()).ToString();
     }
   }
+  for (const auto& c : calls) {
+    for (const auto& l : c->latencies()) frame_ms.insert(frame_ms.end(), l.begin(), l.end());
+    sent += c->sent();
+    answers += c->answers();
+    queued += c->merged();
+    summaries += c->summaries();
+    stream_errors += c->errors();
+    std::lock_guard<std::mutex> lock(err_mu);
+    if (!c->first_error().empty() && first_error.empty()) first_error = c->first_error();
+    if (!c->status().ok()) {
+      ++stream_errors;
+      if (first_error.empty()) first_error = "StreamScoreMany: " + client::FromGrpcStatus(c->status()).ToString();
+    }
+  }
   nlohmann::json out = {{"server", o.remote.client.address}, {"model", info->name() + " v" + std::to_string(info->version())},
                         {"clip", o.file}, {"seconds", elapsed}, {"channels", num_channels}};
   const size_t errors = stream_errors + unary_err;
@@ -298,6 +483,11 @@ int RunBenchLoad(const BenchLoadOptions& o) {
     out["streams"] = {{"count", o.streams}, {"rate_hz", o.rate}, {"frames_sent", sent}, {"answers", answers},
                       {"summaries", summaries}, {"errors", stream_errors}, {"queued_behind_a_write", queued},
                       {"frame_latency", Summarize(frame_ms, elapsed, frame_ms.size())}};
+    if (many_calls > 0) {
+      out["streams"]["multiplex"] = o.multiplex;
+      out["streams"]["calls"] = many_calls;
+      out["streams"]["tick_ms"] = o.tick_ms;
+    }
   }
   if (o.unary > 0) {
     std::lock_guard<std::mutex> lock(unary_ms.mu);
@@ -343,7 +533,15 @@ void AddBenchLoadCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--unary", o->unary, "Closed-loop ScoreSequence clients")->capture_default_str();
   cmd->add_option("--rate", o->rate, "Frames per second each stream sends")->capture_default_str();
   cmd->add_option("--seconds", o->seconds, "How long to send")->capture_default_str();
-  cmd->add_option("--connections", o->channels, "TCP connections (default: one per 100 clients)");
+  cmd->add_option("--connections", o->channels,
+                  "TCP connections (default: one per multiplexed call, else one per 100 clients)");
+  cmd->add_option("--multiplex", o->multiplex,
+                  "Logical streams per StreamScoreMany call (0: one StreamScore call per stream)")
+      ->capture_default_str();
+  cmd->add_option("--tick-ms", o->tick_ms,
+                  "With --multiplex: frames that fall due within a tick go in one message; latency counts from "
+                  "when each fell due")
+      ->capture_default_str();
   AddMotionFileOptions(cmd, &o->motion);
   cmd->add_flag("--json", o->json, "Print JSON");
   cmd->callback([o, exit_code] { *exit_code = RunBenchLoad(*o); });

@@ -120,6 +120,10 @@ Result<ClipScore> ScoreMotion(const Ensemble& ensemble, const Motion& motion, co
 }
 
 // ---------------------------------------------------------------------------------
+namespace {
+constexpr const char* kWaitingInBatch = "the stream's last frames wait in a StreamBatch that has not run";
+}  // namespace
+
 StreamScorer::StreamScorer(std::shared_ptr<const Ensemble> ensemble, double input_rate)
     : ensemble_(std::move(ensemble)),
       input_rate_(input_rate),
@@ -140,8 +144,16 @@ StreamScorer::StreamScorer(std::shared_ptr<const Ensemble> ensemble, double inpu
 }
 
 
-Status StreamScorer::Push(const CanonicalFrame& f, std::vector<FrameResult>* ready) {
+Status StreamScorer::Push(const CanonicalFrame& f, std::vector<FrameResult>* ready, StreamBatch* batch) {
   if (finished_) return FailedPrecondition("stream already finished");
+  if (batch && batch->ensemble() != ensemble_.get())
+    return InvalidArgument("a stream's frames can only join a batch of its own model");
+  if (!batch && prepared_ != scored_) return FailedPrecondition(kWaitingInBatch);
+  batch_ = batch;
+  struct Reset {
+    StreamBatch** b;
+    ~Reset() { *b = nullptr; }
+  } reset{&batch_};
   // Resample: output frame k sits at input index k * step_; emit every one in (n-1, n].
   const long long n = in_count_++;
   while (next_out_ <= static_cast<double>(n) + 1e-9) {
@@ -165,6 +177,7 @@ Status StreamScorer::Resampled(const CanonicalFrame& f, std::vector<FrameResult>
 }
 
 Status StreamScorer::Finish(std::vector<FrameResult>* ready) {
+  if (prepared_ != scored_) return FailedPrecondition(kWaitingInBatch);
   if (finished_) return Status::Ok();
   finished_ = true;
   if (window_.size() == 1) return ScoreFrame(nullptr, window_[0], nullptr, ready);
@@ -174,18 +187,47 @@ Status StreamScorer::Finish(std::vector<FrameResult>* ready) {
 
 Status StreamScorer::ScoreFrame(const CanonicalFrame* prev, const CanonicalFrame& cur, const CanonicalFrame* next,
                                 std::vector<FrameResult>* ready) {
-  const auto& members = ensemble_->members();
-  const Eigen::Index nm = static_cast<Eigen::Index>(members.size());
-  const int t = scored_;
+  const int t = prepared_;
+  Pending p;
+  p.ready = ready;
   // A hemisphere crossing starts a new piece: every member's filter restarts, as offline.
   if (prev && CrossesHemisphere(*prev, cur)) {
     splits_.push_back(t);
-    for (size_t i = 0; i < members.size(); ++i)
-      if (states_[i]) states_[i] = members[i].model->NewStream();
+    p.restart = true;
   }
-  ComputeFeatureRow(prev, cur, next, kFeatureRate, &row_);
-  if (!row_.allFinite()) return InvalidArgument("frame " + std::to_string(t) + ": features are not finite");
-  stats_.Add(row_);
+  ComputeFeatureRow(prev, cur, next, kFeatureRate, &p.row);
+  if (!p.row.allFinite()) return InvalidArgument("frame " + std::to_string(t) + ": features are not finite");
+  stats_.Add(p.row);
+  ++prepared_;
+  if (batch_) {
+    batch_->entries_.push_back({this, std::move(p)});
+    return Status::Ok();
+  }
+  const size_t nm = ensemble_->members().size();
+  member_ll_.resize(nm);
+  for (size_t i = 0; i < nm; ++i) member_ll_[i] = StepMember(i, p);
+  Finalize(p, member_ll_.data());
+  return Status::Ok();
+}
+
+double StreamScorer::StepMember(size_t i, const Pending& p) {
+  const Member& m = ensemble_->members()[i];
+  if (!states_[i]) return 0.0;
+  if (p.restart) states_[i] = m.model->NewStream();
+  for (size_t c = 0; c < m.columns.size(); ++c) selected_[i][static_cast<Eigen::Index>(c)] = p.row[m.columns[c]];
+  const Eigen::VectorXd* x = &selected_[i];
+  if (!m.pca.is_identity()) {
+    m.pca.ProjectRow(selected_[i].transpose(), &projected_[i]);
+    x = &projected_[i];
+  }
+  const double ll = m.model->Step(states_[i].get(), *x);
+  return std::isfinite(ll) ? ll : -1e300;
+}
+
+void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
+  const auto& members = ensemble_->members();
+  const Eigen::Index nm = static_cast<Eigen::Index>(members.size());
+  const int t = scored_;
   if (frame_ll_.rows() <= t) frame_ll_.conservativeResize(std::max<Eigen::Index>(64, 2 * frame_ll_.rows()), nm);
   FrameResult r;
   r.frame = t;
@@ -194,19 +236,9 @@ Status StreamScorer::ScoreFrame(const CanonicalFrame* prev, const CanonicalFrame
   r.member_scores.assign(members.size(), std::numeric_limits<double>::infinity());
   for (Eigen::Index i = 0; i < nm; ++i) {
     const Member& m = members[i];
-    if (!states_[i]) {
-      frame_ll_(t, i) = 0.0;
-      continue;
-    }
-    for (size_t c = 0; c < m.columns.size(); ++c) selected_[i][static_cast<Eigen::Index>(c)] = row_[m.columns[c]];
-    const Eigen::VectorXd* x = &selected_[i];
-    if (!m.pca.is_identity()) {
-      m.pca.ProjectRow(selected_[i].transpose(), &projected_[i]);
-      x = &projected_[i];
-    }
-    double ll = m.model->Step(states_[i].get(), *x);
-    if (!std::isfinite(ll)) ll = -1e300;
-    frame_ll_(t, i) = ll;
+    frame_ll_(t, i) = member_ll[i];
+    if (!states_[i]) continue;
+    const double ll = member_ll[i];
     cumulative_[i] += ll;
     // Trailing window mean over the stored frame log-likelihoods.
     const int w = std::max(1, m.norm.window_frames);
@@ -221,12 +253,58 @@ Status StreamScorer::ScoreFrame(const CanonicalFrame* prev, const CanonicalFrame
     r.running_score = std::min(r.running_score, Normalize(m.norm, cumulative_[i], t + 1));
   }
   ++scored_;
-  ready->push_back(std::move(r));
-  return Status::Ok();
+  p.ready->push_back(std::move(r));
+}
+
+void StreamBatch::Run() {
+  const auto& members = ensemble_->members();
+  const size_t nm = members.size();
+  ll_.setZero(static_cast<Eigen::Index>(entries_.size()), static_cast<Eigen::Index>(nm));
+  std::vector<size_t> wave;
+  std::vector<StreamState*> states;
+  Eigen::MatrixXd selected;
+  // Member-major: one member's parameters stay in cache across every stream's frame, and
+  // its per-frame arithmetic runs over the whole wave at once (SequenceModel::StepBatch).
+  for (size_t i = 0; i < nm; ++i) {
+    const Member& m = members[i];
+    // A wave holds each stream at most once: a stream's later frame waits for the next
+    // wave, so every filter still steps its frames in order.
+    for (size_t e0 = 0; e0 < entries_.size();) {
+      wave.clear();
+      states.clear();
+      size_t e = e0;
+      for (; e < entries_.size(); ++e) {
+        StreamScorer* scorer = entries_[e].scorer;
+        if (std::any_of(wave.begin(), wave.end(), [&](size_t w) { return entries_[w].scorer == scorer; })) break;
+        if (!scorer->states_[i]) continue;  // an inactive member: log-likelihood 0
+        if (entries_[e].pending.restart) scorer->states_[i] = m.model->NewStream();
+        wave.push_back(e);
+        states.push_back(scorer->states_[i].get());
+      }
+      e0 = e;
+      if (wave.empty()) continue;
+      selected.resize(static_cast<Eigen::Index>(wave.size()), static_cast<Eigen::Index>(m.columns.size()));
+      for (size_t w = 0; w < wave.size(); ++w)
+        for (size_t c = 0; c < m.columns.size(); ++c)
+          selected(static_cast<Eigen::Index>(w), static_cast<Eigen::Index>(c)) = entries_[wave[w]].pending.row[m.columns[c]];
+      const Eigen::MatrixXd x = m.pca.Project(selected);
+      Eigen::VectorXd ll(static_cast<Eigen::Index>(wave.size()));
+      m.model->StepBatch(states.data(), x, ll.data());
+      for (size_t w = 0; w < wave.size(); ++w)
+        ll_(static_cast<Eigen::Index>(wave[w]), static_cast<Eigen::Index>(i)) = std::isfinite(ll[w]) ? ll[w] : -1e300;
+    }
+  }
+  std::vector<double> row(nm);
+  for (size_t e = 0; e < entries_.size(); ++e) {
+    for (size_t i = 0; i < nm; ++i) row[i] = ll_(static_cast<Eigen::Index>(e), static_cast<Eigen::Index>(i));
+    entries_[e].scorer->Finalize(entries_[e].pending, row.data());
+  }
+  entries_.clear();
 }
 
 Result<ClipScore> StreamScorer::Summary() const {
   if (scored_ == 0) return InvalidArgument("the stream had no frames");
+  if (prepared_ != scored_) return FailedPrecondition(kWaitingInBatch);
   const auto& members = ensemble_->members();
   SequenceScore s;
   s.frames = scored_;

@@ -87,6 +87,8 @@ class ClipStatisticsAccumulator {
 ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits,
                     const ClipStatistics& stats);
 
+class StreamBatch;
+
 // Incremental scoring, one CanonicalFrame at a time at `input_rate` (resampled to 30 Hz
 // on the fly). Not thread-safe; one per stream. Holds the ensemble alive.
 class StreamScorer {
@@ -101,18 +103,31 @@ class StreamScorer {
 
   StreamScorer(std::shared_ptr<const Ensemble> ensemble, double input_rate);
   // Adds one input frame; appends the results that became ready (usually one per 30 Hz frame).
-  Status Push(const CanonicalFrame& frame, std::vector<FrameResult>* ready);
+  // With a `batch`, the members' work waits for batch->Run(), which appends the results.
+  Status Push(const CanonicalFrame& frame, std::vector<FrameResult>* ready, StreamBatch* batch = nullptr);
   // No more frames: scores the last one.
   Status Finish(std::vector<FrameResult>* ready);
-  // The whole-clip score of everything pushed (after Finish).
+  // The whole-clip score of everything pushed (after Finish, and after the Run() of any
+  // batch the frames went into).
   Result<ClipScore> Summary() const;
   int frames_scored() const { return scored_; }
   const Ensemble& ensemble() const { return *ensemble_; }
 
  private:
+  friend class StreamBatch;
+  // A 30 Hz frame whose features are known and whose members have yet to step.
+  struct Pending {
+    FeatureRow row;
+    bool restart = false;  // a hemisphere crossing: every member's filter restarts first
+    std::vector<FrameResult>* ready = nullptr;
+  };
   Status Resampled(const CanonicalFrame& f, std::vector<FrameResult>* ready);
   Status ScoreFrame(const CanonicalFrame* prev, const CanonicalFrame& cur, const CanonicalFrame* next,
                     std::vector<FrameResult>* ready);
+  // Member i's log-likelihood of a pending frame (its filter advances).
+  double StepMember(size_t i, const Pending& p);
+  // Appends the frame's result from its members' log-likelihoods.
+  void Finalize(const Pending& p, const double* member_ll);
 
   std::shared_ptr<const Ensemble> ensemble_;
   double input_rate_;
@@ -124,13 +139,40 @@ class StreamScorer {
   std::vector<std::unique_ptr<StreamState>> states_;
   std::vector<double> cumulative_;
   int scored_ = 0;
+  int prepared_ = 0;  // frames whose features are known; > scored_ while a batch waits
   bool finished_ = false;
+  StreamBatch* batch_ = nullptr;  // during Push with a batch
   std::vector<int> splits_;
   ClipStatisticsAccumulator stats_;
   Eigen::MatrixXd frame_ll_;  // grows by rows: frames x members
   // Scratch, sized once.
   FeatureRow row_;
   std::vector<Eigen::VectorXd> selected_, projected_;
+  std::vector<double> member_ll_;
+};
+
+// Frames of many streams over one ensemble, scored together member by member: each
+// member's parameters are read once per batch instead of once per frame, which is what a
+// daemon answering hundreds of streams per message needs (StreamScoreMany). Results equal
+// those of unbatched Push exactly: every member steps each stream's frames in their order.
+// A StreamScorer with frames in a batch must outlive the batch's Run().
+class StreamBatch {
+ public:
+  explicit StreamBatch(std::shared_ptr<const Ensemble> ensemble) : ensemble_(std::move(ensemble)) {}
+  const Ensemble* ensemble() const { return ensemble_.get(); }
+  size_t size() const { return entries_.size(); }
+  // Steps every member over the queued frames and appends their results; empties the batch.
+  void Run();
+
+ private:
+  friend class StreamScorer;
+  struct Entry {
+    StreamScorer* scorer;
+    StreamScorer::Pending pending;
+  };
+  std::shared_ptr<const Ensemble> ensemble_;
+  std::vector<Entry> entries_;
+  Eigen::MatrixXd ll_;  // entries x members
 };
 
 }  // namespace natmo

@@ -203,4 +203,15 @@ double HmmModel::Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd
   return lc;
 }
 
+void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eigen::MatrixXd>& x, double* ll) const {
+  Eigen::MatrixXd log_b;  // K x B: one allocation per batch, not per frame
+  LogEmissions(x, &log_b);
+  for (Eigen::Index b = 0; b < x.rows(); ++b) {
+    auto* s = static_cast<HmmStream*>(states[b]);
+    ll[b] = ScoreStep(s->started ? &s->alpha : nullptr, log_b.col(b), &s->next, &s->b, &s->scratch);
+    std::swap(s->alpha, s->next);
+    s->started = true;
+  }
+}
+
 }  // namespace natmo

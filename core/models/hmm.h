@@ -33,6 +33,9 @@ class HmmModel final : public SequenceModel {
   double LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::VectorXd* per_frame) const override;
   std::unique_ptr<StreamState> NewStream() const override;
   double Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd>& x) const override;
+  // Emissions of every row in one product (as LogLikelihood computes them), then each
+  // stream's forward step.
+  void StepBatch(StreamState* const* states, const Eigen::Ref<const Eigen::MatrixXd>& x, double* ll) const override;
   const HmmParams& params() const { return p_; }
 
   // K x T log emission densities (a column per frame: contiguous per time step).

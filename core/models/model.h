@@ -40,6 +40,12 @@ class SequenceModel {
   // log p(x_t | x_1..t-1) that LogLikelihood writes. No allocation per Step.
   virtual std::unique_ptr<StreamState> NewStream() const = 0;
   virtual double Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd>& x) const = 0;
+  // Many streams, one frame each: ll[b] = Step(states[b], x.row(b)) for distinct states, to
+  // rounding. The default loops Step; a family whose per-frame work is dense arithmetic
+  // (HMM emissions) does it for all rows at once, reading its parameters once.
+  virtual void StepBatch(StreamState* const* states, const Eigen::Ref<const Eigen::MatrixXd>& x, double* ll) const {
+    for (Eigen::Index b = 0; b < x.rows(); ++b) ll[b] = Step(states[b], x.row(b).transpose());
+  }
 };
 
 }  // namespace natmo

@@ -196,6 +196,33 @@ void BM_HmmEnsembleStreaming(benchmark::State& state) {
 }
 BENCHMARK(BM_HmmEnsembleStreaming)->Unit(benchmark::kMillisecond);
 
+// The daemon under many streams: N streams advance one frame per round, round robin, each
+// frame scored alone (StreamScore: arg 1 = 0) or every round's frames in one StreamBatch,
+// member by member (StreamScoreMany: arg 1 = 1). Frames per second over all streams.
+void BM_HmmEnsembleManyStreams(benchmark::State& state) {
+  const std::shared_ptr<const Ensemble> ensemble = PaperSizeHmmEnsemble();
+  const int streams = static_cast<int>(state.range(0));
+  const bool batched = state.range(1) != 0;
+  const Motion m = natmo::testing::SyntheticWalk(99, 300);
+  auto match = MatchAnyProfile(m.skeleton);
+  const std::vector<CanonicalFrame> frames = ToCanonicalFrames(m, *match);
+  std::vector<std::vector<StreamScorer::FrameResult>> ready(streams);
+  for (auto _ : state) {
+    std::vector<std::unique_ptr<StreamScorer>> scorers;
+    for (int s = 0; s < streams; ++s) scorers.push_back(std::make_unique<StreamScorer>(ensemble, m.frame_rate));
+    for (size_t t = 0; t < frames.size(); ++t) {
+      StreamBatch batch(ensemble);
+      for (int s = 0; s < streams; ++s) {
+        ready[s].clear();
+        benchmark::DoNotOptimize(scorers[s]->Push(frames[(t + 7 * s) % frames.size()], &ready[s], batched ? &batch : nullptr));
+      }
+      batch.Run();
+    }
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(frames.size()) * streams);
+}
+BENCHMARK(BM_HmmEnsembleManyStreams)->Args({1, 0})->Args({250, 0})->Args({250, 1})->Unit(benchmark::kMillisecond);
+
 }  // namespace
 }  // namespace natmo
 

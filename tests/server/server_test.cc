@@ -233,8 +233,9 @@ TEST_F(ServerTest, StreamProtocolErrors) {
   EXPECT_EQ((*first)->Finish().code(), StatusCode::kInvalidArgument);  // no frames at all
 }
 
-// StreamScoreMany: logical streams interleaved over one call answer exactly as separate
-// StreamScore calls do (every frame score, the summary); an error ends only its own logical
+// StreamScoreMany: logical streams interleaved over one call answer as separate StreamScore
+// calls do (every frame score and the summary, to 1e-9: a message's frames are scored as
+// one batch, emissions as one product); an error ends only its own logical
 // stream; half-closing ends the rest; each logical stream holds a --max-streams slot, and
 // the slots come back when the call ends.
 TEST_F(ServerTest, StreamScoreManyMultiplexesLogicalStreams) {
@@ -327,14 +328,15 @@ TEST_F(ServerTest, StreamScoreManyMultiplexesLogicalStreams) {
   for (size_t k = 0; k < inputs.size(); ++k) {
     const uint64_t id = 10 + k;
     ASSERT_EQ(frames[id].size(), expected_frames[k].size()) << id;
+    auto near = [](double a, double b) { return std::abs(a - b) <= 1e-9 * std::max(1.0, std::abs(b)); };
     for (size_t f = 0; f < frames[id].size(); ++f) {
       EXPECT_EQ(frames[id][f].frame(), expected_frames[k][f].frame());
-      EXPECT_EQ(frames[id][f].score(), expected_frames[k][f].score());
-      EXPECT_EQ(frames[id][f].running_score(), expected_frames[k][f].running_score());
+      EXPECT_TRUE(near(frames[id][f].score(), expected_frames[k][f].score())) << id << " frame " << f;
+      EXPECT_TRUE(near(frames[id][f].running_score(), expected_frames[k][f].running_score())) << id << " frame " << f;
       EXPECT_EQ(frames[id][f].worst_member(), expected_frames[k][f].worst_member());
     }
     ASSERT_TRUE(summaries.count(id)) << id;
-    EXPECT_EQ(summaries[id].score(), expected_summary[k].score());
+    EXPECT_TRUE(near(summaries[id].score(), expected_summary[k].score())) << id;
     EXPECT_EQ(summaries[id].frames_scored(), expected_summary[k].frames_scored());
     EXPECT_FALSE(errors.count(id)) << errors[id].message();
   }
@@ -509,6 +511,23 @@ TEST_F(ServerTest, BenchLoadCountsAnswersLatenciesAndErrors) {
   const auto o = nlohmann::json::parse(over.output);
   EXPECT_EQ(o["streams"]["errors"], 4);
   EXPECT_NE(o["first_error"].get<std::string>().find("too many concurrent streams"), std::string::npos);
+  // Multiplexed: 8 logical streams over 3 StreamScoreMany calls (3 + 3 + 2), 5 ms ticks.
+  auto many = RunCommand(natmo + "--streams 8 --multiplex 3 --tick-ms 5 --rate 60 --seconds 1.5 " + clips_[2]);
+  ASSERT_EQ(many.exit_code, 0) << many.output;
+  const auto m = nlohmann::json::parse(many.output)["streams"];
+  EXPECT_EQ(m["calls"], 3);
+  EXPECT_EQ(m["errors"], 0);
+  EXPECT_EQ(m["frames_sent"].get<int>(), 8 * 90);  // every frame that fell due in 1.5 s at 60 Hz
+  EXPECT_NEAR(m["answers"].get<double>(), 8 * 45, 8 * 1.0);
+  EXPECT_EQ(m["summaries"], 8);
+  EXPECT_GT(m["frame_latency"]["count"].get<int>(), 8 * 30);
+  // Latency counts from when a frame fell due, so it includes waiting for its tick.
+  EXPECT_GT(m["frame_latency"]["p50_ms"].get<double>(), 0.0);
+  auto many_over = RunCommand(natmo + "--streams 12 --multiplex 12 --seconds 0.5 " + clips_[0]);
+  EXPECT_EQ(many_over.exit_code, 1) << many_over.output;
+  const auto mo = nlohmann::json::parse(many_over.output);
+  EXPECT_EQ(mo["streams"]["errors"], 4);  // four logical streams over the limit of 8
+  EXPECT_NE(mo["first_error"].get<std::string>().find("too many concurrent streams"), std::string::npos);
 }
 
 TEST_F(ServerTest, ReloadPicksUpNewVersionsKeepsServingOnBadFilesAndFailsNoRequestUnderLoad) {

@@ -1,0 +1,133 @@
+// StreamBatch (core/ensemble/clip_scoring.h): frames of many streams scored member by
+// member give what each stream's own StreamScorer gives frame by frame (to rounding: the
+// batch computes HMM emissions as one product, as offline scoring does), whatever the
+// input rates, the number of frames per stream in a batch, or a hemisphere crossing that
+// restarts every member's filter; misuse is refused, not miscounted.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "core/bundle/bundle_io.h"
+#include "core/ensemble/clip_scoring.h"
+#include "core/motion/resample.h"
+#include "core/train/trainer.h"
+#include "tests/fixtures.h"
+
+namespace natmo {
+namespace {
+
+std::shared_ptr<const Ensemble> SmallEnsemble(const std::string& name, const std::string& method = "hmm") {
+  natmo::testing::TempDir dir;
+  auto d = LoadTrainingData({natmo::testing::WriteSyntheticClips(dir, "t", 4, 120, 11)}, LoadOptions{});
+  EXPECT_TRUE(d.ok());
+  TrainOptions o;
+  o.method = method;
+  o.states = 4;
+  o.components = 4;
+  o.fit.max_iterations = 3;
+  auto b = TrainBundle(*d, o);
+  EXPECT_TRUE(b.ok()) << b.status().ToString();
+  return *BuildEnsemble(*b, name);
+}
+
+struct Stream {
+  double rate;
+  std::vector<CanonicalFrame> frames;
+};
+
+std::vector<Stream> Streams() {
+  std::vector<Stream> out;
+  const double rates[] = {30.0, 120.0, 60.0};
+  for (int s = 0; s < 3; ++s) {
+    const Motion m = natmo::testing::SyntheticWalk(40 + s, 90 + 25 * s, rates[s]);
+    auto match = MatchAnyProfile(m.skeleton);
+    out.push_back({rates[s], ToCanonicalFrames(m, *match)});
+  }
+  // Stream 0 turns a joint through 180 degrees: its features cross the hemisphere, and
+  // every member's filter restarts there.
+  auto& f = out[0].frames;
+  for (size_t t = 40; t < 50; ++t)
+    f[t].local[5] = Eigen::Quaterniond(Eigen::AngleAxisd((170.0 + 2.0 * (t - 40)) * M_PI / 180, Eigen::Vector3d::UnitX()));
+  return out;
+}
+
+// Equal to 1e-9 of the value: a product's and a loop's summation orders differ in the
+// last bits of double, which float's forward recursion may round either way.
+void ExpectNear(double a, double b) { EXPECT_NEAR(a, b, 1e-9 * std::max(1.0, std::abs(b))); }
+
+void ExpectSameResult(const StreamScorer::FrameResult& a, const StreamScorer::FrameResult& b) {
+  EXPECT_EQ(a.frame, b.frame);
+  ExpectNear(a.score, b.score);
+  EXPECT_EQ(a.worst_member, b.worst_member);
+  ExpectNear(a.running_score, b.running_score);
+  ASSERT_EQ(a.member_scores.size(), b.member_scores.size());
+  for (size_t i = 0; i < a.member_scores.size(); ++i) ExpectNear(a.member_scores[i], b.member_scores[i]);
+}
+
+class StreamBatchFamilyTest : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(StreamBatchFamilyTest, BatchedStreamsScoreAsAlone) {
+  const auto ensemble = SmallEnsemble("small", GetParam());
+  const auto streams = Streams();
+  std::vector<std::vector<StreamScorer::FrameResult>> alone(streams.size());
+  std::vector<ClipScore> alone_summary;
+  for (size_t s = 0; s < streams.size(); ++s) {
+    StreamScorer scorer(ensemble, streams[s].rate);
+    for (const auto& f : streams[s].frames) ASSERT_TRUE(scorer.Push(f, &alone[s]).ok());
+    ASSERT_TRUE(scorer.Finish(&alone[s]).ok());
+    alone_summary.push_back(*scorer.Summary());
+  }
+  EXPECT_FALSE(alone_summary[0].sequence.frames == 0);
+  ASSERT_FALSE(alone_summary[0].splits.empty());  // the crossing happened
+
+  std::vector<std::unique_ptr<StreamScorer>> scorers;
+  for (const auto& s : streams) scorers.push_back(std::make_unique<StreamScorer>(ensemble, s.rate));
+  std::vector<std::vector<StreamScorer::FrameResult>> batched(streams.size());
+  std::vector<size_t> next(streams.size(), 0);
+  bool more = true;
+  for (int round = 0; more; ++round) {
+    StreamBatch batch(ensemble);
+    more = false;
+    for (size_t s = 0; s < streams.size(); ++s) {
+      const size_t take = 1 + (round + s) % 3;  // 1 to 3 frames of each stream per batch
+      for (size_t k = 0; k < take && next[s] < streams[s].frames.size(); ++k)
+        ASSERT_TRUE(scorers[s]->Push(streams[s].frames[next[s]++], &batched[s], &batch).ok());
+      more = more || next[s] < streams[s].frames.size();
+    }
+    if (round == 5) {
+      ASSERT_GT(batch.size(), 0u);
+      // Before Run: the stream cannot summarize, nor score alone past its queued frames.
+      EXPECT_EQ(scorers[0]->Summary().status().code(), StatusCode::kFailedPrecondition);
+      std::vector<StreamScorer::FrameResult> ignored;
+      EXPECT_EQ(scorers[0]->Push(streams[0].frames[0], &ignored).code(), StatusCode::kFailedPrecondition);
+      EXPECT_EQ(scorers[0]->Finish(&ignored).code(), StatusCode::kFailedPrecondition);
+    }
+    batch.Run();
+    EXPECT_EQ(batch.size(), 0u);
+  }
+  for (size_t s = 0; s < streams.size(); ++s) {
+    ASSERT_TRUE(scorers[s]->Finish(&batched[s]).ok());
+    ASSERT_EQ(batched[s].size(), alone[s].size()) << s;
+    for (size_t i = 0; i < alone[s].size(); ++i) ExpectSameResult(batched[s][i], alone[s][i]);
+    auto summary = scorers[s]->Summary();
+    ASSERT_TRUE(summary.ok()) << summary.status().ToString();
+    ExpectNear(summary->score, alone_summary[s].score);
+    EXPECT_EQ(summary->splits, alone_summary[s].splits);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(EveryFamily, StreamBatchFamilyTest, ::testing::Values("hmm", "slds", "mog", "nb"));
+
+TEST(StreamBatchTest, AStreamJoinsOnlyABatchOfItsOwnModel) {
+  const auto a = SmallEnsemble("a");
+  const auto b = SmallEnsemble("b");
+  const auto streams = Streams();
+  StreamScorer scorer(a, streams[0].rate);
+  StreamBatch other(b);
+  std::vector<StreamScorer::FrameResult> ready;
+  EXPECT_EQ(scorer.Push(streams[0].frames[0], &ready, &other).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(other.size(), 0u);
+}
+
+}  // namespace
+}  // namespace natmo
