@@ -140,7 +140,7 @@ StreamScorer::StreamScorer(std::shared_ptr<const Ensemble> ensemble, double inpu
     selected_[i].resize(static_cast<Eigen::Index>(members[i].columns.size()));
     projected_[i].resize(members[i].model->dims());
   }
-  frame_ll_.resize(0, static_cast<Eigen::Index>(members.size()));
+  frame_ll_ = ChunkedRows<double>(members.size());
 }
 
 
@@ -228,7 +228,7 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
   const auto& members = ensemble_->members();
   const Eigen::Index nm = static_cast<Eigen::Index>(members.size());
   const int t = scored_;
-  if (frame_ll_.rows() <= t) frame_ll_.conservativeResize(std::max<Eigen::Index>(64, 2 * frame_ll_.rows()), nm);
+  double* const ll_t = frame_ll_.Append();
   FrameResult r;
   r.frame = t;
   r.score = std::numeric_limits<double>::infinity();
@@ -236,14 +236,16 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
   r.member_scores.assign(members.size(), std::numeric_limits<double>::infinity());
   for (Eigen::Index i = 0; i < nm; ++i) {
     const Member& m = members[i];
-    frame_ll_(t, i) = member_ll[i];
+    ll_t[i] = member_ll[i];
     if (!states_[i]) continue;
     const double ll = member_ll[i];
     cumulative_[i] += ll;
     // Trailing window mean over the stored frame log-likelihoods.
     const int w = std::max(1, m.norm.window_frames);
     const int a = std::max(0, t + 1 - w);
-    const double mean = frame_ll_.col(i).segment(a, t + 1 - a).mean();
+    double sum = 0.0;
+    for (int k = a; k <= t; ++k) sum += frame_ll_.row(static_cast<size_t>(k))[i];
+    const double mean = sum / (t + 1 - a);
     const double ws = (mean - m.norm.window_mean) / m.norm.window_stddev;
     r.member_scores[i] = ws;
     if (ws < r.score) {
@@ -308,7 +310,9 @@ Result<ClipScore> StreamScorer::Summary() const {
   const auto& members = ensemble_->members();
   SequenceScore s;
   s.frames = scored_;
-  s.frame_log_likelihood = frame_ll_.topRows(scored_);
+  const std::vector<double> ll = frame_ll_.Contiguous();
+  s.frame_log_likelihood = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+      ll.data(), scored_, static_cast<Eigen::Index>(members.size()));
   s.members.resize(members.size());
   s.score = std::numeric_limits<double>::infinity();
   for (size_t i = 0; i < members.size(); ++i) {

@@ -8,6 +8,7 @@
 #include <memory>
 #include <vector>
 
+#include "core/common/chunked_rows.h"
 #include "core/common/status.h"
 #include "core/ensemble/ensemble.h"
 #include "core/features/features.h"
@@ -144,7 +145,7 @@ class StreamScorer {
   StreamBatch* batch_ = nullptr;  // during Push with a batch
   std::vector<int> splits_;
   ClipStatisticsAccumulator stats_;
-  Eigen::MatrixXd frame_ll_;  // grows by rows: frames x members
+  ChunkedRows<double> frame_ll_;  // frames x members log-likelihoods, for the summary
   // Scratch, sized once.
   FeatureRow row_;
   std::vector<Eigen::VectorXd> selected_, projected_;

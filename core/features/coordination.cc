@@ -87,13 +87,12 @@ CoordinationAccumulator::CoordinationAccumulator(const CoordinationModel* model,
   if (!model || model->empty() || !clusters || clusters->empty()) return;
   model_ = model;
   clusters_ = clusters;
+  residuals_ = ChunkedRows<float>(4 * model->joints.size());
 }
 
 void CoordinationAccumulator::Add(const FeatureRow& row, int k) {
   if (!model_) return;
-  const size_t width = 4 * model_->joints.size();
-  residuals_.resize(residuals_.size() + width);
-  model_->FrameResiduals(k, row, residuals_.data() + residuals_.size() - width);
+  model_->FrameResiduals(k, row, residuals_.Append());
   ++frames_;
 }
 
@@ -150,7 +149,7 @@ WorstWindows CoordinationWindows(const std::vector<float>& residuals, int slots,
 
 CoordinationAccumulator::Worst CoordinationAccumulator::WorstWindows() const {
   if (!model_) return {};
-  return CoordinationWindows(residuals_, static_cast<int>(model_->joints.size()), model_->window_frames);
+  return CoordinationWindows(residuals_.Contiguous(), static_cast<int>(model_->joints.size()), model_->window_frames);
 }
 
 double CoordinationAccumulator::Statistic(int* worst_joint, int* worst_frame) const {

@@ -18,6 +18,8 @@
 #include <Eigen/Core>
 #include <vector>
 
+#include "core/common/chunked_rows.h"
+
 #include "core/common/status.h"
 #include "core/features/features.h"
 #include "core/features/tempo.h"
@@ -92,9 +94,9 @@ class CoordinationAccumulator {
   const CoordinationModel* model_ = nullptr;
   const TempoModel* clusters_ = nullptr;
   int frames_ = 0;
-  // frames x (4 J) whitened residuals, row-major, in float: the median is not streamable,
-  // and 288 bytes a frame is what the per-frame member scores already cost.
-  std::vector<float> residuals_;
+  // frames x (4 J) whitened residuals in float: the median is not streamable, and 288
+  // bytes a frame is what the per-frame member scores already cost.
+  ChunkedRows<float> residuals_;
 };
 
 }  // namespace natmo
