@@ -21,6 +21,7 @@ endfunction()
 
 natmo_test(rotation_test common/rotation_test.cc)
 natmo_test(text_scanner_test common/text_scanner_test.cc)
+natmo_test(chunked_rows_test common/chunked_rows_test.cc)
 natmo_test(bvh_test motion/bvh_test.cc)
 natmo_test(asf_amc_test motion/asf_amc_test.cc)
 natmo_test(profile_test motion/profile_test.cc)
