@@ -183,8 +183,6 @@ class LogicalStream {
  public:
   LogicalStream(const ModelRegistry* registry, const Limits& limits) : registry_(registry), limits_(limits) {}
 
-  bool started() const { return scorer_ != nullptr; }
-
   Status Start(const v1::StreamStart& st) {
     if (scorer_) return InvalidArgument("a second StreamStart in one stream");
     NATMO_ASSIGN_OR_RETURN(model_, registry_->Get(st.model()));

@@ -147,7 +147,6 @@ class StreamScorer {
   ClipStatisticsAccumulator stats_;
   ChunkedRows<double> frame_ll_;  // frames x members log-likelihoods, for the summary
   // Scratch, sized once.
-  FeatureRow row_;
   std::vector<Eigen::VectorXd> selected_, projected_;
   std::vector<double> member_ll_;
 };
@@ -155,8 +154,9 @@ class StreamScorer {
 // Frames of many streams over one ensemble, scored together member by member: each
 // member's parameters are read once per batch instead of once per frame, which is what a
 // daemon answering hundreds of streams per message needs (StreamScoreMany). Results equal
-// those of unbatched Push exactly: every member steps each stream's frames in their order.
-// A StreamScorer with frames in a batch must outlive the batch's Run().
+// those of unbatched Push to rounding (HMM emissions are one product here, as offline):
+// every member steps each stream's frames in their order. A StreamScorer with frames in a
+// batch must outlive the batch's Run().
 class StreamBatch {
  public:
   explicit StreamBatch(std::shared_ptr<const Ensemble> ensemble) : ensemble_(std::move(ensemble)) {}
