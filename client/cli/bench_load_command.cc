@@ -529,7 +529,8 @@ void AddBenchLoadCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("file", o->file, "Motion file each client sends (looped)")->required();
   AddRemoteOptions(cmd, &o->remote);
   o->remote.client.deadline_seconds = 60;
-  cmd->add_option("--streams", o->streams, "Concurrent StreamScore calls")->capture_default_str();
+  cmd->add_option("--streams", o->streams, "Concurrent streams: StreamScore calls, or logical streams with --multiplex")
+      ->capture_default_str();
   cmd->add_option("--unary", o->unary, "Closed-loop ScoreSequence clients")->capture_default_str();
   cmd->add_option("--rate", o->rate, "Frames per second each stream sends")->capture_default_str();
   cmd->add_option("--seconds", o->seconds, "How long to send")->capture_default_str();
