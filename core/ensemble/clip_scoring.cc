@@ -149,28 +149,23 @@ Status StreamScorer::Push(const CanonicalFrame& f, std::vector<FrameResult>* rea
   if (batch && batch->ensemble() != ensemble_.get())
     return InvalidArgument("a stream's frames can only join a batch of its own model");
   if (!batch && prepared_ != scored_) return FailedPrecondition(kWaitingInBatch);
-  batch_ = batch;
-  struct Reset {
-    StreamBatch** b;
-    ~Reset() { *b = nullptr; }
-  } reset{&batch_};
   // Resample: output frame k sits at input index k * step_; emit every one in (n-1, n].
   const long long n = in_count_++;
   while (next_out_ <= static_cast<double>(n) + 1e-9) {
     const double frac = static_cast<double>(n) - next_out_;  // distance back from frame n
     const CanonicalFrame out = (n == 0 || frac < 1e-9) ? f : InterpolateCanonicalFrame(last_in_, f, 1.0 - frac);
-    NATMO_RETURN_IF_ERROR(Resampled(out, ready));
+    NATMO_RETURN_IF_ERROR(Resampled(out, ready, batch));
     next_out_ += step_;
   }
   last_in_ = f;
   return Status::Ok();
 }
 
-Status StreamScorer::Resampled(const CanonicalFrame& f, std::vector<FrameResult>* ready) {
+Status StreamScorer::Resampled(const CanonicalFrame& f, std::vector<FrameResult>* ready, StreamBatch* batch) {
   window_.push_back(f);
-  if (window_.size() == 2) return ScoreFrame(nullptr, window_[0], &window_[1], ready);
+  if (window_.size() == 2) return ScoreFrame(nullptr, window_[0], &window_[1], ready, batch);
   if (window_.size() == 3) {
-    NATMO_RETURN_IF_ERROR(ScoreFrame(&window_[0], window_[1], &window_[2], ready));
+    NATMO_RETURN_IF_ERROR(ScoreFrame(&window_[0], window_[1], &window_[2], ready, batch));
     window_.erase(window_.begin());
   }
   return Status::Ok();
@@ -180,13 +175,13 @@ Status StreamScorer::Finish(std::vector<FrameResult>* ready) {
   if (prepared_ != scored_) return FailedPrecondition(kWaitingInBatch);
   if (finished_) return Status::Ok();
   finished_ = true;
-  if (window_.size() == 1) return ScoreFrame(nullptr, window_[0], nullptr, ready);
-  if (window_.size() == 2) return ScoreFrame(&window_[0], window_[1], nullptr, ready);
+  if (window_.size() == 1) return ScoreFrame(nullptr, window_[0], nullptr, ready, nullptr);
+  if (window_.size() == 2) return ScoreFrame(&window_[0], window_[1], nullptr, ready, nullptr);
   return Status::Ok();
 }
 
 Status StreamScorer::ScoreFrame(const CanonicalFrame* prev, const CanonicalFrame& cur, const CanonicalFrame* next,
-                                std::vector<FrameResult>* ready) {
+                                std::vector<FrameResult>* ready, StreamBatch* batch) {
   const int t = prepared_;
   Pending p;
   p.ready = ready;
@@ -199,8 +194,8 @@ Status StreamScorer::ScoreFrame(const CanonicalFrame* prev, const CanonicalFrame
   if (!p.row.allFinite()) return InvalidArgument("frame " + std::to_string(t) + ": features are not finite");
   stats_.Add(p.row);
   ++prepared_;
-  if (batch_) {
-    batch_->entries_.push_back({this, std::move(p)});
+  if (batch) {
+    batch->entries_.push_back({this, std::move(p)});
     return Status::Ok();
   }
   const size_t nm = ensemble_->members().size();
@@ -310,9 +305,10 @@ Result<ClipScore> StreamScorer::Summary() const {
   const auto& members = ensemble_->members();
   SequenceScore s;
   s.frames = scored_;
-  const std::vector<double> ll = frame_ll_.Contiguous();
-  s.frame_log_likelihood = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
-      ll.data(), scored_, static_cast<Eigen::Index>(members.size()));
+  s.frame_log_likelihood.resize(scored_, static_cast<Eigen::Index>(members.size()));
+  for (int t = 0; t < scored_; ++t)
+    s.frame_log_likelihood.row(t) =
+        Eigen::Map<const Eigen::RowVectorXd>(frame_ll_.row(static_cast<size_t>(t)), s.frame_log_likelihood.cols());
   s.members.resize(members.size());
   s.score = std::numeric_limits<double>::infinity();
   for (size_t i = 0; i < members.size(); ++i) {

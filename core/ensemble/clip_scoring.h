@@ -122,9 +122,10 @@ class StreamScorer {
     bool restart = false;  // a hemisphere crossing: every member's filter restarts first
     std::vector<FrameResult>* ready = nullptr;
   };
-  Status Resampled(const CanonicalFrame& f, std::vector<FrameResult>* ready);
+  // With a batch, the frame's members wait for batch->Run(); without, they step now.
+  Status Resampled(const CanonicalFrame& f, std::vector<FrameResult>* ready, StreamBatch* batch);
   Status ScoreFrame(const CanonicalFrame* prev, const CanonicalFrame& cur, const CanonicalFrame* next,
-                    std::vector<FrameResult>* ready);
+                    std::vector<FrameResult>* ready, StreamBatch* batch);
   // Member i's log-likelihood of a pending frame (its filter advances).
   double StepMember(size_t i, const Pending& p);
   // Appends the frame's result from its members' log-likelihoods.
@@ -142,7 +143,6 @@ class StreamScorer {
   int scored_ = 0;
   int prepared_ = 0;  // frames whose features are known; > scored_ while a batch waits
   bool finished_ = false;
-  StreamBatch* batch_ = nullptr;  // during Push with a batch
   std::vector<int> splits_;
   ClipStatisticsAccumulator stats_;
   ChunkedRows<double> frame_ll_;  // frames x members log-likelihoods, for the summary

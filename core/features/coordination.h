@@ -19,7 +19,6 @@
 #include <vector>
 
 #include "core/common/chunked_rows.h"
-
 #include "core/common/status.h"
 #include "core/features/features.h"
 #include "core/features/tempo.h"
