@@ -189,15 +189,10 @@ std::unique_ptr<StreamManySession> Client::OpenStreamMany() {
   return s;
 }
 
-Status StreamManySession::Finish() { return FromGrpcStatus(rw_->Finish()); }
-
 bool StreamSession::Send(const v1::Frame& frame) {
   v1::StreamScoreRequest req;
   *req.mutable_frame() = frame;
   return rw_->Write(req);
 }
-bool StreamSession::CloseSend() { return rw_->WritesDone(); }
-bool StreamSession::Read(v1::StreamScoreResponse* response) { return rw_->Read(response); }
-Status StreamSession::Finish() { return FromGrpcStatus(rw_->Finish()); }
 
 }  // namespace natmo::client

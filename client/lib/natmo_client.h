@@ -74,39 +74,37 @@ class Client {
   double deadline_;
 };
 
-// One StreamScore call: Send frames, Read answers (FrameScore, then the summary). Send
-// and Read may run on two threads; each on its own is not thread-safe.
-class StreamSession {
+// One blocking bidi call, what both streaming sessions share: Read answers, half-close,
+// Finish for the call's status, Cancel. Send and Read may run on two threads; each on
+// its own is not thread-safe.
+template <class Request, class Response>
+class BidiSession {
  public:
-  bool Send(const v1::Frame& frame);
-  // Half-closes: no more frames; the server answers the last frame and the summary.
-  bool CloseSend();
-  // False when the stream is over; then Finish() tells why.
-  bool Read(v1::StreamScoreResponse* response);
-  Status Finish();
+  // Half-closes: no more messages; the server answers what is left and finishes.
+  bool CloseSend() { return rw_->WritesDone(); }
+  // False when the call is over; then Finish() tells why.
+  bool Read(Response* response) { return rw_->Read(response); }
+  Status Finish() { return FromGrpcStatus(rw_->Finish()); }
   void Cancel() { ctx_.TryCancel(); }
 
- private:
+ protected:
   friend class Client;
   grpc::ClientContext ctx_;
-  std::unique_ptr<grpc::ClientReaderWriter<v1::StreamScoreRequest, v1::StreamScoreResponse>> rw_;
+  std::unique_ptr<grpc::ClientReaderWriter<Request, Response>> rw_;
+};
+
+// One StreamScore call: Send frames, Read answers (FrameScore per frame; after CloseSend,
+// the last frame's and the summary).
+class StreamSession final : public BidiSession<v1::StreamScoreRequest, v1::StreamScoreResponse> {
+ public:
+  bool Send(const v1::Frame& frame);
 };
 
 // One StreamScoreMany call: Send messages of items (starts, frames, ends of any logical
-// streams), Read messages of answers. Same threading rules as StreamSession.
-class StreamManySession {
+// streams), Read messages of answers; CloseSend ends every logical stream still open.
+class StreamManySession final : public BidiSession<v1::StreamManyRequest, v1::StreamManyResponse> {
  public:
   bool Send(const v1::StreamManyRequest& request) { return rw_->Write(request); }
-  // Half-closes: every logical stream still open ends (last frame and summary follow).
-  bool CloseSend() { return rw_->WritesDone(); }
-  bool Read(v1::StreamManyResponse* response) { return rw_->Read(response); }
-  Status Finish();
-  void Cancel() { ctx_.TryCancel(); }
-
- private:
-  friend class Client;
-  grpc::ClientContext ctx_;
-  std::unique_ptr<grpc::ClientReaderWriter<v1::StreamManyRequest, v1::StreamManyResponse>> rw_;
 };
 
 }  // namespace natmo::client
