@@ -318,10 +318,11 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
   StreamReactor(NaturalnessService* service, grpc::CallbackServerContext* ctx)
       : AnsweringReactor(service->metrics_), service_(service), ctx_(ctx), stream_(service->registry_, service->limits_) {
     t0_ = Now();
-    const int open = ++service_->open_streams_;
     metrics_->StreamOpened();
-    if (open > service_->limits_.max_streams) {
-      Fail(ResourceExhausted("too many concurrent streams (limit " + std::to_string(service_->limits_.max_streams) + ")"));
+    Status slot = service_->AcquireStreamSlot();
+    if (!slot.ok()) {
+      slot_released_ = true;  // none was taken
+      Fail(slot);
       return;
     }
     StartRead(&request_);
@@ -396,7 +397,7 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
   void ReleaseSlot() {
     if (slot_released_) return;
     slot_released_ = true;
-    --service_->open_streams_;
+    service_->ReleaseStreamSlot();
   }
 
   void Fail(const Status& s) {
@@ -482,12 +483,8 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     switch (item.message_case()) {
       case v1::StreamItem::kStart: {
         if (it != streams_.end()) return Error(id, InvalidArgument("a second StreamStart for logical stream " + std::to_string(id)));
-        const int open = ++service_->open_streams_;
-        if (open > service_->limits_.max_streams) {
-          --service_->open_streams_;
-          return Error(id, ResourceExhausted("too many concurrent streams (limit " +
-                                             std::to_string(service_->limits_.max_streams) + ")"));
-        }
+        Status slot = service_->AcquireStreamSlot();
+        if (!slot.ok()) return Error(id, slot);
         metrics_->StreamOpened();
         it = streams_.emplace(id, std::make_unique<Logical>(service_)).first;
         Status s = it->second->stream.Start(item.start());
@@ -586,7 +583,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
 
   void Close(Streams::iterator it) {
     streams_.erase(it);
-    --service_->open_streams_;
+    service_->ReleaseStreamSlot();
     metrics_->StreamClosed();
   }
 
@@ -613,6 +610,14 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   int frames_ = 0;
   bool read_paused_ = false;  // guarded by mu_
 };
+
+Status NaturalnessService::AcquireStreamSlot() {
+  if (++open_streams_ > limits_.max_streams) {
+    --open_streams_;
+    return ResourceExhausted("too many concurrent streams (limit " + std::to_string(limits_.max_streams) + ")");
+  }
+  return Status::Ok();
+}
 
 grpc::ServerBidiReactor<v1::StreamScoreRequest, v1::StreamScoreResponse>* NaturalnessService::StreamScore(
     grpc::CallbackServerContext* ctx) {

@@ -41,6 +41,10 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
   Status DoScoreTransitions(grpc::CallbackServerContext* ctx, const v1::ScoreTransitionsRequest& req,
                             v1::ScoreTransitionsResponse* resp);
   grpc::ServerUnaryReactor* Finish(grpc::CallbackServerContext* ctx, const char* method, const Status& s, double t0);
+  // A slot under --max-streams for a StreamScore call or a StreamScoreMany logical stream:
+  // RESOURCE_EXHAUSTED, and no slot taken, over the limit.
+  Status AcquireStreamSlot();
+  void ReleaseStreamSlot() { --open_streams_; }
 
   const ModelRegistry* registry_;
   Metrics* metrics_;
