@@ -65,9 +65,10 @@ struct ClipStatistics {
 class ClipStatisticsAccumulator {
  public:
   explicit ClipStatisticsAccumulator(const Ensemble& ensemble)
-      : clusters_(&ensemble.info().calibration.tempo),
-        tempo_(clusters_),
-        coordination_(&ensemble.info().calibration.coordination, clusters_) {}
+      : ClipStatisticsAccumulator(&ensemble.info().calibration.tempo, &ensemble.info().calibration.coordination) {}
+  // With models not (yet) in an ensemble: the trainer calibrating them.
+  ClipStatisticsAccumulator(const TempoModel* clusters, const CoordinationModel* coordination)
+      : clusters_(clusters), tempo_(clusters_), coordination_(coordination, clusters_) {}
   void Add(const FeatureRow& row) {
     // Both statistics condition on the pose cluster: found once per frame.
     const int k = clusters_->empty() ? 0 : clusters_->Nearest(row);
@@ -76,6 +77,8 @@ class ClipStatisticsAccumulator {
   }
   void Add(const FeatureSequence& seq);
   ClipStatistics Get() const;
+  const TempoAccumulator& tempo() const { return tempo_; }
+  const CoordinationAccumulator& coordination() const { return coordination_; }
 
  private:
   const TempoModel* clusters_;

@@ -461,18 +461,13 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   const auto& calibration = data.CalibrationClips();
   for (const auto& clip : calibration) {
     NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(*plain, clip.features));
-    TempoAccumulator tempo(&tempo_model);
-    CoordinationAccumulator coordinated(&coordination, &tempo_model);
-    ForEachRow(clip.features, [&](const FeatureRow& row) {  // one pose-cluster search serves both
-      const int k = tempo_model.Nearest(row);
-      tempo.Add(row, k);
-      coordinated.Add(row, k);
-    });
-    worst_windows.push_back(coordinated.WorstWindows());
+    ClipStatisticsAccumulator accumulated(&tempo_model, &coordination);  // one pose-cluster search serves both
+    accumulated.Add(clip.features);
+    worst_windows.push_back(accumulated.coordination().WorstWindows());
     sequences.push_back(s);
     windows.push_back(Summarize(*plain, std::move(s), clip.features.splits, {}).window_score);
-    tempos.push_back(tempo.Statistic());
-    smoothness.push_back(tempo.Smoothness());
+    tempos.push_back(accumulated.tempo().Statistic());
+    smoothness.push_back(accumulated.tempo().Smoothness());
   }
   for (size_t j = 0; j < joints.size(); ++j) {
     std::vector<double> offsets, energies;
