@@ -4,7 +4,10 @@
 // and errors. Streams run on gRPC's callback API, so 1,000 streams need no 2,000 threads.
 //
 // Frame latency: from sending the input frame that completes a model frame's window (the
-// next one: velocities are central differences) to receiving that frame's answer.
+// next one: velocities are central differences) to receiving that frame's answer. With
+// --warmup-seconds, frames that fall due in the warm-up are sent and answered but reported
+// apart; the JSON's timeline gives each second's percentiles, so a start-up transient and
+// a steady state can be told apart.
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -39,7 +42,17 @@ struct BenchLoadOptions {
   int channels = 0;
   int multiplex = 0;     // logical streams per StreamScoreMany call; 0 = one StreamScore call each
   double tick_ms = 1.0;  // with --multiplex: frames due within a tick travel in one message
+  double warmup_seconds = 0;
   bool json = false;
+};
+
+// One answered frame: when its input fell due (or was sent), how long its answer took, and
+// (with --multiplex) how much of that it waited in the load generator before its message's
+// write began: the generator's own lag, on a machine it shares with the server.
+struct FrameSample {
+  Clock::time_point due;
+  double ms;
+  double send_delay_ms = 0;
 };
 
 struct Latencies {
@@ -162,7 +175,7 @@ class LoadStream final : public LoadCall<v1::StreamScoreRequest, v1::StreamScore
       // Model frame f is answered when input frame ceil((f + 1) * step) arrives.
       const size_t trigger = static_cast<size_t>(std::ceil((response_.frame().frame() + 1) * step_ - 1e-9));
       if (trigger < send_times_.size())
-        latencies_.push_back(std::chrono::duration<double, std::milli>(now - send_times_[trigger]).count());
+        latencies_.push_back({send_times_[trigger], std::chrono::duration<double, std::milli>(now - send_times_[trigger]).count()});
       ++answers_;
     } else if (response_.has_summary()) {
       std::lock_guard<std::mutex> lock(mu_);
@@ -182,7 +195,7 @@ class LoadStream final : public LoadCall<v1::StreamScoreRequest, v1::StreamScore
     return true;
   }
   // After WaitUntil() returned true.
-  const std::vector<double>& latencies() const { return latencies_; }
+  const std::vector<FrameSample>& latencies() const { return latencies_; }
   size_t sent() const { return sent_; }
   size_t answers() const { return answers_; }
   size_t queued() const { return queued_; }
@@ -195,7 +208,7 @@ class LoadStream final : public LoadCall<v1::StreamScoreRequest, v1::StreamScore
   bool summary_ = false;
   size_t sent_ = 0, answers_ = 0, queued_ = 0, due_ = 0;
   std::vector<Clock::time_point> send_times_;
-  std::vector<double> latencies_;
+  std::vector<FrameSample> latencies_;
 };
 
 // One StreamScoreMany call carrying `count` logical streams (ids 0..count-1). The scheduler
@@ -206,8 +219,11 @@ class LoadManyCall final : public LoadCall<v1::StreamManyRequest, v1::StreamMany
  public:
   LoadManyCall(v1::Naturalness::Stub* stub, const v1::StreamStart& start, int count, double input_per_model_frame,
                size_t expected_sends)
-      : step_(input_per_model_frame), due_(count), latencies_(count), summaries_(count, false), failed_(count, false) {
+      : step_(input_per_model_frame), due_(count), written_(count), latencies_(count), summaries_(count, false),
+        failed_(count, false) {
     for (auto& d : due_) d.reserve(expected_sends + 2);
+    for (auto& d : written_) d.reserve(expected_sends + 2);
+    for (auto& l : latencies_) l.reserve(expected_sends + 2);
     stub->async()->StreamScoreMany(&ctx_, this);
     for (int i = 0; i < count; ++i) {
       auto* item = request_.add_items();
@@ -225,6 +241,7 @@ class LoadManyCall final : public LoadCall<v1::StreamManyRequest, v1::StreamMany
     std::lock_guard<std::mutex> lock(mu_);
     if (done_ || closing_ || failed_[i]) return;  // a failed logical stream sends no more
     due_[i].push_back(when);
+    pending_streams_.push_back(i);
     auto* item = pending_.add_items();
     item->set_stream(static_cast<uint64_t>(i));
     *item->mutable_frame() = frame;
@@ -256,7 +273,8 @@ class LoadManyCall final : public LoadCall<v1::StreamManyRequest, v1::StreamMany
         if (a.has_frame()) {
           const size_t trigger = static_cast<size_t>(std::ceil((a.frame().frame() + 1) * step_ - 1e-9));
           if (trigger < due_[i].size())
-            latencies_[i].push_back(std::chrono::duration<double, std::milli>(now - due_[i][trigger]).count());
+            latencies_[i].push_back({due_[i][trigger], std::chrono::duration<double, std::milli>(now - due_[i][trigger]).count(),
+                                     std::chrono::duration<double, std::milli>(written_[i][trigger] - due_[i][trigger]).count()});
           ++answers_;
         } else if (a.has_summary()) {
           summaries_[i] = true;
@@ -270,7 +288,7 @@ class LoadManyCall final : public LoadCall<v1::StreamManyRequest, v1::StreamMany
     StartRead(&response_);
   }
   // After WaitUntil() returned true.
-  const std::vector<std::vector<double>>& latencies() const { return latencies_; }
+  const std::vector<std::vector<FrameSample>>& latencies() const { return latencies_; }
   size_t sent() const { return sent_; }
   size_t answers() const { return answers_; }
   size_t merged() const { return merged_; }
@@ -280,6 +298,9 @@ class LoadManyCall final : public LoadCall<v1::StreamManyRequest, v1::StreamMany
 
  private:
   void TakePendingLocked() {
+    const auto now = Clock::now();
+    for (const int i : pending_streams_) written_[i].push_back(now);
+    pending_streams_.clear();
     request_.Clear();
     request_.Swap(&pending_);
     writing_ = true;
@@ -294,8 +315,9 @@ class LoadManyCall final : public LoadCall<v1::StreamManyRequest, v1::StreamMany
   v1::StreamManyRequest pending_;
   v1::StreamManyResponse response_;
   size_t sent_ = 0, answers_ = 0, merged_ = 0, errors_ = 0;
-  std::vector<std::vector<Clock::time_point>> due_;
-  std::vector<std::vector<double>> latencies_;
+  std::vector<std::vector<Clock::time_point>> due_, written_;  // per logical stream, per frame
+  std::vector<int> pending_streams_;                           // whose frames pending_ holds
+  std::vector<std::vector<FrameSample>> latencies_;
   std::vector<bool> summaries_, failed_;
   std::string first_error_;
 };
@@ -306,6 +328,24 @@ nlohmann::json Summarize(std::vector<double>& ms, double seconds, size_t count) 
           {"max_ms", ms.empty() ? 0.0 : *std::max_element(ms.begin(), ms.end())}};
 }
 
+// Each whole second of the run (by when frames fell due): count, p50, p99, max.
+nlohmann::json Timeline(const std::vector<FrameSample>& samples, Clock::time_point t0) {
+  std::vector<std::vector<double>> by_second;
+  for (const auto& s : samples) {
+    const double at = std::chrono::duration<double>(s.due - t0).count();
+    const size_t k = at > 0 ? static_cast<size_t>(at) : 0;
+    if (k >= by_second.size()) by_second.resize(k + 1);
+    by_second[k].push_back(s.ms);
+  }
+  nlohmann::json out = nlohmann::json::array();
+  for (size_t k = 0; k < by_second.size(); ++k) {
+    auto& ms = by_second[k];
+    out.push_back({{"second", k}, {"count", ms.size()}, {"p50_ms", Percentile(ms, 0.50)}, {"p99_ms", Percentile(ms, 0.99)},
+                   {"max_ms", ms.empty() ? 0.0 : *std::max_element(ms.begin(), ms.end())}});
+  }
+  return out;
+}
+
 int RunBenchLoad(const BenchLoadOptions& o) {
   auto fail = [](const Status& s) {
     std::cerr << "natmo bench-load: " << s.ToString() << "\n";
@@ -314,6 +354,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
   if (o.streams < 0 || o.unary < 0 || o.streams + o.unary == 0)
     return fail(InvalidArgument("--streams and --unary: at least one client"));
   if (!(o.rate > 0) || !(o.seconds > 0)) return fail(InvalidArgument("--rate and --seconds must be positive"));
+  if (!(o.warmup_seconds >= 0)) return fail(InvalidArgument("--warmup-seconds must be >= 0"));
   auto motion = LoadMotionFile(o.file, o.motion);
   if (!motion.ok()) return fail(motion.status());
   auto at_rate = Resample(*motion, o.rate);
@@ -350,7 +391,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
   start.set_profile(profile->name);
   start.set_frame_rate(o.rate);
   const double period = 1.0 / o.rate;
-  const size_t ticks = static_cast<size_t>(o.seconds * o.rate);
+  const size_t ticks = static_cast<size_t>((o.warmup_seconds + o.seconds) * o.rate);
   std::vector<std::unique_ptr<LoadStream>> streams;
   std::vector<std::unique_ptr<LoadManyCall>> calls;
   if (many_calls == 0) {
@@ -368,6 +409,8 @@ int RunBenchLoad(const BenchLoadOptions& o) {
   std::atomic<size_t> unary_ok{0}, unary_err{0};
   Latencies unary_ms;
   std::vector<std::thread> unary_threads;
+  const auto t0 = Clock::now() + std::chrono::milliseconds(1);  // the scheduler's origin
+  const auto measure_from = t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(o.warmup_seconds));
   std::string first_error;
   std::mutex err_mu;
   for (int u = 0; u < o.unary; ++u)
@@ -378,10 +421,10 @@ int RunBenchLoad(const BenchLoadOptions& o) {
       req.mutable_options()->set_omit_frames(true);
       std::vector<double> mine;
       while (!stop) {
-        const auto t0 = Clock::now();
+        const auto sent_at = Clock::now();
         auto r = clients[u % clients.size()]->Score(req);
         if (r.ok()) {
-          mine.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+          if (sent_at >= measure_from) mine.push_back(std::chrono::duration<double, std::milli>(Clock::now() - sent_at).count());
           ++unary_ok;
         } else {
           ++unary_err;
@@ -393,7 +436,6 @@ int RunBenchLoad(const BenchLoadOptions& o) {
     });
 
   // The scheduler: stream i sends at t0 + (k + i / N) * period, spreading sends evenly.
-  const auto t0 = Clock::now();
   if (!streams.empty()) {
     for (size_t k = 0; k < ticks; ++k)
       for (size_t i = 0; i < streams.size(); ++i) {
@@ -427,10 +469,10 @@ int RunBenchLoad(const BenchLoadOptions& o) {
       }
     }
   } else {
-    std::this_thread::sleep_for(std::chrono::duration<double>(o.seconds));
+    std::this_thread::sleep_until(measure_from + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(o.seconds)));
   }
   stop = true;
-  const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+  const double elapsed = std::chrono::duration<double>(Clock::now() - measure_from).count();  // measured
   for (auto& s : streams) s->Close();
   const auto deadline = Clock::now() + std::chrono::seconds(30);
   for (auto& s : streams) {
@@ -448,10 +490,10 @@ int RunBenchLoad(const BenchLoadOptions& o) {
   }
   for (auto& t : unary_threads) t.join();
 
-  std::vector<double> frame_ms;
+  std::vector<FrameSample> samples;
   size_t sent = 0, answers = 0, queued = 0, stream_errors = 0, summaries = 0;
   for (const auto& s : streams) {
-    frame_ms.insert(frame_ms.end(), s->latencies().begin(), s->latencies().end());
+    samples.insert(samples.end(), s->latencies().begin(), s->latencies().end());
     sent += s->sent();
     answers += s->answers();
     queued += s->queued();
@@ -463,7 +505,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
     }
   }
   for (const auto& c : calls) {
-    for (const auto& l : c->latencies()) frame_ms.insert(frame_ms.end(), l.begin(), l.end());
+    for (const auto& l : c->latencies()) samples.insert(samples.end(), l.begin(), l.end());
     sent += c->sent();
     answers += c->answers();
     queued += c->merged();
@@ -476,14 +518,23 @@ int RunBenchLoad(const BenchLoadOptions& o) {
       if (first_error.empty()) first_error = "StreamScoreMany: " + client::FromGrpcStatus(c->status()).ToString();
     }
   }
+  std::vector<double> frame_ms, warmup_ms, send_delay_ms;
+  for (const auto& s : samples) {
+    (s.due >= measure_from ? frame_ms : warmup_ms).push_back(s.ms);
+    if (s.due >= measure_from) send_delay_ms.push_back(s.send_delay_ms);
+  }
   nlohmann::json out = {{"server", o.remote.client.address}, {"model", info->name() + " v" + std::to_string(info->version())},
                         {"clip", o.file}, {"seconds", elapsed}, {"channels", num_channels}};
   const size_t errors = stream_errors + unary_err;
   if (o.streams > 0) {
     out["streams"] = {{"count", o.streams}, {"rate_hz", o.rate}, {"frames_sent", sent}, {"answers", answers},
                       {"summaries", summaries}, {"errors", stream_errors}, {"queued_behind_a_write", queued},
-                      {"frame_latency", Summarize(frame_ms, elapsed, frame_ms.size())}};
+                      {"frame_latency", Summarize(frame_ms, elapsed, frame_ms.size())},
+                      {"timeline", Timeline(samples, t0)}};
+    if (o.warmup_seconds > 0)
+      out["streams"]["warmup_frame_latency"] = Summarize(warmup_ms, o.warmup_seconds, warmup_ms.size());
     if (many_calls > 0) {
+      out["streams"]["send_delay"] = Summarize(send_delay_ms, elapsed, send_delay_ms.size());
       out["streams"]["multiplex"] = o.multiplex;
       out["streams"]["calls"] = many_calls;
       out["streams"]["tick_ms"] = o.tick_ms;
@@ -494,6 +545,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
     out["unary"] = {{"clients", o.unary}, {"errors", unary_err.load()},
                     {"request_latency", Summarize(unary_ms.ms, elapsed, unary_ok.load())}};
   }
+  out["warmup_seconds"] = o.warmup_seconds;
   out["errors"] = errors;
   if (!first_error.empty()) out["first_error"] = first_error;
   if (o.json) {
@@ -507,6 +559,16 @@ int RunBenchLoad(const BenchLoadOptions& o) {
                  o.streams, o.rate, sent, queued, answers, answers / elapsed, stream_errors);
       fmt::print("           frame latency p50 {:.3f} ms  p99 {:.3f} ms  p999 {:.3f} ms  max {:.3f} ms\n",
                  l["p50_ms"].get<double>(), l["p99_ms"].get<double>(), l["p999_ms"].get<double>(), l["max_ms"].get<double>());
+      if (many_calls > 0) {
+        const auto& d = out["streams"]["send_delay"];
+        fmt::print("           of which in the load generator (due -> write) p50 {:.3f} ms  p99 {:.3f} ms  max {:.3f} ms\n",
+                   d["p50_ms"].get<double>(), d["p99_ms"].get<double>(), d["max_ms"].get<double>());
+      }
+      if (o.warmup_seconds > 0) {
+        const auto& w = out["streams"]["warmup_frame_latency"];
+        fmt::print("           warm-up ({:.1f} s, not counted above) p50 {:.3f} ms  p99 {:.3f} ms  max {:.3f} ms\n",
+                   o.warmup_seconds, w["p50_ms"].get<double>(), w["p99_ms"].get<double>(), w["max_ms"].get<double>());
+      }
     }
     if (o.unary > 0) {
       const auto& l = out["unary"]["request_latency"];
@@ -533,7 +595,10 @@ void AddBenchLoadCommand(CLI::App& app, int* exit_code) {
       ->capture_default_str();
   cmd->add_option("--unary", o->unary, "Closed-loop ScoreSequence clients")->capture_default_str();
   cmd->add_option("--rate", o->rate, "Frames per second each stream sends")->capture_default_str();
-  cmd->add_option("--seconds", o->seconds, "How long to send")->capture_default_str();
+  cmd->add_option("--seconds", o->seconds, "How long to send and measure (after any warm-up)")->capture_default_str();
+  cmd->add_option("--warmup-seconds", o->warmup_seconds,
+                  "Send for this long first; those frames' latencies are reported apart (warmup_frame_latency)")
+      ->capture_default_str();
   cmd->add_option("--connections", o->channels,
                   "TCP connections (default: one per multiplexed call, else one per 100 clients)");
   cmd->add_option("--multiplex", o->multiplex,

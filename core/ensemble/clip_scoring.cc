@@ -1,6 +1,7 @@
 #include "core/ensemble/clip_scoring.h"
 
 #include <algorithm>
+#include <atomic>
 #include <limits>
 
 #include "core/features/groups.h"
@@ -260,6 +261,10 @@ void StreamBatch::Run() {
   std::vector<size_t> wave;
   std::vector<StreamState*> states;
   Eigen::MatrixXd selected;
+  // A scorer's wave_ == wave_id: it has a frame in the current wave. Ids are unique across
+  // runs and threads, so a mark left by an earlier run never matches.
+  static std::atomic<long long> next_wave_id{1};
+  long long wave_id = 0;
   // Member-major: one member's parameters stay in cache across every stream's frame, and
   // its per-frame arithmetic runs over the whole wave at once (SequenceModel::StepBatch).
   for (size_t i = 0; i < nm; ++i) {
@@ -269,10 +274,12 @@ void StreamBatch::Run() {
     for (size_t e0 = 0; e0 < entries_.size();) {
       wave.clear();
       states.clear();
+      wave_id = next_wave_id.fetch_add(1, std::memory_order_relaxed);
       size_t e = e0;
       for (; e < entries_.size(); ++e) {
         StreamScorer* scorer = entries_[e].scorer;
-        if (std::any_of(wave.begin(), wave.end(), [&](size_t w) { return entries_[w].scorer == scorer; })) break;
+        if (scorer->wave_ == wave_id) break;
+        scorer->wave_ = wave_id;
         if (!scorer->states_[i]) continue;  // an inactive member: log-likelihood 0
         if (entries_[e].pending.restart) scorer->states_[i] = m.model->NewStream();
         wave.push_back(e);

@@ -145,6 +145,7 @@ class StreamScorer {
   std::vector<double> cumulative_;
   int scored_ = 0;
   int prepared_ = 0;  // frames whose features are known; > scored_ while a batch waits
+  long long wave_ = 0;  // StreamBatch::Run's mark: the last wave this scorer's frame joined
   bool finished_ = false;
   std::vector<int> splits_;
   ClipStatisticsAccumulator stats_;

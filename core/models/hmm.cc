@@ -63,6 +63,13 @@ void HmmModel::LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen
 
 double HmmModel::ScoreStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
                            Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch) const {
+  if (alpha_prev) alpha->noalias() = transition_t_f_ * *alpha_prev;
+  else *alpha = initial_f_;
+  return FilterStep(alpha_prev, log_b, alpha, b, scratch);
+}
+
+double HmmModel::FilterStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
+                            Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch) const {
   const double m = log_b.maxCoeff();
   if (!std::isfinite(m)) {
     *alpha = alpha_prev ? *alpha_prev : initial_f_;
@@ -74,8 +81,6 @@ double HmmModel::ScoreStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<c
   const Eigen::Index k = log_b.size();
   b->head(k) = (log_b.array() - m).cast<float>();
   b->head(k).array() = b->head(k).array().max(-80.0f).exp();  // padding stays 0
-  if (alpha_prev) alpha->noalias() = transition_t_f_ * *alpha_prev;
-  else *alpha = initial_f_;
   alpha->array() *= b->array();
   const double c = alpha->sum();
   if (c > 1e-30 && std::isfinite(c)) {
@@ -204,11 +209,26 @@ double HmmModel::Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd
 }
 
 void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eigen::MatrixXd>& x, double* ll) const {
-  Eigen::MatrixXd log_b;  // K x B: one allocation per batch, not per frame
+  // K x B emissions by one product, and the started streams' transitions by another: the
+  // transition matrix is read once per batch, not once per stream (GEMM, not GEMV). The
+  // product sums in another order than Step's, so a frame agrees with Step to float
+  // rounding (~1e-7 relative), as the header says scoring does anyway.
+  Eigen::MatrixXd log_b;
   LogEmissions(x, &log_b);
-  for (Eigen::Index b = 0; b < x.rows(); ++b) {
+  const Eigen::Index batch = x.rows(), padded = initial_f_.size();
+  Eigen::Index started = 0;
+  for (Eigen::Index b = 0; b < batch; ++b) started += static_cast<const HmmStream*>(states[b])->started ? 1 : 0;
+  Eigen::MatrixXf prev(padded, started), predicted(padded, started);
+  for (Eigen::Index b = 0, j = 0; b < batch; ++b) {
+    const auto* s = static_cast<const HmmStream*>(states[b]);
+    if (s->started) prev.col(j++) = s->alpha;
+  }
+  if (started > 0) predicted.noalias() = transition_t_f_ * prev;
+  for (Eigen::Index b = 0, j = 0; b < batch; ++b) {
     auto* s = static_cast<HmmStream*>(states[b]);
-    ll[b] = ScoreStep(s->started ? &s->alpha : nullptr, log_b.col(b), &s->next, &s->b, &s->scratch);
+    if (s->started) s->next = predicted.col(j++);
+    else s->next = initial_f_;
+    ll[b] = FilterStep(s->started ? &s->alpha : nullptr, log_b.col(b), &s->next, &s->b, &s->scratch);
     std::swap(s->alpha, s->next);
     s->started = true;
   }

@@ -33,8 +33,8 @@ class HmmModel final : public SequenceModel {
   double LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::VectorXd* per_frame) const override;
   std::unique_ptr<StreamState> NewStream() const override;
   double Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd>& x) const override;
-  // Emissions of every row in one product (as LogLikelihood computes them), then each
-  // stream's forward step.
+  // Emissions of every row in one product (as LogLikelihood computes them), the started
+  // streams' transitions in another, then each stream's filter step.
   void StepBatch(StreamState* const* states, const Eigen::Ref<const Eigen::MatrixXd>& x, double* ll) const override;
   const HmmParams& params() const { return p_; }
 
@@ -54,6 +54,10 @@ class HmmModel final : public SequenceModel {
   // `scratch` are caller-owned K-vectors so that no step allocates.
   double ScoreStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
                    Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch) const;
+  // ScoreStep after its transition product: `alpha` holds A^T alpha_prev (or the initial
+  // distribution) and leaves filtered; the rest as ScoreStep.
+  double FilterStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
+                    Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch) const;
   // Log emission densities of one frame into `out` (K), the same expansion as LogEmissions.
   void LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* x2, Eigen::VectorXd* out) const;
   HmmParams p_;

@@ -199,10 +199,13 @@ BENCHMARK(BM_HmmEnsembleStreaming)->Unit(benchmark::kMillisecond);
 // The daemon under many streams: N streams advance one frame per round, round robin, each
 // frame scored alone (StreamScore: arg 1 = 0) or every round's frames in one StreamBatch,
 // member by member (StreamScoreMany: arg 1 = 1). Frames per second over all streams.
+// Streams scored round robin, one frame each per round; range(1) frames go in one
+// StreamBatch (0: unbatched Push). A daemon message carries a few frames per call (250
+// streams at 30 fps and a 1 ms tick: ~8), a client that sends every stream at once all of them.
 void BM_HmmEnsembleManyStreams(benchmark::State& state) {
   const std::shared_ptr<const Ensemble> ensemble = PaperSizeHmmEnsemble();
   const int streams = static_cast<int>(state.range(0));
-  const bool batched = state.range(1) != 0;
+  const int batch_size = static_cast<int>(state.range(1));
   const Motion m = natmo::testing::SyntheticWalk(99, 300);
   auto match = MatchAnyProfile(m.skeleton);
   const std::vector<CanonicalFrame> frames = ToCanonicalFrames(m, *match);
@@ -214,14 +217,21 @@ void BM_HmmEnsembleManyStreams(benchmark::State& state) {
       StreamBatch batch(ensemble);
       for (int s = 0; s < streams; ++s) {
         ready[s].clear();
-        benchmark::DoNotOptimize(scorers[s]->Push(frames[(t + 7 * s) % frames.size()], &ready[s], batched ? &batch : nullptr));
+        benchmark::DoNotOptimize(
+            scorers[s]->Push(frames[(t + 7 * s) % frames.size()], &ready[s], batch_size > 0 ? &batch : nullptr));
+        if (batch_size > 0 && static_cast<int>(batch.size()) >= batch_size) batch.Run();
       }
       batch.Run();
     }
   }
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(frames.size()) * streams);
 }
-BENCHMARK(BM_HmmEnsembleManyStreams)->Args({1, 0})->Args({250, 0})->Args({250, 1})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_HmmEnsembleManyStreams)
+    ->Args({1, 0})
+    ->Args({250, 0})
+    ->Args({250, 8})
+    ->Args({250, 250})
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace natmo

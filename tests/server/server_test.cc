@@ -511,8 +511,10 @@ TEST_F(ServerTest, BenchLoadCountsAnswersLatenciesAndErrors) {
   const auto o = nlohmann::json::parse(over.output);
   EXPECT_EQ(o["streams"]["errors"], 4);
   EXPECT_NE(o["first_error"].get<std::string>().find("too many concurrent streams"), std::string::npos);
-  // Multiplexed: 8 logical streams over 3 StreamScoreMany calls (3 + 3 + 2), 5 ms ticks.
-  auto many = RunCommand(natmo + "--streams 8 --multiplex 3 --tick-ms 5 --rate 60 --seconds 1.5 " + clips_[2]);
+  // Multiplexed: 8 logical streams over 3 StreamScoreMany calls (3 + 3 + 2), 5 ms ticks,
+  // 0.5 s of warm-up and 1 s measured.
+  auto many = RunCommand(natmo + "--streams 8 --multiplex 3 --tick-ms 5 --rate 60 --warmup-seconds 0.5 --seconds 1 " +
+                         clips_[2]);
   ASSERT_EQ(many.exit_code, 0) << many.output;
   const auto m = nlohmann::json::parse(many.output)["streams"];
   EXPECT_EQ(m["calls"], 3);
@@ -520,9 +522,19 @@ TEST_F(ServerTest, BenchLoadCountsAnswersLatenciesAndErrors) {
   EXPECT_EQ(m["frames_sent"].get<int>(), 8 * 90);  // every frame that fell due in 1.5 s at 60 Hz
   EXPECT_NEAR(m["answers"].get<double>(), 8 * 45, 8 * 1.0);
   EXPECT_EQ(m["summaries"], 8);
-  EXPECT_GT(m["frame_latency"]["count"].get<int>(), 8 * 30);
+  EXPECT_GE(m["frame_latency"]["count"].get<int>(), 8 * 29);  // the measured second's answers
   // Latency counts from when a frame fell due, so it includes waiting for its tick.
   EXPECT_GT(m["frame_latency"]["p50_ms"].get<double>(), 0.0);
+  // The warm-up's frames are answered but reported apart; the timeline holds both, a
+  // second each; a frame's wait in the generator is part of its latency.
+  const int measured = m["frame_latency"]["count"].get<int>(), warmup = m["warmup_frame_latency"]["count"].get<int>();
+  EXPECT_GT(warmup, 8 * 10);
+  int in_timeline = 0;
+  for (const auto& sec : m["timeline"]) in_timeline += sec["count"].get<int>();
+  EXPECT_EQ(in_timeline, measured + warmup);
+  EXPECT_EQ(m["timeline"].size(), 2u);
+  EXPECT_EQ(m["send_delay"]["count"].get<int>(), measured);
+  EXPECT_LE(m["send_delay"]["max_ms"].get<double>(), m["frame_latency"]["max_ms"].get<double>());
   auto many_over = RunCommand(natmo + "--streams 12 --multiplex 12 --seconds 0.5 " + clips_[0]);
   EXPECT_EQ(many_over.exit_code, 1) << many_over.output;
   const auto mo = nlohmann::json::parse(many_over.output);
