@@ -164,7 +164,7 @@ double HmmModel::LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen
   Eigen::MatrixXd log_b;
   // Emissions by GEMM in blocks of frames (bounded scratch for long clips); the recursion
   // is ScoreStep, exactly as Step runs it.
-  constexpr Eigen::Index kBlock = 2048;
+  constexpr Eigen::Index kBlock = 256;
   double total = 0.0;
   for (Eigen::Index t0 = 0; t0 < t_len; t0 += kBlock) {
     const Eigen::Index n = std::min(kBlock, t_len - t0);
