@@ -129,15 +129,6 @@ int main(int argc, char** argv) {
                                                     td.calibration.size()));
 
   natmo::v1::ModelBundle bundle;
-  const auto same_hold_out = [&](const natmo::v1::ModelBundle& b) -> natmo::Status {
-    if (b.provenance().data_digest() != td.digest)
-      return natmo::FailedPrecondition("--data differs from the data the members were trained on (digest)");
-    if (b.provenance().calibration_files() != static_cast<int>(td.calibration.size()))
-      return natmo::FailedPrecondition("the members held out " + std::to_string(b.provenance().calibration_files()) +
-                                       " calibration clips, this run holds out " + std::to_string(td.calibration.size()) +
-                                       " (give the same --calibration-fraction)");
-    return natmo::Status::Ok();
-  };
   if (merge->parsed() || combine->parsed()) {
     std::vector<natmo::v1::ModelBundle> loaded;
     for (const auto& p : merge->parsed() ? parts : combined) {
@@ -145,9 +136,8 @@ int main(int argc, char** argv) {
       if (!b.ok()) return Fail(b.status());
       loaded.push_back(std::move(b).value());
     }
-    auto assembled = merge->parsed() ? natmo::MergeMemberBundles(loaded) : natmo::CombineBundles(loaded);
+    auto assembled = merge->parsed() ? natmo::MergeMemberBundles(loaded, td) : natmo::CombineBundles(loaded, td);
     if (!assembled.ok()) return Fail(assembled.status());
-    if (auto s = same_hold_out(*assembled); !s.ok()) return Fail(s);
     bundle = std::move(assembled).value();
     if (!train.name.empty()) bundle.set_name(train.name);
     if (combine->parsed()) {  // a new model: its own version and the command that made it

@@ -515,8 +515,26 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   return Status::Ok();
 }
 
-Result<v1::ModelBundle> CombineBundles(const std::vector<v1::ModelBundle>& bundles) {
+Status CheckTrainedOn(const std::vector<v1::ModelBundle>& bundles, const TrainingData& data, const std::string& what) {
+  for (size_t i = 0; i < bundles.size(); ++i) {
+    const auto& b = bundles[i];
+    const std::string which = what + " " + std::to_string(i) + " (" + b.name() + ")";
+    if (b.provenance().data_digest() != data.digest)
+      return FailedPrecondition(which + " was trained on other data than --data (digest): its members' "
+                                "normalizations are not comparable");
+    if (b.profile_name() != data.profile.name)
+      return FailedPrecondition(which + " uses profile '" + b.profile_name() + "', --data '" + data.profile.name + "'");
+    if (b.provenance().calibration_files() != static_cast<int>(data.calibration.size()))
+      return FailedPrecondition(which + " held out " + std::to_string(b.provenance().calibration_files()) +
+                                " calibration clips, this run holds out " + std::to_string(data.calibration.size()) +
+                                " (give the same --calibration-fraction)");
+  }
+  return Status::Ok();
+}
+
+Result<v1::ModelBundle> CombineBundles(const std::vector<v1::ModelBundle>& bundles, const TrainingData& data) {
   if (bundles.size() < 2) return InvalidArgument("combine needs at least two model files");
+  NATMO_RETURN_IF_ERROR(CheckTrainedOn(bundles, data, "model file"));
   v1::ModelBundle out = bundles[0];
   out.clear_members();
   out.clear_calibration();
@@ -529,11 +547,6 @@ Result<v1::ModelBundle> CombineBundles(const std::vector<v1::ModelBundle>& bundl
   for (size_t i = 0; i < bundles.size(); ++i) {
     const auto& b = bundles[i];
     const auto& p = b.provenance();
-    if (p.data_digest() != out.provenance().data_digest() || b.profile_name() != out.profile_name() ||
-        p.calibration_files() != out.provenance().calibration_files())
-      return FailedPrecondition("model file " + std::to_string(i) + " (" + b.name() +
-                                ") was trained on different data, profile or calibration hold-out than the first (" +
-                                bundles[0].name() + "): its members' normalizations are not comparable");
     if (std::find(methods.begin(), methods.end(), b.method()) == methods.end()) methods.push_back(b.method());
     names.push_back(b.name());
     for (v1::Member m : b.members()) {
@@ -557,20 +570,18 @@ Result<v1::ModelBundle> CombineBundles(const std::vector<v1::ModelBundle>& bundl
   return out;
 }
 
-Result<v1::ModelBundle> MergeMemberBundles(const std::vector<v1::ModelBundle>& parts) {
+Result<v1::ModelBundle> MergeMemberBundles(const std::vector<v1::ModelBundle>& parts, const TrainingData& data) {
   if (parts.empty()) return InvalidArgument("merge needs member files");
+  NATMO_RETURN_IF_ERROR(CheckTrainedOn(parts, data, "member file"));
   v1::ModelBundle out = parts[0];
   out.clear_members();
   std::map<int, v1::Member> by_id;
   double wall = 0;
   for (size_t i = 0; i < parts.size(); ++i) {
     const auto& p = parts[i];
-    if (p.method() != out.method() || p.provenance().data_digest() != out.provenance().data_digest() ||
-        p.provenance().seed() != out.provenance().seed() || p.profile_name() != out.profile_name() ||
-        p.ensemble() != out.ensemble() || p.provenance().calibration_files() != out.provenance().calibration_files())
-      return FailedPrecondition("member file " + std::to_string(i) +
-                                " was trained with different data, method, seed, profile or calibration hold-out "
-                                "than the first");
+    if (p.method() != out.method() || p.provenance().seed() != out.provenance().seed() || p.ensemble() != out.ensemble())
+      return FailedPrecondition("member file " + std::to_string(i) + " was trained with another method, seed or "
+                                "ensemble shape than member file 0");
     for (const auto& m : p.members()) {
       if (!by_id.emplace(m.group_id(), m).second)
         return InvalidArgument("member " + m.group_name() + " appears in two member files");

@@ -90,17 +90,23 @@ Result<v1::Member> TrainMember(const TrainingData& data, int member_id, const Tr
 // Trains every member (parallel over options.threads, checkpointed) and assembles the bundle.
 Result<v1::ModelBundle> TrainBundle(const TrainingData& data, const TrainOptions& options);
 
-// Assembles a bundle from members trained separately (e.g. one per cluster pod).
-// All must come from the same data digest, method, seed and profile.
-Result<v1::ModelBundle> MergeMemberBundles(const std::vector<v1::ModelBundle>& parts);
+// What merge and combine both need before recalibrating on `data`: every file was
+// trained on `data` itself (its digest), with the same profile and calibration hold-out,
+// so their members' normalizations are comparable and the calibration clips are unseen.
+// FAILED_PRECONDITION naming the file (`what` and its index) and what differs.
+Status CheckTrainedOn(const std::vector<v1::ModelBundle>& bundles, const TrainingData& data, const std::string& what);
 
-// One ensemble from whole bundles of different families or shapes trained on the same
-// data and hold-out (e.g. the single SLDS model beside the 26 HMM members): the members
+// Assembles a bundle from members trained separately (e.g. one per cluster pod) on
+// `data` (CheckTrainedOn), all with the same method and seed.
+Result<v1::ModelBundle> MergeMemberBundles(const std::vector<v1::ModelBundle>& parts, const TrainingData& data);
+
+// One ensemble from whole bundles of different families or shapes trained on `data`
+// (CheckTrainedOn; e.g. the single SLDS model beside the 26 HMM members): the members
 // side by side under the paper's min rule, each keeping its own normalization; a name
 // two bundles share gets its family in front ("slds:all"). The caller recalibrates
 // (SetTrainingThreshold): the windowed, tempo, coordination and smoothness scores and
 // the threshold belong to the combination. method is the families joined by "+".
-Result<v1::ModelBundle> CombineBundles(const std::vector<v1::ModelBundle>& bundles);
+Result<v1::ModelBundle> CombineBundles(const std::vector<v1::ModelBundle>& bundles, const TrainingData& data);
 
 // Bundle header fields (everything but members and their provenance) for this run.
 v1::ModelBundle BundleSkeleton(const TrainingData& data, const TrainOptions& options);

@@ -53,7 +53,14 @@ TEST(DistributedTrainingTest, MemberByMemberPlusMergeScoresLikeOneProcess) {
   mixed.replace(mixed.find(dir.File("member-0.natmo")), dir.File("member-0.natmo").size(), dir.File("other.natmo"));
   auto bad = RunCommand(train + " --data " + data + " -q --out " + dir.File("bad.natmo") + " merge" + mixed);
   EXPECT_EQ(bad.exit_code, 2);
-  EXPECT_NE(bad.output.find("different data, method, seed, profile or calibration hold-out"), std::string::npos) << bad.output;
+  EXPECT_NE(bad.output.find("was trained with another method, seed or ensemble shape than member file 0"), std::string::npos)
+      << bad.output;
+  // So is merging against other --data than the members were trained on: the file is named.
+  const std::string other_data = natmo::testing::WriteSyntheticClips(dir, "other", 5, 90, 79);
+  auto elsewhere = RunCommand(train + " --data " + other_data + " -q --out " + dir.File("elsewhere.natmo") + " merge" + parts);
+  EXPECT_EQ(elsewhere.exit_code, 2);
+  EXPECT_NE(elsewhere.output.find("member file 0 (") , std::string::npos) << elsewhere.output;
+  EXPECT_NE(elsewhere.output.find("was trained on other data than --data"), std::string::npos) << elsewhere.output;
 }
 
 // natmo-train combine: whole bundles of two families become one ensemble whose members
@@ -88,7 +95,8 @@ TEST(DistributedTrainingTest, CombineKeepsEveryMemberAndTakesTheMinimumOverBoth)
   ASSERT_EQ(RunCommand(train + " --data " + other_data + " --method nb --single --seed 9 -q --out " + other).exit_code, 0);
   auto bad = RunCommand(train + " --data " + data + " -q --out " + dir.File("bad.natmo") + " combine " + hmm + " " + other);
   EXPECT_EQ(bad.exit_code, 2);
-  EXPECT_NE(bad.output.find("trained on different data, profile or calibration hold-out"), std::string::npos) << bad.output;
+  EXPECT_NE(bad.output.find("model file 1 ("), std::string::npos) << bad.output;
+  EXPECT_NE(bad.output.find("was trained on other data than --data"), std::string::npos) << bad.output;
   // The same family twice has nothing to tell apart.
   auto twice = RunCommand(train + " --data " + data + " -q --out " + dir.File("twice.natmo") + " combine " + nb + " " + nb);
   EXPECT_EQ(twice.exit_code, 2);

@@ -118,7 +118,7 @@ TEST_F(TrainerTest, MembersTrainedSeparatelyMergeToTheSameScores) {
     parts.push_back(part);
   }
   std::reverse(parts.begin(), parts.end());  // order must not matter
-  auto merged = MergeMemberBundles(parts);
+  auto merged = MergeMemberBundles(parts, data_);
   ASSERT_TRUE(merged.ok()) << merged.status().ToString();
   ASSERT_TRUE(SetTrainingThreshold(data_, 0.05, &*merged).ok());
   auto e1 = BuildEnsemble(*whole, "whole"), e2 = BuildEnsemble(*merged, "merged");
@@ -131,9 +131,9 @@ TEST_F(TrainerTest, MembersTrainedSeparatelyMergeToTheSameScores) {
   }
   // A missing or duplicated member is refused.
   parts.pop_back();
-  EXPECT_EQ(MergeMemberBundles(parts).status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(MergeMemberBundles(parts, data_).status().code(), StatusCode::kNotFound);
   parts.push_back(parts.front());
-  EXPECT_EQ(MergeMemberBundles(parts).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(MergeMemberBundles(parts, data_).status().code(), StatusCode::kInvalidArgument);
 }
 
 TEST_F(TrainerTest, CheckpointsAreWrittenAndReused) {
