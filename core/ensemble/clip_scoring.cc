@@ -60,8 +60,21 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
       out.running_score[t] = std::min(out.running_score[t], Normalize(m.norm, prefix[t + 1], static_cast<int>(t + 1)));
     }
   }
-  out.window_score = t_len ? *std::min_element(out.frame_score.begin(), out.frame_score.end()) : 0.0;
-  for (Eigen::Index i = 0; i < nm; ++i)
+  const double window_score = t_len ? *std::min_element(out.frame_score.begin(), out.frame_score.end()) : 0.0;
+  ClipScore totals = SummarizeTotals(ensemble, std::move(sequence), std::move(splits), stats, window_score);
+  totals.windowed = std::move(out.windowed);
+  totals.frame_score = std::move(out.frame_score);
+  totals.frame_worst = std::move(out.frame_worst);
+  totals.running_score = std::move(out.running_score);
+  return totals;
+}
+
+ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits,
+                          const ClipStatistics& stats, double window_score) {
+  ClipScore out;
+  const auto& members = ensemble.members();
+  out.window_score = window_score;
+  for (size_t i = 0; i < members.size(); ++i)
     if (members[i].active && sequence.members[i].normalized < ensemble.info().threshold)
       out.flagged.push_back(static_cast<int>(i));
   std::sort(out.flagged.begin(), out.flagged.end(),
@@ -141,7 +154,8 @@ StreamScorer::StreamScorer(std::shared_ptr<const Ensemble> ensemble, double inpu
     selected_[i].resize(static_cast<Eigen::Index>(members[i].columns.size()));
     projected_[i].resize(members[i].model->dims());
   }
-  frame_ll_ = ChunkedRows<double>(members.size());
+  for (const Member& m : members) ll_rows_ = std::max(ll_rows_, std::max(1, m.norm.window_frames));
+  recent_ll_.assign(static_cast<size_t>(ll_rows_) * members.size(), 0.0);
 }
 
 
@@ -224,7 +238,9 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
   const auto& members = ensemble_->members();
   const Eigen::Index nm = static_cast<Eigen::Index>(members.size());
   const int t = scored_;
-  double* const ll_t = frame_ll_.Append();
+  // The trailing windows need the last ll_rows_ frames' log-likelihoods, nothing older.
+  const auto slot = [&](int frame) { return recent_ll_.data() + static_cast<size_t>(frame % ll_rows_) * members.size(); };
+  double* const ll_t = slot(t);
   FrameResult r;
   r.frame = t;
   r.score = std::numeric_limits<double>::infinity();
@@ -240,7 +256,7 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
     const int w = std::max(1, m.norm.window_frames);
     const int a = std::max(0, t + 1 - w);
     double sum = 0.0;
-    for (int k = a; k <= t; ++k) sum += frame_ll_.row(static_cast<size_t>(k))[i];
+    for (int k = a; k <= t; ++k) sum += slot(k)[i];
     const double mean = sum / (t + 1 - a);
     const double ws = (mean - m.norm.window_mean) / m.norm.window_stddev;
     r.member_scores[i] = ws;
@@ -250,6 +266,7 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
     }
     r.running_score = std::min(r.running_score, Normalize(m.norm, cumulative_[i], t + 1));
   }
+  window_score_ = std::min(window_score_, r.score);
   ++scored_;
   p.ready->push_back(std::move(r));
 }
@@ -312,10 +329,6 @@ Result<ClipScore> StreamScorer::Summary() const {
   const auto& members = ensemble_->members();
   SequenceScore s;
   s.frames = scored_;
-  s.frame_log_likelihood.resize(scored_, static_cast<Eigen::Index>(members.size()));
-  for (int t = 0; t < scored_; ++t)
-    s.frame_log_likelihood.row(t) =
-        Eigen::Map<const Eigen::RowVectorXd>(frame_ll_.row(static_cast<size_t>(t)), s.frame_log_likelihood.cols());
   s.members.resize(members.size());
   s.score = std::numeric_limits<double>::infinity();
   for (size_t i = 0; i < members.size(); ++i) {
@@ -331,7 +344,7 @@ Result<ClipScore> StreamScorer::Summary() const {
       s.worst_member = static_cast<int>(i);
     }
   }
-  return Summarize(*ensemble_, std::move(s), splits_, stats_.Get());
+  return SummarizeTotals(*ensemble_, std::move(s), splits_, stats_.Get(), window_score_);
 }
 
 }  // namespace natmo

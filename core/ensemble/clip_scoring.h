@@ -5,10 +5,10 @@
 #pragma once
 
 #include <functional>
+#include <limits>
 #include <memory>
 #include <vector>
 
-#include "core/common/chunked_rows.h"
 #include "core/common/status.h"
 #include "core/ensemble/ensemble.h"
 #include "core/features/features.h"
@@ -86,10 +86,15 @@ class ClipStatisticsAccumulator {
   CoordinationAccumulator coordination_;
 };
 
-// Derives the per-frame, running, flagged and combined parts from a SequenceScore and the
-// clip's other statistics.
+// Derives the per-frame, running, flagged and combined parts from a SequenceScore (with
+// its frames x members log-likelihoods) and the clip's other statistics.
 ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits,
                     const ClipStatistics& stats);
+// The same without per-frame parts (windowed, frame_score, frame_worst, running_score
+// stay empty), from the clip's window score (the minimum over frames of frame_score),
+// which a stream keeps as it goes instead of every frame's log-likelihoods.
+ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits,
+                          const ClipStatistics& stats, double window_score);
 
 class StreamBatch;
 
@@ -112,7 +117,7 @@ class StreamScorer {
   // No more frames: scores the last one.
   Status Finish(std::vector<FrameResult>* ready);
   // The whole-clip score of everything pushed (after Finish, and after the Run() of any
-  // batch the frames went into).
+  // batch the frames went into), without per-frame parts: those were the stream's answers.
   Result<ClipScore> Summary() const;
   int frames_scored() const { return scored_; }
   const Ensemble& ensemble() const { return *ensemble_; }
@@ -149,7 +154,11 @@ class StreamScorer {
   bool finished_ = false;
   std::vector<int> splits_;
   ClipStatisticsAccumulator stats_;
-  ChunkedRows<double> frame_ll_;  // frames x members log-likelihoods, for the summary
+  // The last ll_rows_ frames' log-likelihoods (members per row, frame t in row t % ll_rows_):
+  // the trailing windows read them, and the summary needs only their running minimum.
+  int ll_rows_ = 1;
+  std::vector<double> recent_ll_;
+  double window_score_ = std::numeric_limits<double>::infinity();
   // Scratch, sized once.
   std::vector<Eigen::VectorXd> selected_, projected_;
   std::vector<double> member_ll_;

@@ -131,3 +131,42 @@ TEST(StreamBatchTest, AStreamJoinsOnlyABatchOfItsOwnModel) {
 
 }  // namespace
 }  // namespace natmo
+
+namespace natmo {
+namespace {
+
+// A stream keeps only its trailing windows' log-likelihoods, not every frame's: its
+// summary (window score and all) is still the offline score of the same frames, and
+// carries no per-frame arrays (those were the stream's answers). The clip is 4 windows
+// long and crosses a hemisphere, so the window minimum comes from a window the ring
+// buffer has long overwritten.
+TEST(StreamSummaryTest, EqualsOfflineScoreWithoutPerFrameHistory) {
+  const auto ensemble = SmallEnsemble("small");
+  const auto stream = Streams()[0];
+  ASSERT_EQ(stream.rate, 30.0);
+  ASSERT_GT(stream.frames.size(), 3u * static_cast<size_t>(ensemble->members()[0].norm.window_frames));
+  StreamScorer scorer(ensemble, stream.rate);
+  std::vector<StreamScorer::FrameResult> answers;
+  for (const auto& f : stream.frames) ASSERT_TRUE(scorer.Push(f, &answers).ok());
+  ASSERT_TRUE(scorer.Finish(&answers).ok());
+  auto streamed = scorer.Summary();
+  ASSERT_TRUE(streamed.ok()) << streamed.status().ToString();
+  auto offline = ScoreCanonicalFrames(*ensemble, stream.frames);
+  ASSERT_TRUE(offline.ok()) << offline.status().ToString();
+  ASSERT_EQ(offline->frame_score.size(), answers.size());
+  ExpectNear(streamed->window_score, offline->window_score);
+  ExpectNear(streamed->window_z, offline->window_z);
+  ExpectNear(streamed->score, offline->score);
+  EXPECT_EQ(streamed->flagged, offline->flagged);
+  EXPECT_EQ(streamed->splits, offline->splits);
+  for (size_t i = 0; i < answers.size(); ++i) ExpectNear(answers[i].score, offline->frame_score[i]);
+  // The minimum is not at the end of the clip: the streamed one remembered it.
+  const auto worst = std::min_element(offline->frame_score.begin(), offline->frame_score.end());
+  EXPECT_LT(worst - offline->frame_score.begin(),
+            static_cast<long>(answers.size()) - ensemble->members()[0].norm.window_frames);
+  EXPECT_TRUE(streamed->frame_score.empty());
+  EXPECT_EQ(streamed->windowed.size(), 0);
+}
+
+}  // namespace
+}  // namespace natmo
