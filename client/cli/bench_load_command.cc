@@ -543,7 +543,8 @@ int RunBenchLoad(const BenchLoadOptions& o) {
   if (o.unary > 0) {
     std::lock_guard<std::mutex> lock(unary_ms.mu);
     out["unary"] = {{"clients", o.unary}, {"errors", unary_err.load()},
-                    {"request_latency", Summarize(unary_ms.ms, elapsed, unary_ok.load())}};
+                    {"requests", unary_ok.load()},  // warm-up's included; request_latency counts the measured ones
+                    {"request_latency", Summarize(unary_ms.ms, elapsed, unary_ms.ms.size())}};
   }
   out["warmup_seconds"] = o.warmup_seconds;
   out["errors"] = errors;
@@ -556,7 +557,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
     if (o.streams > 0) {
       const auto& l = out["streams"]["frame_latency"];
       fmt::print("  streams  {:5d} at {:.0f} Hz: {} frames sent ({} queued behind a write), {} answers ({:.0f}/s), {} errors\n",
-                 o.streams, o.rate, sent, queued, answers, answers / elapsed, stream_errors);
+                 o.streams, o.rate, sent, queued, answers, answers / (elapsed + o.warmup_seconds), stream_errors);
       fmt::print("           frame latency p50 {:.3f} ms  p99 {:.3f} ms  p999 {:.3f} ms  max {:.3f} ms\n",
                  l["p50_ms"].get<double>(), l["p99_ms"].get<double>(), l["p999_ms"].get<double>(), l["max_ms"].get<double>());
       if (many_calls > 0) {
@@ -573,7 +574,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
     if (o.unary > 0) {
       const auto& l = out["unary"]["request_latency"];
       fmt::print("  unary    {:5d} clients: {} requests ({:.1f}/s), {} errors; latency p50 {:.2f} ms  p99 {:.2f} ms  p999 {:.2f} ms\n",
-                 o.unary, unary_ok.load(), unary_ok.load() / elapsed, unary_err.load(), l["p50_ms"].get<double>(),
+                 o.unary, l["count"].get<size_t>(), l["per_second"].get<double>(), unary_err.load(), l["p50_ms"].get<double>(),
                  l["p99_ms"].get<double>(), l["p999_ms"].get<double>());
     }
     if (!first_error.empty()) fmt::print("  first error: {}\n", first_error);
