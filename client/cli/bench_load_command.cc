@@ -272,7 +272,7 @@ class LoadManyCall final : public LoadCall<v1::StreamManyRequest, v1::StreamMany
         }
         if (a.has_frame()) {
           const size_t trigger = static_cast<size_t>(std::ceil((a.frame().frame() + 1) * step_ - 1e-9));
-          if (trigger < due_[i].size())
+          if (trigger < written_[i].size())  // written_ is never longer than due_
             latencies_[i].push_back({due_[i][trigger], std::chrono::duration<double, std::milli>(now - due_[i][trigger]).count(),
                                      std::chrono::duration<double, std::milli>(written_[i][trigger] - due_[i][trigger]).count()});
           ++answers_;
