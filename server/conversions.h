@@ -12,7 +12,8 @@ namespace natmo::server {
 
 struct Limits {
   int64_t max_frames = 200000;  // per clip / stream, at the input rate
-  int max_streams = 2048;
+  int max_streams = 2048;     // StreamScore calls and StreamScoreMany logical streams
+  int max_many_calls = 256;   // StreamScoreMany calls, whatever they carry
   int max_transitions = 10000;
 };
 

@@ -430,6 +430,16 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   StreamManyReactor(NaturalnessService* service, grpc::CallbackServerContext* ctx)
       : AnsweringReactor(service->metrics_), service_(service), ctx_(ctx) {
     t0_ = Now();
+    // A call holds memory before it holds any logical stream: calls are limited too, or a
+    // client could open them without end.
+    if (++service_->open_many_calls_ > service_->limits_.max_many_calls) {
+      --service_->open_many_calls_;
+      holds_call_slot_ = false;
+      std::lock_guard<std::mutex> lock(mu_);
+      RequestFinish(ResourceExhausted("too many concurrent StreamScoreMany calls (limit " +
+                                      std::to_string(service_->limits_.max_many_calls) + ")"));
+      return;
+    }
     StartRead(&request_);
   }
 
@@ -462,6 +472,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
 
   void OnDone() override {
     CloseAll();  // a cancelled call's logical streams give their slots back
+    if (holds_call_slot_) --service_->open_many_calls_;
     metrics_->Request("StreamScoreMany", CodeName(final_status()), Now() - t0_);
     delete this;
   }
@@ -608,7 +619,8 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   std::vector<uint64_t> queued_;                       // logical streams with frames in them
   v1::StreamManyResponse resp_;
   int frames_ = 0;
-  bool read_paused_ = false;  // guarded by mu_
+  bool holds_call_slot_ = true;  // under --max-many-calls
+  bool read_paused_ = false;     // guarded by mu_
 };
 
 Status NaturalnessService::AcquireStreamSlot() {

@@ -50,6 +50,7 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
   Metrics* metrics_;
   Limits limits_;
   std::atomic<int> open_streams_{0};
+  std::atomic<int> open_many_calls_{0};  // StreamScoreMany calls, under limits_.max_many_calls
 };
 
 }  // namespace natmo::server

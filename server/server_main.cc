@@ -44,6 +44,7 @@ struct Flags {
   int max_message_mb = 64;
   int64_t max_frames = 200000;
   int max_streams = 2048;
+  int max_many_calls = 256;
   int max_transitions = 10000;
   double drain_seconds = 10.0;
   std::string log_level = "info";
@@ -88,7 +89,11 @@ int main(int argc, char** argv) {
   app.add_flag("--require-client-cert", f.require_client_cert, "Refuse clients without a valid certificate (mTLS)");
   app.add_option("--max-message-mb", f.max_message_mb, "Largest request message in MiB")->capture_default_str();
   app.add_option("--max-frames", f.max_frames, "Most frames per clip or stream")->capture_default_str();
-  app.add_option("--max-streams", f.max_streams, "Most concurrent StreamScore calls")->capture_default_str();
+  app.add_option("--max-streams", f.max_streams,
+                 "Most concurrent streams: StreamScore calls and StreamScoreMany logical streams")
+      ->capture_default_str();
+  app.add_option("--max-many-calls", f.max_many_calls, "Most concurrent StreamScoreMany calls, whatever they carry")
+      ->capture_default_str();
   app.add_option("--max-transitions", f.max_transitions, "Most transitions per ScoreTransitions call")->capture_default_str();
   app.add_option("--drain-seconds", f.drain_seconds, "Grace period for in-flight calls on SIGTERM")->capture_default_str();
   app.add_option("--log-level", f.log_level, "trace, debug, info, warn, error")->capture_default_str();
@@ -129,6 +134,7 @@ int main(int argc, char** argv) {
   natmo::server::Limits limits;
   limits.max_frames = f.max_frames;
   limits.max_streams = f.max_streams;
+  limits.max_many_calls = f.max_many_calls;
   limits.max_transitions = f.max_transitions;
   natmo::server::NaturalnessService service(&registry, &metrics, limits);
 

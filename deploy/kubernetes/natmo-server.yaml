@@ -14,6 +14,7 @@ data:
     reload-interval = 10
     max-frames = 200000
     max-streams = 2048
+    max-many-calls = 256
     drain-seconds = 20
     log-level = "info"
 ---

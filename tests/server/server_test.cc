@@ -233,6 +233,33 @@ TEST_F(ServerTest, StreamProtocolErrors) {
   EXPECT_EQ((*first)->Finish().code(), StatusCode::kInvalidArgument);  // no frames at all
 }
 
+// StreamScoreMany calls are limited whatever they carry (--max-many-calls): an empty call
+// still holds memory. Over the limit a call is refused with RESOURCE_EXHAUSTED; a finished
+// call gives its place back.
+TEST_F(ServerTest, StreamScoreManyCallsAreLimited) {
+  TempDir dir;
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--max-many-calls", "1"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  auto c = Connect(server);
+  v1::StreamManyResponse resp;
+  auto first = c->OpenStreamMany();
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  auto second = c->OpenStreamMany();
+  second->CloseSend();  // without the limit: an empty call that finishes OK
+  EXPECT_FALSE(second->Read(&resp));
+  const Status refused = second->Finish();
+  EXPECT_EQ(refused.code(), StatusCode::kResourceExhausted) << refused.ToString();
+  EXPECT_NE(refused.message().find("StreamScoreMany calls (limit 1)"), std::string::npos) << refused.ToString();
+  first->CloseSend();
+  EXPECT_FALSE(first->Read(&resp));
+  EXPECT_TRUE(first->Finish().ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));  // OnDone gives the place back
+  auto third = c->OpenStreamMany();
+  third->CloseSend();
+  EXPECT_FALSE(third->Read(&resp));
+  EXPECT_TRUE(third->Finish().ok()) << server.log();
+}
+
 // StreamScoreMany: logical streams interleaved over one call answer as separate StreamScore
 // calls do (every frame score and the summary, to 1e-9: a message's frames are scored as
 // one batch, emissions as one product); an error ends only its own logical
