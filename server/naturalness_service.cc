@@ -175,6 +175,16 @@ grpc::ServerUnaryReactor* NaturalnessService::GetModel(grpc::CallbackServerConte
   return Finish(ctx, "GetModel", m.status(), t0);
 }
 
+// Takes one of `limit` places counted by `open`: RESOURCE_EXHAUSTED, and none taken, when
+// all are held. Streams and StreamScoreMany calls are limited this way.
+static Status AcquireSlot(std::atomic<int>* open, int limit, const char* what) {
+  if (++*open > limit) {
+    --*open;
+    return ResourceExhausted(std::string("too many concurrent ") + what + " (limit " + std::to_string(limit) + ")");
+  }
+  return Status::Ok();
+}
+
 // --------------------------------------------------------------------------------------
 // One stream's scoring, whatever carries it: the StreamStart checks, the frame limit and
 // conversion, the answers and the summary. StreamScore holds one per call, StreamScoreMany
@@ -432,12 +442,11 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     t0_ = Now();
     // A call holds memory before it holds any logical stream: calls are limited too, or a
     // client could open them without end.
-    if (++service_->open_many_calls_ > service_->limits_.max_many_calls) {
-      --service_->open_many_calls_;
+    Status slot = AcquireSlot(&service_->open_many_calls_, service_->limits_.max_many_calls, "StreamScoreMany calls");
+    if (!slot.ok()) {
       holds_call_slot_ = false;
       std::lock_guard<std::mutex> lock(mu_);
-      RequestFinish(ResourceExhausted("too many concurrent StreamScoreMany calls (limit " +
-                                      std::to_string(service_->limits_.max_many_calls) + ")"));
+      RequestFinish(slot);
       return;
     }
     StartRead(&request_);
@@ -623,13 +632,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   bool read_paused_ = false;     // guarded by mu_
 };
 
-Status NaturalnessService::AcquireStreamSlot() {
-  if (++open_streams_ > limits_.max_streams) {
-    --open_streams_;
-    return ResourceExhausted("too many concurrent streams (limit " + std::to_string(limits_.max_streams) + ")");
-  }
-  return Status::Ok();
-}
+Status NaturalnessService::AcquireStreamSlot() { return AcquireSlot(&open_streams_, limits_.max_streams, "streams"); }
 
 grpc::ServerBidiReactor<v1::StreamScoreRequest, v1::StreamScoreResponse>* NaturalnessService::StreamScore(
     grpc::CallbackServerContext* ctx) {

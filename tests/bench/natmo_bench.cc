@@ -197,11 +197,10 @@ void BM_HmmEnsembleStreaming(benchmark::State& state) {
 BENCHMARK(BM_HmmEnsembleStreaming)->Unit(benchmark::kMillisecond);
 
 // The daemon under many streams: N streams advance one frame per round, round robin, each
-// frame scored alone (StreamScore: arg 1 = 0) or every round's frames in one StreamBatch,
-// member by member (StreamScoreMany: arg 1 = 1). Frames per second over all streams.
-// Streams scored round robin, one frame each per round; range(1) frames go in one
-// StreamBatch (0: unbatched Push). A daemon message carries a few frames per call (250
-// streams at 30 fps and a 1 ms tick: ~8), a client that sends every stream at once all of them.
+// frame scored alone (StreamScore: arg 1 = 0) or arg 1 frames at a time in one StreamBatch,
+// member by member (StreamScoreMany). A daemon message carries a few frames per call (250
+// streams at 30 fps and a 1 ms tick: ~8), a client that sends every stream at once all of
+// them. Frames per second over all streams.
 void BM_HmmEnsembleManyStreams(benchmark::State& state) {
   const std::shared_ptr<const Ensemble> ensemble = PaperSizeHmmEnsemble();
   const int streams = static_cast<int>(state.range(0));

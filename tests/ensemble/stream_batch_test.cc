@@ -129,11 +129,6 @@ TEST(StreamBatchTest, AStreamJoinsOnlyABatchOfItsOwnModel) {
   EXPECT_EQ(other.size(), 0u);
 }
 
-}  // namespace
-}  // namespace natmo
-
-namespace natmo {
-namespace {
 
 // A stream keeps only its trailing windows' log-likelihoods, not every frame's: its
 // summary (window score and all) is still the offline score of the same frames, and
