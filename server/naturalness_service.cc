@@ -1,9 +1,11 @@
 #include "server/naturalness_service.h"
 
+#include <google/protobuf/arena.h>
 #include <spdlog/spdlog.h>
 
 #include <chrono>
 #include <deque>
+#include <memory>
 #include <mutex>
 #include <unordered_map>
 
@@ -27,6 +29,39 @@ Status CheckDeadline(grpc::CallbackServerContext* ctx) {
 }
 
 std::string CodeName(const Status& s) { return std::string(StatusCodeName(s.code())); }
+
+// A streaming call's request message, parsed into an arena that is reset before each read.
+// A frame parses into a message per joint quaternion: on the heap those were ~30 mallocs a
+// frame and their frees on the next parse, ~8% of the daemon's CPU under 1,000 streams.
+// With the arena a read reuses the same block: no allocation once it has grown to fit.
+template <class Message>
+class ArenaRequest {
+ public:
+  ArenaRequest() : block_(new char[kBlockBytes]), arena_(Options(block_.get())) {
+    message_ = google::protobuf::Arena::CreateMessage<Message>(&arena_);
+  }
+  // The message for the next read: the previous one's contents are gone.
+  Message* Fresh() {
+    arena_.Reset();
+    message_ = google::protobuf::Arena::CreateMessage<Message>(&arena_);
+    return message_;
+  }
+  const Message& operator*() const { return *message_; }
+  const Message* operator->() const { return message_; }
+
+ private:
+  static constexpr size_t kBlockBytes = 64 << 10;  // a 30-frame message of 31 joints fits
+  static google::protobuf::ArenaOptions Options(char* block) {
+    google::protobuf::ArenaOptions o;
+    o.initial_block = block;
+    o.initial_block_size = kBlockBytes;
+    o.max_block_size = 1 << 20;  // a 250-stream message grows it in few steps
+    return o;
+  }
+  std::unique_ptr<char[]> block_;  // before arena_: the arena uses it until destroyed
+  google::protobuf::Arena arena_;
+  Message* message_;
+};
 
 // Canonical frames as a Motion over a root + 18-joint skeleton, so that transitions can be
 // spliced with the same code for every clip source.
@@ -335,7 +370,7 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
       Fail(slot);
       return;
     }
-    StartRead(&request_);
+    StartRead(request_.Fresh());
   }
 
   void OnReadDone(bool ok) override {
@@ -349,7 +384,7 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
       Fail(s);
       return;
     }
-    StartRead(&request_);
+    StartRead(request_.Fresh());
   }
 
   void OnDone() override {
@@ -371,10 +406,10 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
   void BeforeFinishLocked() override { ReleaseSlot(); }
 
   Status HandleRequest(double arrived) {
-    if (request_.has_start()) return stream_.Start(request_.start());
-    if (!request_.has_frame()) return InvalidArgument("empty stream message: send StreamStart, then frames");
+    if (request_->has_start()) return stream_.Start(request_->start());
+    if (!request_->has_frame()) return InvalidArgument("empty stream message: send StreamStart, then frames");
     ready_.clear();
-    NATMO_RETURN_IF_ERROR(stream_.AddFrame(request_.frame(), &ready_));
+    NATMO_RETURN_IF_ERROR(stream_.AddFrame(request_->frame(), &ready_));
     Emit(arrived);
     return Status::Ok();
   }
@@ -419,7 +454,7 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
   NaturalnessService* service_;
   grpc::CallbackServerContext* ctx_;
   double t0_ = 0;
-  v1::StreamScoreRequest request_;
+  ArenaRequest<v1::StreamScoreRequest> request_;
   LogicalStream stream_;
   std::vector<StreamScorer::FrameResult> ready_;
   bool slot_released_ = false;  // guarded by mu_
@@ -449,7 +484,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
       RequestFinish(slot);
       return;
     }
-    StartRead(&request_);
+    StartRead(request_.Fresh());
   }
 
   void OnReadDone(bool ok) override {
@@ -457,7 +492,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     resp_.Clear();
     frames_ = 0;
     if (ok) {
-      for (const auto& item : request_.items()) Handle(item);
+      for (const auto& item : request_->items()) Handle(item);
       Flush();
     } else {  // the client half-closed: every logical stream still open ends now
       for (auto& [id, logical] : streams_) End(id, logical.get());
@@ -475,7 +510,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
       read_paused_ = true;
       metrics_->ReadPaused();
     } else {
-      StartRead(&request_);
+      StartRead(request_.Fresh());
     }
   }
 
@@ -614,14 +649,14 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   void AfterWriteLocked() override {
     if (read_paused_ && queued() <= kMaxQueued / 2) {
       read_paused_ = false;
-      StartRead(&request_);
+      StartRead(request_.Fresh());
     }
   }
 
   NaturalnessService* service_;
   grpc::CallbackServerContext* ctx_;
   double t0_ = 0;
-  v1::StreamManyRequest request_;
+  ArenaRequest<v1::StreamManyRequest> request_;
   // Touched by OnReadDone (reads are serialized) and OnDone only.
   Streams streams_;
   std::vector<std::unique_ptr<StreamBatch>> batches_;  // this message's, one per model
