@@ -68,7 +68,7 @@ if(NATMO_BUILD_BENCHMARKS)
   target_link_libraries(natmo_bench PRIVATE natmo_offline benchmark::benchmark)
   target_include_directories(natmo_bench PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_definitions(natmo_bench PRIVATE NATMO_SHARED_DATA_DIR="${NATMO_SHARED_DATA_DIR}"
-    NATMO_BINARY_DIR="${PROJECT_BINARY_DIR}")
+    NATMO_BINARY_DIR="${PROJECT_BINARY_DIR}" NATMO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   # natmo's half of scripts/bench-peers (pomegranate / scikit-learn side by side).
   add_executable(natmo_peer_bench bench/peer_bench.cc)
   target_link_libraries(natmo_peer_bench PRIVATE natmo_offline CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog)

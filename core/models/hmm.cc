@@ -1,5 +1,6 @@
 #include "core/models/hmm.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -36,9 +37,53 @@ HmmModel::HmmModel(HmmParams p) : p_(std::move(p)) {
   transition_t_f_.topLeftCorner(k, k) = transition_t_.cast<float>();
   initial_f_ = Eigen::VectorXf::Zero(padded);
   initial_f_.head(k) = p_.initial.cast<float>();
+  transition_f_ = p_.transition.cast<float>();
+  BuildSparseTransition();
   emit_quad_ = -0.5 * inv_var;
   emit_lin_ = p_.means.cwiseProduct(inv_var);
   emit_const_ = log_norm - 0.5 * p_.means.cwiseAbs2().cwiseProduct(inv_var).rowwise().sum();
+  emit_t_.resize(2 * dims() + 1, k);
+  emit_t_ << emit_quad_.transpose(), emit_lin_.transpose(), emit_const_.transpose();
+}
+
+void HmmModel::BuildSparseTransition() {
+  const Eigen::Index k = p_.num_states();
+  const Eigen::VectorXd floor = p_.transition.rowwise().minCoeff();
+  floor_f_ = floor.cast<float>();
+  sparse_start_.assign(1, 0);
+  sparse_from_.clear();
+  sparse_value_.clear();
+  for (Eigen::Index i = 0; i < k; ++i) {
+    for (Eigen::Index j = 0; j < k; ++j) {
+      // Entries within rounding of their row's floor are the floor (the trainer set them).
+      const double above = p_.transition(j, i) - floor[j];
+      if (above <= 1e-6 * floor[j]) continue;
+      sparse_from_.push_back(static_cast<int>(j));
+      sparse_value_.push_back(static_cast<float>(above));
+    }
+    sparse_start_.push_back(static_cast<int>(sparse_from_.size()));
+  }
+  // Measured on the embedded CMU model (natmo_bench): a gathered product beats the
+  // dense float GEMV of one stream only when very sparse (the 180-state member); a
+  // batch adds whole columns of streams, which pays off well before that.
+  const double density = static_cast<double>(sparse_from_.size()) / static_cast<double>(k * k);
+  sparse_step_ = density < kSparseStepDensity;
+  sparse_batch_ = density < kSparseBatchDensity;
+}
+
+void HmmModel::Predict(const Eigen::VectorXf& alpha_prev, Eigen::VectorXf* out) const {
+  if (!sparse_step_) {
+    out->noalias() = transition_t_f_ * alpha_prev;
+    return;
+  }
+  const Eigen::Index k = p_.num_states();
+  const float g = floor_f_.dot(alpha_prev.head(k));
+  out->setZero();  // padding
+  for (Eigen::Index i = 0; i < k; ++i) {
+    float acc = g;
+    for (int e = sparse_start_[i]; e < sparse_start_[i + 1]; ++e) acc += sparse_value_[e] * alpha_prev[sparse_from_[e]];
+    (*out)[i] = acc;
+  }
 }
 
 int64_t HmmModel::num_parameters() const {
@@ -63,7 +108,7 @@ void HmmModel::LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen
 
 double HmmModel::ScoreStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
                            Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch) const {
-  if (alpha_prev) alpha->noalias() = transition_t_f_ * *alpha_prev;
+  if (alpha_prev) Predict(*alpha_prev, alpha);
   else *alpha = initial_f_;
   return FilterStep(alpha_prev, log_b, alpha, b, scratch);
 }
@@ -190,8 +235,8 @@ struct HmmStream final : StreamState {
 std::unique_ptr<StreamState> HmmModel::NewStream() const {
   auto s = std::make_unique<HmmStream>();
   const int k = p_.num_states();
-  s->alpha.resize(initial_f_.size());
-  s->next.resize(initial_f_.size());
+  s->alpha = Eigen::VectorXf::Zero(initial_f_.size());  // the padding stays 0
+  s->next = Eigen::VectorXf::Zero(initial_f_.size());
   s->log_b.resize(k);
   s->b = Eigen::VectorXf::Zero(initial_f_.size());
   s->scratch.resize(k);
@@ -208,29 +253,108 @@ double HmmModel::Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd
   return lc;
 }
 
-void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eigen::MatrixXd>& x, double* ll) const {
-  // K x B emissions by one product, and the started streams' transitions by another: the
-  // transition matrix is read once per batch, not once per stream (GEMM, not GEMV). The
-  // product sums in another order than Step's, so a frame agrees with Step to float
-  // rounding (~1e-7 relative), as the header says scoring does anyway.
-  Eigen::MatrixXd log_b;
-  LogEmissions(x, &log_b);
-  const Eigen::Index batch = x.rows(), padded = initial_f_.size();
-  Eigen::Index started = 0;
-  for (Eigen::Index b = 0; b < batch; ++b) started += static_cast<const HmmStream*>(states[b])->started ? 1 : 0;
-  Eigen::MatrixXf prev(padded, started), predicted(padded, started);
-  for (Eigen::Index b = 0, j = 0; b < batch; ++b) {
-    const auto* s = static_cast<const HmmStream*>(states[b]);
-    if (s->started) prev.col(j++) = s->alpha;
+namespace {
+// A scoring thread's buffers for StepBatch, grown to the largest batch and kept: a batch
+// allocates nothing once they fit (Eigen matrices would reallocate at every new size).
+struct BatchScratch {
+  std::vector<double> x2, log_b, max_log_b;
+  std::vector<float> prev, next, b, floor_mass, group;
+  template <class T>
+  static T* Fit(std::vector<T>* v, Eigen::Index n) {
+    if (static_cast<Eigen::Index>(v->size()) < n) v->resize(static_cast<size_t>(n));
+    return v->data();
   }
-  if (started > 0) predicted.noalias() = transition_t_f_ * prev;
-  for (Eigen::Index b = 0, j = 0; b < batch; ++b) {
-    auto* s = static_cast<HmmStream*>(states[b]);
-    if (s->started) s->next = predicted.col(j++);
-    else s->next = initial_f_;
-    ll[b] = FilterStep(s->started ? &s->alpha : nullptr, log_b.col(b), &s->next, &s->b, &s->scratch);
-    std::swap(s->alpha, s->next);
-    s->started = true;
+};
+}  // namespace
+
+void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eigen::MatrixXd>& x, double* ll) const {
+  // The batch's streams as the rows of B x K matrices: emissions by one product, the
+  // transitions by another (dense GEMM, or the sparse part's columns added, each over all
+  // streams at once, plus the floor), and the filter step over the whole matrix. The
+  // products sum in another order than Step's, so a frame agrees with Step to float
+  // rounding (~1e-7 relative), as the header says scoring does anyway.
+  using MatD = Eigen::Map<Eigen::MatrixXd>;
+  using MatF = Eigen::Map<Eigen::MatrixXf>;
+  thread_local BatchScratch w;
+  const Eigen::Index batch = x.rows(), k = p_.num_states(), d = dims();
+  const Eigen::Index rows = (batch + 7) / 8 * 8;  // the products' rows padded to packets of 8
+  MatD x2(BatchScratch::Fit(&w.x2, batch * (2 * d + 1)), batch, 2 * d + 1);
+  MatD log_b(BatchScratch::Fit(&w.log_b, batch * k), batch, k);
+  Eigen::Map<Eigen::VectorXd> max_log_b(BatchScratch::Fit(&w.max_log_b, batch), batch);
+  MatF prev(BatchScratch::Fit(&w.prev, rows * k), rows, k);
+  MatF next_padded(BatchScratch::Fit(&w.next, rows * k), rows, k);
+  MatF b(BatchScratch::Fit(&w.b, batch * k), batch, k);
+  // One product for the three terms: [x^2 x 1] (B x 2d+1) times [quad lin const]^T.
+  x2.leftCols(d) = x.cwiseAbs2();
+  x2.middleCols(d, d) = x;
+  x2.col(2 * d).setOnes();
+  log_b.noalias() = x2 * emit_t_;
+  max_log_b = log_b.rowwise().maxCoeff();
+  // Gathering the streams' filters is where a batch waits for memory (each stream's state
+  // is its own allocation, 1,000 streams' states far outgrow the cache): fetch ahead. A
+  // group of 8 streams is copied as columns, then transposed into 8 rows (whole packets).
+  MatF group(BatchScratch::Fit(&w.group, k * 8), k, 8);
+  constexpr Eigen::Index kAhead = 4;
+  for (Eigen::Index r0 = 0; r0 < rows; r0 += 8) {
+    for (Eigen::Index r = r0; r < r0 + 8; ++r) {
+      if (r + kAhead < batch) {
+        const float* ahead = static_cast<const HmmStream*>(states[r + kAhead])->alpha.data();
+        for (Eigen::Index c = 0; c < k; c += 16) __builtin_prefetch(ahead + c);
+      }
+      const auto* s = r < batch ? static_cast<const HmmStream*>(states[r]) : nullptr;
+      if (s && s->started) group.col(r - r0) = s->alpha.head(k);
+      else group.col(r - r0).setZero();
+    }
+    prev.middleRows(r0, 8) = group.transpose();
+  }
+  if (sparse_batch_) {
+    // Each next state's column of 8 streams at a time, summed in a register.
+    using Packet = Eigen::Array<float, 8, 1>;
+    Eigen::Map<Eigen::VectorXf> floor_mass(BatchScratch::Fit(&w.floor_mass, rows), rows);
+    floor_mass.noalias() = prev * floor_f_;
+    // Blocks of 64 streams: a block's filters (64 x K floats) stay in L1 across the states.
+    constexpr Eigen::Index kBlock = 64;
+    for (Eigen::Index b0 = 0; b0 < rows; b0 += kBlock) {
+      const Eigen::Index b1 = std::min(rows, b0 + kBlock);
+      for (Eigen::Index i = 0; i < k; ++i) {
+        for (Eigen::Index r0 = b0; r0 < b1; r0 += 8) {
+          Packet acc = Eigen::Map<const Packet>(floor_mass.data() + r0);
+          for (int e = sparse_start_[i]; e < sparse_start_[i + 1]; ++e)
+            acc += sparse_value_[e] * Eigen::Map<const Packet>(prev.data() + sparse_from_[e] * rows + r0);
+          Eigen::Map<Packet>(next_padded.data() + i * rows + r0) = acc;
+        }
+      }
+    }
+  } else {
+    next_padded.noalias() = prev * transition_f_;
+  }
+  auto next = next_padded.topRows(batch);
+  for (Eigen::Index r = 0; r < batch; ++r)
+    if (!static_cast<const HmmStream*>(states[r])->started) next.row(r) = initial_f_.head(k).transpose();
+  // Relative emissions in (0, 1], as FilterStep computes them (two statements so that
+  // Eigen vectorizes each; a stream whose maximum is not finite takes FilterStep below).
+  b = (log_b.colwise() - max_log_b).cast<float>();
+  b = b.array().max(-80.0f).exp();
+  next.array() *= b.array();
+  // Each stream's normalizer, then its filter back as a column of a group of 8.
+  Eigen::Map<Eigen::VectorXf> sums(BatchScratch::Fit(&w.floor_mass, batch), batch);  // floor_mass is done
+  sums = next.rowwise().sum();
+  for (Eigen::Index r0 = 0; r0 < batch; r0 += 8) {
+    const Eigen::Index n = std::min<Eigen::Index>(8, batch - r0);
+    group.leftCols(n) = next.middleRows(r0, n).transpose();
+    for (Eigen::Index r = r0; r < r0 + n; ++r) {
+      auto* s = static_cast<HmmStream*>(states[r]);
+      const double m = max_log_b[r], c = sums[r];
+      if (std::isfinite(m) && c > 1e-30 && std::isfinite(c)) {
+        s->alpha.head(k) = group.col(r - r0) * static_cast<float>(1.0 / c);
+        ll[r] = std::log(c) + m;
+      } else {  // underflow or an infinite emission: this stream alone, as Step runs it
+        s->log_b = log_b.row(r).transpose();
+        ll[r] = ScoreStep(s->started ? &s->alpha : nullptr, s->log_b, &s->next, &s->b, &s->scratch);
+        std::swap(s->alpha, s->next);
+      }
+      s->started = true;
+    }
   }
 }
 

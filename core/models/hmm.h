@@ -60,12 +60,29 @@ class HmmModel final : public SequenceModel {
                     Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch) const;
   // Log emission densities of one frame into `out` (K), the same expansion as LogEmissions.
   void LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* x2, Eigen::VectorXd* out) const;
+  // Densities of the transitions' sparse part below which it replaces the dense product
+  // (BuildSparseTransition says why these).
+  static constexpr double kSparseStepDensity = 0.06, kSparseBatchDensity = 0.3;
+  void BuildSparseTransition();
+  // Scoring's transition product A^T alpha, dense or as a floor plus a sparse part.
+  void Predict(const Eigen::VectorXf& alpha_prev, Eigen::VectorXf* out) const;
   HmmParams p_;
   Eigen::MatrixXf transition_t_f_;  // A^T in float, for scoring
+  Eigen::MatrixXf transition_f_;    // A in float: a batch's product, streams as rows
+  // Baum-Welch leaves most transitions at the trainer's floor (85% of a 60-state member's,
+  // 98% of the 180-state full-body one's): A[j][i] = floor_j + S[j][i] with S sparse, so
+  // (A^T alpha)_i = sum_j S[j][i] alpha_j + floor . alpha, exactly. S in CSR by next
+  // state i: sparse_from_[sparse_start_[i] .. sparse_start_[i+1]) are the j, with values.
+  std::vector<int> sparse_start_, sparse_from_;
+  std::vector<float> sparse_value_;
+  Eigen::VectorXf floor_f_;          // K: each row's floor
+  bool sparse_step_ = false;         // one stream's product gathers (very sparse only)
+  bool sparse_batch_ = false;        // a batch's product adds columns (sparse enough)
   Eigen::VectorXf initial_f_;
   // log N(x; mu_k, diag var_k) = emit_const_k + emit_lin_k . x + emit_quad_k . x^2
   Eigen::MatrixXd emit_quad_, emit_lin_;
   Eigen::VectorXd emit_const_;
+  Eigen::MatrixXd emit_t_;  // [emit_quad_ emit_lin_ emit_const_]^T (2d+1 x K): a batch's one product
   Eigen::MatrixXd transition_t_;   // A^T, for column-major matrix-vector products
   Eigen::MatrixXd log_transition_;  // for the log-space fallback
   Eigen::VectorXd log_initial_;

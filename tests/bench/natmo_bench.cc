@@ -8,6 +8,7 @@
 // The HMM scoring recursion is float (hmm.h), so its fraction is of the single peak.
 #include <benchmark/benchmark.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <string>
@@ -155,10 +156,30 @@ std::shared_ptr<const Ensemble> PaperSizeHmmEnsemble() {
   return ensemble;
 }
 
+// The daemon's embedded default model (the HMM ensemble scripts/train-default-model trains on CMU data
+// to convergence): its transitions are mostly at the trainer's floor, which the
+// synthetic two-iteration ensemble above does not show.
+std::shared_ptr<const Ensemble> EmbeddedCmuEnsemble() {
+  static std::shared_ptr<const Ensemble> ensemble = [] {
+    auto e = LoadEnsembleFile(std::string(NATMO_SOURCE_DIR) + "/server/default_model/cmu-hmm-ensemble.natmo");
+    if (!e.ok()) {
+      std::fprintf(stderr, "%s\n", e.status().ToString().c_str());
+      std::exit(2);
+    }
+    return *e;
+  }();
+  return ensemble;
+}
+
+// Which trained ensemble a benchmark runs: arg 0 the synthetic paper-size one, 1 the embedded CMU model.
+std::shared_ptr<const Ensemble> BenchEnsemble(int64_t which) {
+  return which == 0 ? PaperSizeHmmEnsemble() : EmbeddedCmuEnsemble();
+}
+
 // A 3,000-frame clip scored offline on one core by `score(ensemble, features)`.
 template <class Score>
 void OfflineClip(benchmark::State& state, Score score) {
-  const std::shared_ptr<const Ensemble> ensemble = PaperSizeHmmEnsemble();
+  const std::shared_ptr<const Ensemble> ensemble = BenchEnsemble(state.range(0));
   const Motion m = natmo::testing::SyntheticWalk(99, 3000);
   auto fs = ExtractFeatures(m, *MatchAnyProfile(m.skeleton));
   for (auto _ : state) benchmark::DoNotOptimize(score(*ensemble, *fs));
@@ -169,13 +190,13 @@ void OfflineClip(benchmark::State& state, Score score) {
 void BM_HmmEnsembleOffline(benchmark::State& state) {
   OfflineClip(state, [](const Ensemble& e, const FeatureSequence& f) { return ScoreFeatures(e, f); });
 }
-BENCHMARK(BM_HmmEnsembleOffline)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_HmmEnsembleOffline)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 // The whole verdict: members plus the windowed, tempo and coordination statistics.
 void BM_HmmEnsembleOfflineVerdict(benchmark::State& state) {
   OfflineClip(state, [](const Ensemble& e, const FeatureSequence& f) { return ScoreCanonicalFramesFromFeatures(e, f); });
 }
-BENCHMARK(BM_HmmEnsembleOfflineVerdict)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_HmmEnsembleOfflineVerdict)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 // One stream's per-frame cost in the daemon: StreamScorer over the whole ensemble, frame by
 // frame (every member's transition matrix is touched once per frame).
@@ -201,8 +222,9 @@ BENCHMARK(BM_HmmEnsembleStreaming)->Unit(benchmark::kMillisecond);
 // member by member (StreamScoreMany). A daemon message carries a few frames per call (250
 // streams at 30 fps and a 1 ms tick: ~8), a client that sends every stream at once all of
 // them. Frames per second over all streams.
+// Arg 2 picks the ensemble (BenchEnsemble).
 void BM_HmmEnsembleManyStreams(benchmark::State& state) {
-  const std::shared_ptr<const Ensemble> ensemble = PaperSizeHmmEnsemble();
+  const std::shared_ptr<const Ensemble> ensemble = BenchEnsemble(state.range(2));
   const int streams = static_cast<int>(state.range(0));
   const int batch_size = static_cast<int>(state.range(1));
   const Motion m = natmo::testing::SyntheticWalk(99, 300);
@@ -226,10 +248,14 @@ void BM_HmmEnsembleManyStreams(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(frames.size()) * streams);
 }
 BENCHMARK(BM_HmmEnsembleManyStreams)
-    ->Args({1, 0})
-    ->Args({250, 0})
-    ->Args({250, 8})
-    ->Args({250, 250})
+    ->Args({1, 0, 0})
+    ->Args({250, 0, 0})
+    ->Args({250, 8, 0})
+    ->Args({250, 250, 0})
+    ->Args({250, 0, 1})
+    ->Args({250, 8, 1})
+    ->Args({250, 32, 1})
+    ->Args({250, 250, 1})
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace

@@ -51,9 +51,12 @@ std::vector<Stream> Streams() {
   return out;
 }
 
-// Equal to 1e-9 of the value: a product's and a loop's summation orders differ in the
-// last bits of double, which float's forward recursion may round either way.
-void ExpectNear(double a, double b) { EXPECT_NEAR(a, b, 1e-9 * std::max(1.0, std::abs(b))); }
+// Equal to float rounding, 1e-6 of the value: a batch's HMM products (streams as rows,
+// the transitions' sparse part added column by column) sum in another order than one
+// stream's matrix-vector product, and the forward recursion runs in float. A batching
+// mistake (a frame of another stream, a wave out of order, a missed restart) moves a
+// score by far more.
+void ExpectNear(double a, double b) { EXPECT_NEAR(a, b, 1e-6 * std::max(1.0, std::abs(b))); }
 
 void ExpectSameResult(const StreamScorer::FrameResult& a, const StreamScorer::FrameResult& b) {
   EXPECT_EQ(a.frame, b.frame);

@@ -104,6 +104,72 @@ Sequences SampleHmm(const HmmParams& p, int sequences, int length, uint64_t seed
   return out;
 }
 
+// An HMM shaped like a trained one: every transition at the trainer's floor (1e-8) but a
+// few per row, which scoring splits into the floor and a sparse part (hmm.h).
+HmmParams FlooredHmm(int k, int d, uint64_t seed) {
+  std::mt19937_64 g(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  HmmParams p;
+  p.initial = Eigen::VectorXd::Constant(k, 1.0 / k);
+  p.transition = Eigen::MatrixXd::Constant(k, k, 1e-8);
+  for (int j = 0; j < k; ++j) {
+    p.transition(j, j) = 0.9;
+    for (int e = 0; e < 3; ++e) p.transition(j, static_cast<int>(u(g) * k) % k) += 0.1 * u(g);
+    p.transition.row(j) /= p.transition.row(j).sum();
+  }
+  p.means = Eigen::MatrixXd::NullaryExpr(k, d, [&] { return 4.0 * u(g) - 2.0; });
+  p.variances = Eigen::MatrixXd::NullaryExpr(k, d, [&] { return 0.05 + 0.3 * u(g); });
+  return p;
+}
+
+// The floor-plus-sparse product equals the dense double recursion (training's Forward) to
+// the float recursion's precision, one stream at a time (180 states: the gathered product)
+// and in batches (60 and 180 states: columns of streams added), with streams joining a
+// batch unstarted and one frame that underflows every emission.
+TEST(HmmTest, SparseTransitionsScoreAsTheDenseDoubleRecursion) {
+  for (const int k : {60, 180}) {
+    const HmmParams p = FlooredHmm(k, 6, 7);
+    const HmmModel model(p);
+    Sequences seqs = SampleHmm(p, 3, 50, 11);
+    seqs[1].row(20).setConstant(1e3);  // astronomically far from every state
+    for (size_t s = 0; s < seqs.size(); ++s) {
+      Eigen::MatrixXd log_b, alpha;
+      Eigen::VectorXd log_c, per_frame;
+      model.LogEmissions(seqs[s], &log_b);
+      const double exact = model.Forward(log_b, &alpha, &log_c);
+      const double total = model.LogLikelihood(seqs[s], &per_frame);
+      ASSERT_TRUE(std::isfinite(exact));
+      for (Eigen::Index t = 0; t < log_c.size(); ++t)
+        EXPECT_NEAR(per_frame[t], log_c[t], 1e-5 * std::max(1.0, std::abs(log_c[t]))) << k << " states, frame " << t;
+      EXPECT_NEAR(total, exact, 1e-6 * std::abs(exact)) << k;
+    }
+    // Batches: stream s starts at frame s (the others' first batch finds it unstarted).
+    std::vector<std::unique_ptr<StreamState>> states;
+    for (size_t s = 0; s < seqs.size(); ++s) states.push_back(model.NewStream());
+    for (int t = 0; t < 50; ++t) {
+      std::vector<StreamState*> in;
+      std::vector<size_t> which;
+      for (size_t s = 0; s < seqs.size(); ++s)
+        if (t >= static_cast<int>(s)) {
+          in.push_back(states[s].get());
+          which.push_back(s);
+        }
+      Eigen::MatrixXd x(in.size(), 6);
+      for (size_t r = 0; r < which.size(); ++r) x.row(r) = seqs[which[r]].row(t - static_cast<int>(which[r]));
+      std::vector<double> ll(in.size());
+      model.StepBatch(in.data(), x, ll.data());
+      for (size_t r = 0; r < which.size(); ++r) {
+        Eigen::MatrixXd log_b, alpha;
+        Eigen::VectorXd log_c;
+        model.LogEmissions(seqs[which[r]].topRows(t - static_cast<int>(which[r]) + 1), &log_b);
+        model.Forward(log_b, &alpha, &log_c);
+        const double want = log_c[log_c.size() - 1];
+        EXPECT_NEAR(ll[r], want, 1e-5 * std::max(1.0, std::abs(want))) << k << " states, stream " << which[r] << " frame " << t;
+      }
+    }
+  }
+}
+
 // Matches fitted states to true ones by nearest mean.
 std::vector<int> MatchStates(const Eigen::MatrixXd& truth, const Eigen::MatrixXd& fitted) {
   std::vector<int> m(truth.rows());

@@ -261,7 +261,7 @@ TEST_F(ServerTest, StreamScoreManyCallsAreLimited) {
 }
 
 // StreamScoreMany: logical streams interleaved over one call answer as separate StreamScore
-// calls do (every frame score and the summary, to 1e-9: a message's frames are scored as
+// calls do (every frame score and the summary, to float rounding: a message's frames are scored as
 // one batch, emissions as one product); an error ends only its own logical
 // stream; half-closing ends the rest; each logical stream holds a --max-streams slot, and
 // the slots come back when the call ends.
@@ -355,7 +355,8 @@ TEST_F(ServerTest, StreamScoreManyMultiplexesLogicalStreams) {
   for (size_t k = 0; k < inputs.size(); ++k) {
     const uint64_t id = 10 + k;
     ASSERT_EQ(frames[id].size(), expected_frames[k].size()) << id;
-    auto near = [](double a, double b) { return std::abs(a - b) <= 1e-9 * std::max(1.0, std::abs(b)); };
+    // Float rounding: a batch's HMM products sum in another order than one stream's.
+    auto near = [](double a, double b) { return std::abs(a - b) <= 1e-6 * std::max(1.0, std::abs(b)); };
     for (size_t f = 0; f < frames[id].size(); ++f) {
       EXPECT_EQ(frames[id][f].frame(), expected_frames[k][f].frame());
       EXPECT_TRUE(near(frames[id][f].score(), expected_frames[k][f].score())) << id << " frame " << f;
