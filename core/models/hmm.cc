@@ -63,9 +63,11 @@ void HmmModel::BuildSparseTransition() {
     }
     sparse_start_.push_back(static_cast<int>(sparse_from_.size()));
   }
-  // Measured on the embedded CMU model (natmo_bench): a gathered product beats the
-  // dense float GEMV of one stream only when very sparse (the 180-state member); a
-  // batch adds whole columns of streams, which pays off well before that.
+  // Measured (natmo_bench, A/B in turn): one stream's gathered product beats the dense
+  // float GEMV only when very sparse: the embedded model's 180-state member (2.2%) gains
+  // ~3% of the whole ensemble, the benchmark's one-iteration 180-state HMM (a few %)
+  // loses 25% of its speed. A batch adds whole columns of streams, which pays off at
+  // the 60-state members' ~15%.
   const double density = static_cast<double>(sparse_from_.size()) / static_cast<double>(k * k);
   sparse_step_ = density < kSparseStepDensity;
   sparse_batch_ = density < kSparseBatchDensity;
@@ -78,7 +80,7 @@ void HmmModel::Predict(const Eigen::VectorXf& alpha_prev, Eigen::VectorXf* out) 
   }
   const Eigen::Index k = p_.num_states();
   const float g = floor_f_.dot(alpha_prev.head(k));
-  out->setZero();  // padding
+  out->tail(out->size() - k).setZero();  // padding
   for (Eigen::Index i = 0; i < k; ++i) {
     float acc = g;
     for (int e = sparse_start_[i]; e < sparse_start_[i + 1]; ++e) acc += sparse_value_[e] * alpha_prev[sparse_from_[e]];

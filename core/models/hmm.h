@@ -62,7 +62,7 @@ class HmmModel final : public SequenceModel {
   void LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* x2, Eigen::VectorXd* out) const;
   // Densities of the transitions' sparse part below which it replaces the dense product
   // (BuildSparseTransition says why these).
-  static constexpr double kSparseStepDensity = 0.06, kSparseBatchDensity = 0.3;
+  static constexpr double kSparseStepDensity = 0.03, kSparseBatchDensity = 0.3;
   void BuildSparseTransition();
   // Scoring's transition product A^T alpha, dense or as a floor plus a sparse part.
   void Predict(const Eigen::VectorXf& alpha_prev, Eigen::VectorXf* out) const;

@@ -268,7 +268,7 @@ TEST(MixtureTest, ComponentsThatLoseTheirDataAreReseeded) {
 
 SldsParams TrueSlds() {
   SldsParams p;
-  p.initial = Eigen::Vector2d(0.5, 0.5);
+  p.initial = Eigen::VectorXd::Constant(2, 0.5);  // (a Vector2d temporary trips GCC 12's -Warray-bounds)
   p.transition.resize(2, 2);
   p.transition << 0.95, 0.05, 0.05, 0.95;
   p.init_means = Eigen::MatrixXd::Zero(2, 2);
