@@ -33,8 +33,10 @@ std::string CodeName(const Status& s) { return std::string(StatusCodeName(s.code
 // A streaming call's request message, parsed into an arena that is reset before each read.
 // A frame parses into a message per joint quaternion: on the heap those were ~30 mallocs a
 // frame and their frees on the next parse, ~8% of the daemon's CPU under 1,000 streams.
-// With the arena a read reuses the same block: no allocation once it has grown to fit.
-template <class Message>
+// With the arena a read reuses the same block: no allocation while a message fits it.
+// `kBlockBytes`: a StreamScore message (one frame, ~2 KB) or a StreamScoreMany one (a
+// 1 ms tick of 250 streams carries ~30 frames); one block per call, so it stays small.
+template <class Message, size_t kBlockBytes>
 class ArenaRequest {
  public:
   ArenaRequest() : block_(new char[kBlockBytes]), arena_(Options(block_.get())) {
@@ -46,16 +48,14 @@ class ArenaRequest {
     message_ = google::protobuf::Arena::CreateMessage<Message>(&arena_);
     return message_;
   }
-  const Message& operator*() const { return *message_; }
   const Message* operator->() const { return message_; }
 
  private:
-  static constexpr size_t kBlockBytes = 64 << 10;  // a 30-frame message of 31 joints fits
   static google::protobuf::ArenaOptions Options(char* block) {
     google::protobuf::ArenaOptions o;
     o.initial_block = block;
     o.initial_block_size = kBlockBytes;
-    o.max_block_size = 1 << 20;  // a 250-stream message grows it in few steps
+    o.max_block_size = 1 << 20;  // a larger message grows it in few steps
     return o;
   }
   std::unique_ptr<char[]> block_;  // before arena_: the arena uses it until destroyed
@@ -454,7 +454,7 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
   NaturalnessService* service_;
   grpc::CallbackServerContext* ctx_;
   double t0_ = 0;
-  ArenaRequest<v1::StreamScoreRequest> request_;
+  ArenaRequest<v1::StreamScoreRequest, 4 << 10> request_;
   LogicalStream stream_;
   std::vector<StreamScorer::FrameResult> ready_;
   bool slot_released_ = false;  // guarded by mu_
@@ -656,7 +656,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   NaturalnessService* service_;
   grpc::CallbackServerContext* ctx_;
   double t0_ = 0;
-  ArenaRequest<v1::StreamManyRequest> request_;
+  ArenaRequest<v1::StreamManyRequest, 64 << 10> request_;
   // Touched by OnReadDone (reads are serialized) and OnDone only.
   Streams streams_;
   std::vector<std::unique_ptr<StreamBatch>> batches_;  // this message's, one per model

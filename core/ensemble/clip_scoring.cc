@@ -277,7 +277,13 @@ void StreamBatch::Run() {
   ll_.setZero(static_cast<Eigen::Index>(entries_.size()), static_cast<Eigen::Index>(nm));
   std::vector<size_t> wave;
   std::vector<StreamState*> states;
-  Eigen::MatrixXd selected;
+  // A scoring thread's buffers, kept across runs: a run allocates nothing once they fit
+  // (an Eigen matrix reallocates at each new size, and sizes change member by member).
+  thread_local std::vector<double> selected_buffer, projected_buffer, ll_buffer;
+  auto fit = [](std::vector<double>* v, size_t n) {
+    if (v->size() < n) v->resize(n);
+    return v->data();
+  };
   // A scorer's wave_ == wave_id: it has a frame in the current wave. Ids are unique across
   // runs and threads, so a mark left by an earlier run never matches.
   static std::atomic<long long> next_wave_id{1};
@@ -304,13 +310,18 @@ void StreamBatch::Run() {
       }
       e0 = e;
       if (wave.empty()) continue;
-      selected.resize(static_cast<Eigen::Index>(wave.size()), static_cast<Eigen::Index>(m.columns.size()));
+      const auto rows = static_cast<Eigen::Index>(wave.size());
+      const auto cols = static_cast<Eigen::Index>(m.columns.size());
+      Eigen::Map<Eigen::MatrixXd> selected(fit(&selected_buffer, wave.size() * m.columns.size()), rows, cols);
       for (size_t w = 0; w < wave.size(); ++w)
         for (size_t c = 0; c < m.columns.size(); ++c)
           selected(static_cast<Eigen::Index>(w), static_cast<Eigen::Index>(c)) = entries_[wave[w]].pending.row[m.columns[c]];
-      const Eigen::MatrixXd x = m.pca.Project(selected);
-      Eigen::VectorXd ll(static_cast<Eigen::Index>(wave.size()));
-      m.model->StepBatch(states.data(), x, ll.data());
+      const Eigen::Index out_cols = m.pca.is_identity() ? 0 : m.pca.output_dims();
+      Eigen::Map<Eigen::MatrixXd> projected(fit(&projected_buffer, static_cast<size_t>(rows * out_cols)), rows, out_cols);
+      m.pca.ProjectInPlace(selected, projected);
+      double* ll = fit(&ll_buffer, wave.size());
+      if (m.pca.is_identity()) m.model->StepBatch(states.data(), selected, ll);
+      else m.model->StepBatch(states.data(), projected, ll);
       for (size_t w = 0; w < wave.size(); ++w)
         ll_(static_cast<Eigen::Index>(wave[w]), static_cast<Eigen::Index>(i)) = std::isfinite(ll[w]) ? ll[w] : -1e300;
     }

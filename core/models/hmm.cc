@@ -260,7 +260,7 @@ namespace {
 // allocates nothing once they fit (Eigen matrices would reallocate at every new size).
 struct BatchScratch {
   std::vector<double> x2, log_b, max_log_b;
-  std::vector<float> prev, next, b, floor_mass, group;
+  std::vector<float> prev, next, b, floor_mass, group, sums;
   template <class T>
   static T* Fit(std::vector<T>* v, Eigen::Index n) {
     if (static_cast<Eigen::Index>(v->size()) < n) v->resize(static_cast<size_t>(n));
@@ -339,7 +339,7 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
   b = b.array().max(-80.0f).exp();
   next.array() *= b.array();
   // Each stream's normalizer, then its filter back as a column of a group of 8.
-  Eigen::Map<Eigen::VectorXf> sums(BatchScratch::Fit(&w.floor_mass, batch), batch);  // floor_mass is done
+  Eigen::Map<Eigen::VectorXf> sums(BatchScratch::Fit(&w.sums, batch), batch);
   sums = next.rowwise().sum();
   for (Eigen::Index r0 = 0; r0 < batch; r0 += 8) {
     const Eigen::Index n = std::min<Eigen::Index>(8, batch - r0);

@@ -8,6 +8,13 @@ Eigen::MatrixXd Pca::Project(const Eigen::Ref<const Eigen::MatrixXd>& x) const {
   return ((x.rowwise() - mean).array().rowwise() * scale.array()).matrix() * components;
 }
 
+void Pca::ProjectInPlace(Eigen::Ref<Eigen::MatrixXd> x, Eigen::Ref<Eigen::MatrixXd> out) const {
+  if (is_identity()) return;
+  x.rowwise() -= mean;
+  if (scale.size() != 0) x.array().rowwise() *= scale.array();
+  out.noalias() = x * components;
+}
+
 void Pca::ProjectRow(const Eigen::Ref<const Eigen::RowVectorXd>& x, Eigen::VectorXd* out) const {
   if (is_identity()) {
     *out = x.transpose();

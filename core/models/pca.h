@@ -23,6 +23,9 @@ struct Pca {
   // ((x - mean) .* scale) * components, rows are frames. Identity returns x.
   Eigen::MatrixXd Project(const Eigen::Ref<const Eigen::MatrixXd>& x) const;
   void ProjectRow(const Eigen::Ref<const Eigen::RowVectorXd>& x, Eigen::VectorXd* out) const;
+  // Project without allocating: centres and scales `x` in place, the product into `out`
+  // (output_dims() columns; unused for the identity, whose projection is `x` itself).
+  void ProjectInPlace(Eigen::Ref<Eigen::MatrixXd> x, Eigen::Ref<Eigen::MatrixXd> out) const;
   Status Validate() const;
 };
 
