@@ -42,6 +42,7 @@ struct BenchLoadOptions {
   int channels = 0;
   int multiplex = 0;     // logical streams per StreamScoreMany call; 0 = one StreamScore call each
   double tick_ms = 1.0;  // with --multiplex: frames due within a tick travel in one message
+  bool grouped_phases = false;  // with --multiplex: a call's streams fall due together (worst case)
   double warmup_seconds = 0;
   bool json = false;
 };
@@ -322,6 +323,21 @@ class LoadManyCall final : public LoadCall<v1::StreamManyRequest, v1::StreamMany
   std::string first_error_;
 };
 
+// Which call carries logical stream g (whose frames fall due at phase g / N of the
+// period), and its index there. Spread (the default): call g mod C, so every call's
+// streams are spread over the whole period, as independent clients' would be. Grouped:
+// calls take consecutive runs of g, so each call's streams fall due together within its
+// 1/C of the period and one call at a time carries the whole load (the worst case for a
+// server that reads each call on one thread at a time).
+std::pair<int, int> CallOf(const BenchLoadOptions& o, int calls, int g) {
+  if (o.grouped_phases) return {g / o.multiplex, g % o.multiplex};
+  return {g % calls, g / calls};
+}
+int CallSize(const BenchLoadOptions& o, int calls, int c) {
+  if (o.grouped_phases) return std::min(o.multiplex, o.streams - c * o.multiplex);
+  return o.streams / calls + (c < o.streams % calls ? 1 : 0);
+}
+
 nlohmann::json Summarize(std::vector<double>& ms, double seconds, size_t count) {
   return {{"count", count}, {"per_second", count / seconds},  {"p50_ms", Percentile(ms, 0.50)},
           {"p99_ms", Percentile(ms, 0.99)}, {"p999_ms", Percentile(ms, 0.999)},
@@ -399,8 +415,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
       streams.push_back(std::make_unique<LoadStream>(stubs[i % stubs.size()].get(), start, &*frames, o.rate / kFeatureRate, ticks));
   } else {
     for (int c = 0; c < many_calls; ++c)
-      calls.push_back(std::make_unique<LoadManyCall>(stubs[c % stubs.size()].get(), start,
-                                                     std::min(o.multiplex, o.streams - c * o.multiplex),
+      calls.push_back(std::make_unique<LoadManyCall>(stubs[c % stubs.size()].get(), start, CallSize(o, many_calls, c),
                                                      o.rate / kFeatureRate, ticks));
   }
 
@@ -452,21 +467,18 @@ int RunBenchLoad(const BenchLoadOptions& o) {
     for (size_t tk = 1; remaining > 0; ++tk) {
       const double now_s = static_cast<double>(tk) * tick;
       std::this_thread::sleep_until(t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(now_s)));
-      for (size_t c = 0; c < calls.size(); ++c) {
-        const size_t first = c * static_cast<size_t>(o.multiplex);
-        const size_t last = std::min(next.size(), first + static_cast<size_t>(o.multiplex));
-        for (size_t g = first; g < last; ++g) {
-          const double offset = static_cast<double>(g) / static_cast<double>(next.size());
-          while (next[g] < ticks && (static_cast<double>(next[g]) + offset) * period <= now_s) {
-            const auto due = t0 + std::chrono::duration_cast<Clock::duration>(
-                                      std::chrono::duration<double>((static_cast<double>(next[g]) + offset) * period));
-            calls[c]->Add(static_cast<int>(g - first), (*frames)[next[g] % frames->size()], due);
-            ++next[g];
-            --remaining;
-          }
+      for (size_t g = 0; g < next.size(); ++g) {
+        const double offset = static_cast<double>(g) / static_cast<double>(next.size());
+        const auto [c, local] = CallOf(o, many_calls, static_cast<int>(g));
+        while (next[g] < ticks && (static_cast<double>(next[g]) + offset) * period <= now_s) {
+          const auto due = t0 + std::chrono::duration_cast<Clock::duration>(
+                                    std::chrono::duration<double>((static_cast<double>(next[g]) + offset) * period));
+          calls[c]->Add(local, (*frames)[next[g] % frames->size()], due);
+          ++next[g];
+          --remaining;
         }
-        calls[c]->Flush();
       }
+      for (auto& c : calls) c->Flush();
     }
   } else {
     std::this_thread::sleep_until(measure_from + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(o.seconds)));
@@ -538,6 +550,14 @@ int RunBenchLoad(const BenchLoadOptions& o) {
       out["streams"]["multiplex"] = o.multiplex;
       out["streams"]["calls"] = many_calls;
       out["streams"]["tick_ms"] = o.tick_ms;
+      out["streams"]["phases"] = o.grouped_phases ? "grouped" : "spread";
+      nlohmann::json per_call = nlohmann::json::array(), sent_per_call = nlohmann::json::array();
+      for (int c = 0; c < many_calls; ++c) {
+        per_call.push_back(CallSize(o, many_calls, c));
+        sent_per_call.push_back(calls[c]->sent());
+      }
+      out["streams"]["streams_per_call"] = per_call;
+      out["streams"]["frames_sent_per_call"] = sent_per_call;
     }
   }
   if (o.unary > 0) {
@@ -609,6 +629,9 @@ void AddBenchLoadCommand(CLI::App& app, int* exit_code) {
                   "With --multiplex: frames that fall due within a tick go in one message; latency counts from "
                   "when each fell due")
       ->capture_default_str();
+  cmd->add_flag("--grouped-phases", o->grouped_phases,
+                "With --multiplex: each call carries streams that fall due together (consecutive phases), so one "
+                "call at a time holds the whole load; default: each call's streams spread over the frame period");
   AddMotionFileOptions(cmd, &o->motion);
   cmd->add_flag("--json", o->json, "Print JSON");
   cmd->callback([o, exit_code] { *exit_code = RunBenchLoad(*o); });
