@@ -9,12 +9,15 @@
 namespace natmo::server {
 
 namespace {
-Result<Eigen::Quaterniond> QuatFromProto(const v1::Quaternion& q, const std::string& where) {
+// `where()` names the quaternion in an error; it is called only then, so a good frame
+// builds no strings (they were most of the streaming path's allocations).
+template <class Where>
+Result<Eigen::Quaterniond> QuatFromProto(const v1::Quaternion& q, const Where& where) {
   Eigen::Quaterniond r(q.w(), q.x(), q.y(), q.z());
-  if (!r.coeffs().allFinite()) return InvalidArgument(where + ": quaternion is not finite");
+  if (!r.coeffs().allFinite()) return InvalidArgument(where() + ": quaternion is not finite");
   const double n = r.norm();
   if (std::abs(n - 1.0) > 1e-3)
-    return InvalidArgument(where + ": quaternion norm is " + std::to_string(n) + ", not 1");
+    return InvalidArgument(where() + ": quaternion norm is " + std::to_string(n) + ", not 1");
   return r.normalized();
 }
 
@@ -23,19 +26,23 @@ std::string MemberKind(const Member& m) {
 }
 }  // namespace
 
-Result<CanonicalFrame> FrameFromProto(const v1::Frame& f, const SkeletonProfile& profile, const std::string& where) {
+Result<CanonicalFrame> FrameFromProto(const v1::Frame& f, const SkeletonProfile& profile, std::string_view what,
+                                      int64_t index) {
+  const auto where = [&] { return std::string(what) + " " + std::to_string(index); };
   if (f.joints_size() != kNumCanonicalJoints)
-    return InvalidArgument(where + ": " + std::to_string(f.joints_size()) + " joint rotations; the 18 canonical joints are needed");
+    return InvalidArgument(where() + ": " + std::to_string(f.joints_size()) +
+                           " joint rotations; the 18 canonical joints are needed");
   CanonicalFrame cf;
   const Eigen::Vector3d p(f.root_position().x(), f.root_position().y(), f.root_position().z());
-  if (!p.allFinite()) return InvalidArgument(where + ": root position is not finite");
+  if (!p.allFinite()) return InvalidArgument(where() + ": root position is not finite");
   cf.root_position = p;
   if (f.has_root_rotation()) {
-    NATMO_ASSIGN_OR_RETURN(cf.root_rotation, QuatFromProto(f.root_rotation(), where + ", root rotation"));
+    NATMO_ASSIGN_OR_RETURN(cf.root_rotation, QuatFromProto(f.root_rotation(), [&] { return where() + ", root rotation"; }));
   }
   for (int c = 0; c < kNumCanonicalJoints; ++c) {
-    NATMO_ASSIGN_OR_RETURN(Eigen::Quaterniond q,
-                           QuatFromProto(f.joints(c), where + ", joint " + std::string(CanonicalJointName(c))));
+    NATMO_ASSIGN_OR_RETURN(Eigen::Quaterniond q, QuatFromProto(f.joints(c), [&] {
+                             return where() + ", joint " + std::string(CanonicalJointName(c));
+                           }));
     cf.local[c] = profile.reference[c].conjugate() * q;
   }
   return cf;
@@ -72,7 +79,7 @@ Result<std::vector<CanonicalFrame>> ClipFrames(const v1::Clip& clip, const Ensem
     std::vector<CanonicalFrame> in;
     in.reserve(sm.frames_size());
     for (int i = 0; i < sm.frames_size(); ++i) {
-      NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(sm.frames(i), ensemble.profile(), "frame " + std::to_string(i)));
+      NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(sm.frames(i), ensemble.profile(), "frame", i));
       in.push_back(f);
     }
     return ResampleCanonicalFrames(in, sm.frame_rate());

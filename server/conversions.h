@@ -1,6 +1,8 @@
 // Request messages -> motion / canonical frames, and scores -> response messages.
 #pragma once
 
+#include <string>
+#include <string_view>
 #include <vector>
 
 #include "core/common/status.h"
@@ -18,8 +20,10 @@ struct Limits {
 };
 
 // A request frame as a CanonicalFrame: 18 joints, finite, unit (normalised when within
-// 1e-3), the profile's reference rotations applied. `where` prefixes errors.
-Result<CanonicalFrame> FrameFromProto(const v1::Frame& f, const SkeletonProfile& profile, const std::string& where);
+// 1e-3), the profile's reference rotations applied. Errors begin "<what> <index>" (built
+// only on error: a frame that passes allocates nothing here).
+Result<CanonicalFrame> FrameFromProto(const v1::Frame& f, const SkeletonProfile& profile, std::string_view what,
+                                      int64_t index);
 
 // Canonical frames of a clip at 30 Hz, from either source. Checks the frame limit.
 Result<std::vector<CanonicalFrame>> ClipFrames(const v1::Clip& clip, const Ensemble& ensemble, const Limits& limits,

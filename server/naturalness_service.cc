@@ -30,24 +30,25 @@ Status CheckDeadline(grpc::CallbackServerContext* ctx) {
 
 std::string CodeName(const Status& s) { return std::string(StatusCodeName(s.code())); }
 
-// A streaming call's request message, parsed into an arena that is reset before each read.
-// A frame parses into a message per joint quaternion: on the heap those were ~30 mallocs a
-// frame and their frees on the next parse, ~8% of the daemon's CPU under 1,000 streams.
-// With the arena a read reuses the same block: no allocation while a message fits it.
-// `kBlockBytes`: a StreamScore message (one frame, ~2 KB) or a StreamScoreMany one (a
-// 1 ms tick of 250 streams carries ~30 frames); one block per call, so it stays small.
+// A streaming message in its own arena, reset before each reuse: requests are parsed into
+// one, answers built in one. A frame parses into a message per joint quaternion and an
+// answer is three objects (answer, frame score, worst member's name): on the heap those
+// were ~30 mallocs a frame and their frees (~8% of the daemon's CPU under 1,000 streams).
+// Reused, the arena's first block serves every message that fits it: no allocation.
+// `kBlockBytes`: sized per message kind (one block per call or queued answer: small).
 template <class Message, size_t kBlockBytes>
-class ArenaRequest {
+class ArenaMessage {
  public:
-  ArenaRequest() : block_(new char[kBlockBytes]), arena_(Options(block_.get())) {
+  ArenaMessage() : block_(new char[kBlockBytes]), arena_(Options(block_.get())) {
     message_ = google::protobuf::Arena::CreateMessage<Message>(&arena_);
   }
-  // The message for the next read: the previous one's contents are gone.
+  // The message for the next use: the previous one's contents are gone.
   Message* Fresh() {
     arena_.Reset();
     message_ = google::protobuf::Arena::CreateMessage<Message>(&arena_);
     return message_;
   }
+  Message* get() { return message_; }
   const Message* operator->() const { return message_; }
 
  private:
@@ -237,7 +238,7 @@ class LogicalStream {
     const double rate = st.frame_rate() > 0 ? st.frame_rate() : kFeatureRate;
     if (!std::isfinite(rate) || rate > 10000) return InvalidArgument("frame_rate must be between 0 and 10000 Hz");
     member_frames_ = st.member_frames();
-    scorer_ = std::make_unique<StreamScorer>(model_->ensemble, rate);
+    scorer_ = std::make_unique<StreamScorer>(model_->ensemble, rate, member_frames_);
     return Status::Ok();
   }
 
@@ -247,8 +248,7 @@ class LogicalStream {
     if (!scorer_) return InvalidArgument("the first stream message must be StreamStart");
     if (++frames_in_ > limits_.max_frames)
       return ResourceExhausted("stream exceeds the server's limit of " + std::to_string(limits_.max_frames) + " frames");
-    NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(frame, model_->ensemble->profile(),
-                                                            "stream frame " + std::to_string(frames_in_ - 1)));
+    NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(frame, model_->ensemble->profile(), "stream frame", frames_in_ - 1));
     return scorer_->Push(f, ready, batch);
   }
 
@@ -283,18 +283,22 @@ class LogicalStream {
 // The write side of both streaming reactors: answers queue up and go out one write at a
 // time; the call finishes once the queue has drained (or at once when the client is gone).
 // Each queued message remembers when the input that produced it arrived and how many frame
-// answers it holds, for the per-frame latency histogram. Subclasses hold mu_ around
-// Enqueue and RequestFinish.
-template <class Request, class Response>
+// answers it holds, for the per-frame latency histogram. Answers are built in pooled arena
+// messages (TakeResponseLocked), which go back to the pool once written. Subclasses hold
+// mu_ around TakeResponseLocked, Enqueue and RequestFinish.
+template <class Request, class Response, size_t kResponseBlockBytes>
 class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
  public:
+  using Pooled = ArenaMessage<Response, kResponseBlockBytes>;
+
   void OnWriteDone(bool ok) override {
     std::lock_guard<std::mutex> lock(mu_);
-    const Outgoing& front = queue_.front();
+    Outgoing& front = queue_.front();
     if (ok && front.frames > 0) {
       const double latency = Now() - front.arrived;  // arrival -> answer written
       for (int i = 0; i < front.frames; ++i) metrics_->FrameLatency(latency);
     }
+    if (spare_.size() < kMaxSpare) spare_.push_back(std::move(front.message));
     queue_.pop_front();
     if (!ok) {  // the client went away; nothing more can be written
       queue_.clear();
@@ -303,7 +307,7 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
     }
     AfterWriteLocked();
     if (!queue_.empty()) {
-      this->StartWrite(&queue_.front().message);
+      this->StartWrite(queue_.front().message->get());
     } else if (finish_pending_ && !finished_) {
       FinishLocked(ToGrpcStatus(final_status_));
     }
@@ -317,11 +321,20 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
   // With mu_ held, after each successful write.
   virtual void AfterWriteLocked() {}
 
+  // With mu_ held: an empty response to fill (outside the lock too) and Enqueue.
+  std::unique_ptr<Pooled> TakeResponseLocked() {
+    if (spare_.empty()) return std::make_unique<Pooled>();
+    std::unique_ptr<Pooled> r = std::move(spare_.back());
+    spare_.pop_back();
+    r->Fresh();
+    return r;
+  }
+
   // With mu_ held. `arrived`: when the input behind this message arrived (0: none).
-  void Enqueue(Response resp, double arrived, int frames) {
+  void Enqueue(std::unique_ptr<Pooled> resp, double arrived, int frames) {
     if (finished_) return;
     queue_.push_back({std::move(resp), arrived, frames});
-    if (queue_.size() == 1) this->StartWrite(&queue_.front().message);
+    if (queue_.size() == 1) this->StartWrite(queue_.front().message->get());
   }
 
   // With mu_ held: finish with `s` once the queued writes are out.
@@ -340,8 +353,11 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
   std::mutex mu_;
 
  private:
+  // Written responses kept for reuse: a burst's worth; a client that stops reading pauses
+  // the reads (StreamScoreMany) instead of growing this.
+  static constexpr size_t kMaxSpare = 8;
   struct Outgoing {
-    Response message;
+    std::unique_ptr<Pooled> message;
     double arrived = 0;
     int frames = 0;
   };
@@ -351,6 +367,7 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
     this->Finish(s);
   }
   std::deque<Outgoing> queue_;
+  std::vector<std::unique_ptr<Pooled>> spare_;
   bool finish_pending_ = false, finished_ = false;
   Status final_status_;
 };
@@ -358,7 +375,8 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
 // --------------------------------------------------------------------------------------
 // StreamScore: one reactor per call. Reads and writes run on gRPC's threads; the mutex
 // guards the write queue and the finish state.
-class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::StreamScoreResponse> {
+// A frame's answer is ~100 bytes; the summary, at the end, may take more blocks.
+class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::StreamScoreResponse, 1 << 10> {
  public:
   StreamReactor(NaturalnessService* service, grpc::CallbackServerContext* ctx)
       : AnsweringReactor(service->metrics_), service_(service), ctx_(ctx), stream_(service->registry_, service->limits_) {
@@ -418,22 +436,24 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
     if (ready_.empty()) return;
     std::lock_guard<std::mutex> lock(mu_);
     for (const auto& r : ready_) {
-      v1::StreamScoreResponse resp;
-      stream_.FillFrame(r, resp.mutable_frame());
+      std::unique_ptr<Pooled> resp = TakeResponseLocked();
+      stream_.FillFrame(r, resp->get()->mutable_frame());
       Enqueue(std::move(resp), arrived, 1);
     }
     metrics_->FramesScored(static_cast<double>(ready_.size()));
   }
 
   void OnClientDone() {
-    v1::StreamScoreResponse resp;
-    Status s = stream_.End(&ready_, resp.mutable_summary());
+    v1::ScoreSequenceResponse summary;  // once a stream: the heap is fine
+    Status s = stream_.End(&ready_, &summary);
     if (!s.ok()) {
       Fail(s);
       return;
     }
     Emit(Now());
     std::lock_guard<std::mutex> lock(mu_);
+    std::unique_ptr<Pooled> resp = TakeResponseLocked();
+    *resp->get()->mutable_summary() = std::move(summary);
     Enqueue(std::move(resp), 0, 0);
     RequestFinish(Status::Ok());
   }
@@ -454,7 +474,7 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
   NaturalnessService* service_;
   grpc::CallbackServerContext* ctx_;
   double t0_ = 0;
-  ArenaRequest<v1::StreamScoreRequest, 4 << 10> request_;
+  ArenaMessage<v1::StreamScoreRequest, 4 << 10> request_;
   LogicalStream stream_;
   std::vector<StreamScorer::FrameResult> ready_;
   bool slot_released_ = false;  // guarded by mu_
@@ -468,7 +488,8 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
 // before anything that needs a logical stream's finished state (its end, its error).
 // When more than kMaxQueued responses wait for a client that does not read, reading
 // pauses until the queue has half drained, so a slow reader costs bounded memory.
-class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v1::StreamManyResponse> {
+// A 1 ms tick's answers (~8-30 frames at ~150 bytes each) fit the first block.
+class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v1::StreamManyResponse, 16 << 10> {
  public:
   static constexpr size_t kMaxQueued = 64;
 
@@ -489,7 +510,10 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
 
   void OnReadDone(bool ok) override {
     const double arrived = Now();
-    resp_.Clear();
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (!resp_) resp_ = TakeResponseLocked();  // else the last message's, unsent (empty)
+    }
     frames_ = 0;
     if (ok) {
       for (const auto& item : request_->items()) Handle(item);
@@ -498,10 +522,12 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
       for (auto& [id, logical] : streams_) End(id, logical.get());
       CloseAll();
     }
-    batches_.clear();
+    // The batch (empty again) serves the next message; several models' batches are not
+    // kept, so a call whose streams moved to a reloaded model lets the old one go.
+    if (batches_.size() > 1) batches_.clear();
     metrics_->FramesScored(frames_);
     std::lock_guard<std::mutex> lock(mu_);
-    if (resp_.answers_size() > 0) Enqueue(std::move(resp_), arrived, frames_);
+    if (resp_->get()->answers_size() > 0) Enqueue(std::move(resp_), arrived, frames_);
     if (!ok) {
       RequestFinish(Status::Ok());
     } else if (finished()) {
@@ -595,7 +621,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
 
   void Answer(uint64_t id, const LogicalStream& stream, std::vector<StreamScorer::FrameResult>* results) {
     for (const auto& r : *results) {
-      auto* a = resp_.add_answers();
+      auto* a = resp_->get()->add_answers();
       a->set_stream(id);
       stream.FillFrame(r, a->mutable_frame());
     }
@@ -608,13 +634,13 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     v1::ScoreSequenceResponse summary;
     Status s = l->stream.End(&l->answers, &summary);
     if (!s.ok()) {
-      auto* a = resp_.add_answers();
+      auto* a = resp_->get()->add_answers();
       a->set_stream(id);
       FillError(s, a->mutable_error());
       return;
     }
     Answer(id, l->stream, &l->answers);
-    auto* a = resp_.add_answers();
+    auto* a = resp_->get()->add_answers();
     a->set_stream(id);
     *a->mutable_summary() = std::move(summary);
   }
@@ -625,7 +651,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     auto it = streams_.find(id);
     if (it != streams_.end()) Flush();
     if (s.code() != StatusCode::kCancelled) spdlog::info("StreamScoreMany from {}: stream {}: {}", ctx_->peer(), id, s.ToString());
-    auto* a = resp_.add_answers();
+    auto* a = resp_->get()->add_answers();
     a->set_stream(id);
     FillError(s, a->mutable_error());
     if (it != streams_.end()) Close(it);
@@ -656,12 +682,12 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   NaturalnessService* service_;
   grpc::CallbackServerContext* ctx_;
   double t0_ = 0;
-  ArenaRequest<v1::StreamManyRequest, 64 << 10> request_;
+  ArenaMessage<v1::StreamManyRequest, 64 << 10> request_;
   // Touched by OnReadDone (reads are serialized) and OnDone only.
   Streams streams_;
-  std::vector<std::unique_ptr<StreamBatch>> batches_;  // this message's, one per model
+  std::vector<std::unique_ptr<StreamBatch>> batches_;  // one per model in this message
   std::vector<uint64_t> queued_;                       // logical streams with frames in them
-  v1::StreamManyResponse resp_;
+  std::unique_ptr<Pooled> resp_;  // this message's answers (pooled; null once enqueued)
   int frames_ = 0;
   bool holds_call_slot_ = true;  // under --max-many-calls
   bool read_paused_ = false;     // guarded by mu_

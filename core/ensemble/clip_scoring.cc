@@ -138,10 +138,11 @@ namespace {
 constexpr const char* kWaitingInBatch = "the stream's last frames wait in a StreamBatch that has not run";
 }  // namespace
 
-StreamScorer::StreamScorer(std::shared_ptr<const Ensemble> ensemble, double input_rate)
+StreamScorer::StreamScorer(std::shared_ptr<const Ensemble> ensemble, double input_rate, bool member_scores)
     : ensemble_(std::move(ensemble)),
       input_rate_(input_rate),
       step_(input_rate / kFeatureRate),
+      keep_member_scores_(member_scores),
       stats_(*ensemble_) {
   const auto& members = ensemble_->members();
   states_.resize(members.size());
@@ -245,7 +246,7 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
   r.frame = t;
   r.score = std::numeric_limits<double>::infinity();
   r.running_score = std::numeric_limits<double>::infinity();
-  r.member_scores.assign(members.size(), std::numeric_limits<double>::infinity());
+  if (keep_member_scores_) r.member_scores.assign(members.size(), std::numeric_limits<double>::infinity());
   for (Eigen::Index i = 0; i < nm; ++i) {
     const Member& m = members[i];
     ll_t[i] = member_ll[i];
@@ -259,7 +260,7 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
     for (int k = a; k <= t; ++k) sum += slot(k)[i];
     const double mean = sum / (t + 1 - a);
     const double ws = (mean - m.norm.window_mean) / m.norm.window_stddev;
-    r.member_scores[i] = ws;
+    if (keep_member_scores_) r.member_scores[i] = ws;
     if (ws < r.score) {
       r.score = ws;
       r.worst_member = static_cast<int>(i);
@@ -274,9 +275,9 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
 void StreamBatch::Run() {
   const auto& members = ensemble_->members();
   const size_t nm = members.size();
-  ll_.setZero(static_cast<Eigen::Index>(entries_.size()), static_cast<Eigen::Index>(nm));
-  std::vector<size_t> wave;
-  std::vector<StreamState*> states;
+  ll_.assign(entries_.size() * nm, 0.0);
+  std::vector<size_t>& wave = wave_;
+  std::vector<StreamState*>& states = wave_states_;
   // A scoring thread's buffers, kept across runs: a run allocates nothing once they fit
   // (an Eigen matrix reallocates at each new size, and sizes change member by member).
   thread_local std::vector<double> selected_buffer, projected_buffer, ll_buffer;
@@ -323,14 +324,10 @@ void StreamBatch::Run() {
       if (m.pca.is_identity()) m.model->StepBatch(states.data(), selected, ll);
       else m.model->StepBatch(states.data(), projected, ll);
       for (size_t w = 0; w < wave.size(); ++w)
-        ll_(static_cast<Eigen::Index>(wave[w]), static_cast<Eigen::Index>(i)) = std::isfinite(ll[w]) ? ll[w] : -1e300;
+        ll_[wave[w] * nm + i] = std::isfinite(ll[w]) ? ll[w] : -1e300;
     }
   }
-  std::vector<double> row(nm);
-  for (size_t e = 0; e < entries_.size(); ++e) {
-    for (size_t i = 0; i < nm; ++i) row[i] = ll_(static_cast<Eigen::Index>(e), static_cast<Eigen::Index>(i));
-    entries_[e].scorer->Finalize(entries_[e].pending, row.data());
-  }
+  for (size_t e = 0; e < entries_.size(); ++e) entries_[e].scorer->Finalize(entries_[e].pending, ll_.data() + e * nm);
   entries_.clear();
 }
 

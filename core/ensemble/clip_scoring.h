@@ -107,10 +107,12 @@ class StreamScorer {
     double score = 0.0;
     int worst_member = -1;
     double running_score = 0.0;
-    std::vector<double> member_scores;  // trailing-window normalized, per member
+    std::vector<double> member_scores;  // trailing-window normalized, per member (when kept)
   };
 
-  StreamScorer(std::shared_ptr<const Ensemble> ensemble, double input_rate);
+  // `member_scores`: fill FrameResult::member_scores (a vector per frame: a daemon keeps
+  // them only for clients that asked for every member's per-frame scores).
+  StreamScorer(std::shared_ptr<const Ensemble> ensemble, double input_rate, bool member_scores = true);
   // Adds one input frame; appends the results that became ready (usually one per 30 Hz frame).
   // With a `batch`, the members' work waits for batch->Run(), which appends the results.
   Status Push(const CanonicalFrame& frame, std::vector<FrameResult>* ready, StreamBatch* batch = nullptr);
@@ -144,6 +146,7 @@ class StreamScorer {
   double step_;              // input frames per output frame
   double next_out_ = 0.0;    // next output time, in input-frame units
   long long in_count_ = 0;
+  bool keep_member_scores_;
   CanonicalFrame last_in_;
   std::vector<CanonicalFrame> window_;  // up to 3 model-rate frames: t-1, t, t+1
   std::vector<std::unique_ptr<StreamState>> states_;
@@ -186,7 +189,11 @@ class StreamBatch {
   };
   std::shared_ptr<const Ensemble> ensemble_;
   std::vector<Entry> entries_;
-  Eigen::MatrixXd ll_;  // entries x members
+  // Run's buffers, kept with the batch: a batch reused message after message allocates
+  // nothing once they fit.
+  std::vector<double> ll_;  // entries x members, row-major
+  std::vector<size_t> wave_;
+  std::vector<StreamState*> wave_states_;
 };
 
 }  // namespace natmo

@@ -58,11 +58,16 @@ std::vector<Stream> Streams() {
 // score by far more.
 void ExpectNear(double a, double b) { EXPECT_NEAR(a, b, 1e-6 * std::max(1.0, std::abs(b))); }
 
-void ExpectSameResult(const StreamScorer::FrameResult& a, const StreamScorer::FrameResult& b) {
+// `a` may leave out the member scores (a scorer told not to keep them).
+void ExpectSameResult(const StreamScorer::FrameResult& a, const StreamScorer::FrameResult& b, bool with_members = true) {
   EXPECT_EQ(a.frame, b.frame);
   ExpectNear(a.score, b.score);
   EXPECT_EQ(a.worst_member, b.worst_member);
   ExpectNear(a.running_score, b.running_score);
+  if (!with_members) {
+    EXPECT_TRUE(a.member_scores.empty());
+    return;
+  }
   ASSERT_EQ(a.member_scores.size(), b.member_scores.size());
   for (size_t i = 0; i < a.member_scores.size(); ++i) ExpectNear(a.member_scores[i], b.member_scores[i]);
 }
@@ -83,13 +88,17 @@ TEST_P(StreamBatchFamilyTest, BatchedStreamsScoreAsAlone) {
   EXPECT_FALSE(alone_summary[0].sequence.frames == 0);
   ASSERT_FALSE(alone_summary[0].splits.empty());  // the crossing happened
 
+  // The last stream keeps no member scores (as the daemon's streams that did not ask for
+  // them); one batch serves every round, as a daemon's call reuses it message after message.
+  const size_t lean = streams.size() - 1;
   std::vector<std::unique_ptr<StreamScorer>> scorers;
-  for (const auto& s : streams) scorers.push_back(std::make_unique<StreamScorer>(ensemble, s.rate));
+  for (size_t s = 0; s < streams.size(); ++s)
+    scorers.push_back(std::make_unique<StreamScorer>(ensemble, streams[s].rate, s != lean));
   std::vector<std::vector<StreamScorer::FrameResult>> batched(streams.size());
   std::vector<size_t> next(streams.size(), 0);
   bool more = true;
+  StreamBatch batch(ensemble);
   for (int round = 0; more; ++round) {
-    StreamBatch batch(ensemble);
     more = false;
     for (size_t s = 0; s < streams.size(); ++s) {
       const size_t take = 1 + (round + s) % 3;  // 1 to 3 frames of each stream per batch
@@ -111,7 +120,7 @@ TEST_P(StreamBatchFamilyTest, BatchedStreamsScoreAsAlone) {
   for (size_t s = 0; s < streams.size(); ++s) {
     ASSERT_TRUE(scorers[s]->Finish(&batched[s]).ok());
     ASSERT_EQ(batched[s].size(), alone[s].size()) << s;
-    for (size_t i = 0; i < alone[s].size(); ++i) ExpectSameResult(batched[s][i], alone[s][i]);
+    for (size_t i = 0; i < alone[s].size(); ++i) ExpectSameResult(batched[s][i], alone[s][i], s != lean);
     auto summary = scorers[s]->Summary();
     ASSERT_TRUE(summary.ok()) << summary.status().ToString();
     ExpectNear(summary->score, alone_summary[s].score);
