@@ -7,6 +7,11 @@ option(NATMO_BUILD_BENCHMARKS "Build the Google Benchmark targets" ON)
 option(NATMO_BUILD_FUZZERS "Build libFuzzer targets (needs clang)" OFF)
 option(NATMO_WERROR "Treat warnings as errors (CI)" OFF)
 set(NATMO_SANITIZE "" CACHE STRING "Sanitizers to enable, e.g. address,undefined")
+# Optimisation flag for client/ and tests/ alone (e.g. -O0). The sanitizer tree of
+# scripts/test uses -O0 there: the CLI tools and tests are about half of its compile time
+# (CLI11, JSON and gRPC templates) and run none of the hot code, which core/ and server/
+# keep at the build type's level.
+set(NATMO_GLUE_OPT "" CACHE STRING "Optimisation flag for client/ and tests/ only (empty: the build type's)")
 # Vector ISA for the numeric kernels (AVX2 + FMA = x86-64-v3: every x86 server since
 # 2013). Set to "" for a generic x86-64 build.
 set(NATMO_ARCH "x86-64-v3" CACHE STRING "Value for -march (empty: compiler default)")

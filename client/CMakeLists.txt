@@ -1,3 +1,8 @@
+# NATMO_GLUE_OPT (top-level CMakeLists.txt): comes after the build type's flag, so it wins.
+if(NATMO_GLUE_OPT)
+  add_compile_options(${NATMO_GLUE_OPT})
+endif()
+
 # C++ client library (links the runtime core for file helpers, never training code).
 add_library(natmo_client lib/natmo_client.cc)
 target_link_libraries(natmo_client PUBLIC natmo_runtime natmo_grpc_proto)

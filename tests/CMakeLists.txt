@@ -1,3 +1,8 @@
+# NATMO_GLUE_OPT (top-level CMakeLists.txt): comes after the build type's flag, so it wins.
+if(NATMO_GLUE_OPT)
+  add_compile_options(${NATMO_GLUE_OPT})
+endif()
+
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
