@@ -42,7 +42,7 @@ struct BenchLoadOptions {
   int channels = 0;
   int multiplex = 0;     // logical streams per StreamScoreMany call; 0 = one StreamScore call each
   double tick_ms = 1.0;  // with --multiplex: frames due within a tick travel in one message
-  bool grouped_phases = false;  // with --multiplex: a call's streams fall due together (worst case)
+  std::string phases = "grouped";  // with --multiplex: how streams' phases map to calls (CallOf)
   double warmup_seconds = 0;
   bool json = false;
 };
@@ -324,17 +324,17 @@ class LoadManyCall final : public LoadCall<v1::StreamManyRequest, v1::StreamMany
 };
 
 // Which call carries logical stream g (whose frames fall due at phase g / N of the
-// period), and its index there. Spread (the default): call g mod C, so every call's
-// streams are spread over the whole period, as independent clients' would be. Grouped:
-// calls take consecutive runs of g, so each call's streams fall due together within its
-// 1/C of the period and one call at a time carries the whole load (the worst case for a
-// server that reads each call on one thread at a time).
+// period), and its index there. Grouped (the default): calls take consecutive runs of g,
+// so a call's streams fall due close together (as one client advancing its streams
+// together would send them) and each tick's frames travel in one call's message. Spread:
+// call g mod C, so every call's streams spread over the whole period and each tick sends
+// a smaller message on every call (more messages; every call busy at once).
 std::pair<int, int> CallOf(const BenchLoadOptions& o, int calls, int g) {
-  if (o.grouped_phases) return {g / o.multiplex, g % o.multiplex};
+  if (o.phases == "grouped") return {g / o.multiplex, g % o.multiplex};
   return {g % calls, g / calls};
 }
 int CallSize(const BenchLoadOptions& o, int calls, int c) {
-  if (o.grouped_phases) return std::min(o.multiplex, o.streams - c * o.multiplex);
+  if (o.phases == "grouped") return std::min(o.multiplex, o.streams - c * o.multiplex);
   return o.streams / calls + (c < o.streams % calls ? 1 : 0);
 }
 
@@ -550,7 +550,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
       out["streams"]["multiplex"] = o.multiplex;
       out["streams"]["calls"] = many_calls;
       out["streams"]["tick_ms"] = o.tick_ms;
-      out["streams"]["phases"] = o.grouped_phases ? "grouped" : "spread";
+      out["streams"]["phases"] = o.phases;
       nlohmann::json per_call = nlohmann::json::array(), sent_per_call = nlohmann::json::array();
       for (int c = 0; c < many_calls; ++c) {
         per_call.push_back(CallSize(o, many_calls, c));
@@ -629,9 +629,12 @@ void AddBenchLoadCommand(CLI::App& app, int* exit_code) {
                   "With --multiplex: frames that fall due within a tick go in one message; latency counts from "
                   "when each fell due")
       ->capture_default_str();
-  cmd->add_flag("--grouped-phases", o->grouped_phases,
-                "With --multiplex: each call carries streams that fall due together (consecutive phases), so one "
-                "call at a time holds the whole load; default: each call's streams spread over the frame period");
+  cmd->add_option("--phases", o->phases,
+                  "With --multiplex: 'grouped' gives each call streams that fall due close together (one message a "
+                  "tick, on one call at a time); 'spread' spreads every call's streams over the frame period (a "
+                  "message a tick on every call)")
+      ->check(CLI::IsMember({"grouped", "spread"}))
+      ->capture_default_str();
   AddMotionFileOptions(cmd, &o->motion);
   cmd->add_flag("--json", o->json, "Print JSON");
   cmd->callback([o, exit_code] { *exit_code = RunBenchLoad(*o); });

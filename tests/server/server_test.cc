@@ -540,8 +540,8 @@ TEST_F(ServerTest, BenchLoadCountsAnswersLatenciesAndErrors) {
   EXPECT_EQ(o["streams"]["errors"], 4);
   EXPECT_NE(o["first_error"].get<std::string>().find("too many concurrent streams"), std::string::npos);
   // Multiplexed: 8 logical streams over 3 StreamScoreMany calls (3 + 3 + 2), 5 ms ticks,
-  // 0.5 s of warm-up and 1 s measured. Each call's streams spread over the frame period
-  // (stream g on call g mod 3) unless --grouped-phases gives each call a consecutive run.
+  // 0.5 s of warm-up and 1 s measured. Each call carries a consecutive run of phases
+  // unless --phases spread puts stream g on call g mod 3.
   auto many = RunCommand(natmo + "--streams 8 --multiplex 3 --tick-ms 5 --rate 60 --warmup-seconds 0.5 --seconds 1 " +
                          clips_[2]);
   ASSERT_EQ(many.exit_code, 0) << many.output;
@@ -564,14 +564,14 @@ TEST_F(ServerTest, BenchLoadCountsAnswersLatenciesAndErrors) {
   EXPECT_EQ(m["timeline"].size(), 2u);
   EXPECT_EQ(m["send_delay"]["count"].get<int>(), measured);
   EXPECT_LE(m["send_delay"]["max_ms"].get<double>(), m["frame_latency"]["max_ms"].get<double>());
-  EXPECT_EQ(m["phases"], "spread");
+  EXPECT_EQ(m["phases"], "grouped");
   EXPECT_EQ(m["streams_per_call"], nlohmann::json::parse("[3, 3, 2]"));
   EXPECT_EQ(m["frames_sent_per_call"], nlohmann::json::parse("[270, 270, 180]"));
-  for (const char* phases : {"", "--grouped-phases "}) {
+  for (const char* phases : {"", "--phases spread "}) {
     auto seven = RunCommand(natmo + "--streams 7 --multiplex 3 --tick-ms 5 --rate 60 --seconds 0.5 " + phases + clips_[2]);
     ASSERT_EQ(seven.exit_code, 0) << seven.output;
     const auto s7 = nlohmann::json::parse(seven.output)["streams"];
-    const bool grouped = *phases != '\0';
+    const bool grouped = *phases == '\0';
     EXPECT_EQ(s7["phases"], grouped ? "grouped" : "spread");
     // 7 = 3 + 2 + 2 spread over the calls, 3 + 3 + 1 in consecutive runs.
     EXPECT_EQ(s7["streams_per_call"], nlohmann::json::parse(grouped ? "[3, 3, 1]" : "[3, 2, 2]"));
