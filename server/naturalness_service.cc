@@ -488,8 +488,10 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
 // before anything that needs a logical stream's finished state (its end, its error).
 // When more than kMaxQueued responses wait for a client that does not read, reading
 // pauses until the queue has half drained, so a slow reader costs bounded memory.
-// A 1 ms tick's answers (~8-30 frames at ~150 bytes each) fit the first block.
-class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v1::StreamManyResponse, 16 << 10> {
+// A 1 ms tick's answers (~8-30 frames at ~150 bytes each) fit the first block; a larger
+// message grows its arena. Queued answers hold a block each, so a call that pauses for a
+// slow reader (kMaxQueued) holds ~0.5 MiB of them at most.
+class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v1::StreamManyResponse, 8 << 10> {
  public:
   static constexpr size_t kMaxQueued = 64;
 
