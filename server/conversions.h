@@ -1,6 +1,7 @@
 // Request messages -> motion / canonical frames, and scores -> response messages.
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <string_view>
 #include <vector>
