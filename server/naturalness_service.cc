@@ -524,9 +524,9 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
       for (auto& [id, logical] : streams_) End(id, logical.get());
       CloseAll();
     }
-    // The batch (empty again) serves the next message; several models' batches are not
-    // kept, so a call whose streams moved to a reloaded model lets the old one go.
-    if (batches_.size() > 1) batches_.clear();
+    // Not kept for the next message: a batch holds room for every frame of the largest
+    // message it saw (~1.2 KB each), which idle calls would otherwise keep.
+    batches_.clear();
     metrics_->FramesScored(frames_);
     std::lock_guard<std::mutex> lock(mu_);
     if (resp_->get()->answers_size() > 0) Enqueue(std::move(resp_), arrived, frames_);
@@ -605,7 +605,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   StreamBatch* BatchFor(const LogicalStream& stream) {
     for (auto& b : batches_)
       if (b->ensemble() == stream.ensemble().get()) return b.get();
-    batches_.push_back(std::make_unique<StreamBatch>(stream.ensemble()));
+    batches_.push_back(std::make_unique<StreamBatch>(stream.ensemble(), static_cast<size_t>(request_->items_size())));
     return batches_.back().get();
   }
 
@@ -687,7 +687,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   ArenaMessage<v1::StreamManyRequest, 64 << 10> request_;
   // Touched by OnReadDone (reads are serialized) and OnDone only.
   Streams streams_;
-  std::vector<std::unique_ptr<StreamBatch>> batches_;  // one per model in this message
+  std::vector<std::unique_ptr<StreamBatch>> batches_;  // this message's, one per model
   std::vector<uint64_t> queued_;                       // logical streams with frames in them
   std::unique_ptr<Pooled> resp_;  // this message's answers (pooled; null once enqueued)
   int frames_ = 0;

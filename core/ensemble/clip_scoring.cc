@@ -275,12 +275,14 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
 void StreamBatch::Run() {
   const auto& members = ensemble_->members();
   const size_t nm = members.size();
-  ll_.assign(entries_.size() * nm, 0.0);
-  std::vector<size_t>& wave = wave_;
-  std::vector<StreamState*>& states = wave_states_;
   // A scoring thread's buffers, kept across runs: a run allocates nothing once they fit
   // (an Eigen matrix reallocates at each new size, and sizes change member by member).
+  // Per thread, not per batch: a daemon's batches live for one message each.
   thread_local std::vector<double> selected_buffer, projected_buffer, ll_buffer;
+  thread_local std::vector<double> entry_ll;  // entries x members, row-major
+  thread_local std::vector<size_t> wave;
+  thread_local std::vector<StreamState*> states;
+  entry_ll.assign(entries_.size() * nm, 0.0);
   auto fit = [](std::vector<double>* v, size_t n) {
     if (v->size() < n) v->resize(n);
     return v->data();
@@ -324,10 +326,10 @@ void StreamBatch::Run() {
       if (m.pca.is_identity()) m.model->StepBatch(states.data(), selected, ll);
       else m.model->StepBatch(states.data(), projected, ll);
       for (size_t w = 0; w < wave.size(); ++w)
-        ll_[wave[w] * nm + i] = std::isfinite(ll[w]) ? ll[w] : -1e300;
+        entry_ll[wave[w] * nm + i] = std::isfinite(ll[w]) ? ll[w] : -1e300;
     }
   }
-  for (size_t e = 0; e < entries_.size(); ++e) entries_[e].scorer->Finalize(entries_[e].pending, ll_.data() + e * nm);
+  for (size_t e = 0; e < entries_.size(); ++e) entries_[e].scorer->Finalize(entries_[e].pending, entry_ll.data() + e * nm);
   entries_.clear();
 }
 

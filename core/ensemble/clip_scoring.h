@@ -175,7 +175,12 @@ class StreamScorer {
 // batch must outlive the batch's Run().
 class StreamBatch {
  public:
-  explicit StreamBatch(std::shared_ptr<const Ensemble> ensemble) : ensemble_(std::move(ensemble)) {}
+  // `expected_frames`: room reserved for that many queued frames (a daemon knows a
+  // message's size before it reads the frames).
+  explicit StreamBatch(std::shared_ptr<const Ensemble> ensemble, size_t expected_frames = 0)
+      : ensemble_(std::move(ensemble)) {
+    entries_.reserve(expected_frames);
+  }
   const Ensemble* ensemble() const { return ensemble_.get(); }
   size_t size() const { return entries_.size(); }
   // Steps every member over the queued frames and appends their results; empties the batch.
@@ -189,11 +194,6 @@ class StreamBatch {
   };
   std::shared_ptr<const Ensemble> ensemble_;
   std::vector<Entry> entries_;
-  // Run's buffers, kept with the batch: a batch reused message after message allocates
-  // nothing once they fit.
-  std::vector<double> ll_;  // entries x members, row-major
-  std::vector<size_t> wave_;
-  std::vector<StreamState*> wave_states_;
 };
 
 }  // namespace natmo

@@ -89,7 +89,7 @@ TEST_P(StreamBatchFamilyTest, BatchedStreamsScoreAsAlone) {
   ASSERT_FALSE(alone_summary[0].splits.empty());  // the crossing happened
 
   // The last stream keeps no member scores (as the daemon's streams that did not ask for
-  // them); one batch serves every round, as a daemon's call reuses it message after message.
+  // them); one batch serves every round: Run leaves it empty and ready for the next.
   const size_t lean = streams.size() - 1;
   std::vector<std::unique_ptr<StreamScorer>> scorers;
   for (size_t s = 0; s < streams.size(); ++s)
