@@ -207,19 +207,42 @@ double HmmModel::LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen
   const Eigen::Index k = p_.num_states(), t_len = x.rows(), padded = initial_f_.size();
   per_frame->resize(t_len);
   Eigen::VectorXf alpha(padded), next(padded), b = Eigen::VectorXf::Zero(padded);
-  Eigen::VectorXd scratch(k);
+  Eigen::VectorXd scratch(k), max_log_b;
   Eigen::MatrixXd log_b;
-  // Emissions by GEMM in blocks of frames (bounded scratch for long clips); the recursion
-  // is ScoreStep, exactly as Step runs it.
+  Eigen::MatrixXf rel_b;
+  // Emissions by GEMM in blocks of frames (bounded scratch for long clips), and their
+  // relative values exp(log_b - max) for the whole block in one vectorized pass: per
+  // frame, FilterStep's work on a short vector (maximum, cast, exp with a scalar tail)
+  // was as costly as the transition product of a 60-state member. The recursion is
+  // ScoreStep's arithmetic; a frame whose maximum is not finite or whose float
+  // normalizer underflows takes ScoreStep itself.
   constexpr Eigen::Index kBlock = 256;
   double total = 0.0;
   for (Eigen::Index t0 = 0; t0 < t_len; t0 += kBlock) {
     const Eigen::Index n = std::min(kBlock, t_len - t0);
     LogEmissions(x.middleRows(t0, n), &log_b);
+    max_log_b = log_b.colwise().maxCoeff().transpose();
+    rel_b = (log_b.rowwise() - max_log_b.transpose()).cast<float>();
+    rel_b = rel_b.array().max(-80.0f).exp();
     for (Eigen::Index i = 0; i < n; ++i) {
       const Eigen::Index t = t0 + i;
-      (*per_frame)[t] = ScoreStep(t == 0 ? nullptr : &alpha, log_b.col(i), &next, &b, &scratch);
-      total += (*per_frame)[t];
+      const Eigen::VectorXf* prev = t == 0 ? nullptr : &alpha;
+      const double m = max_log_b[i];
+      double lc = 0.0, c = 0.0;
+      if (std::isfinite(m)) {
+        if (prev) Predict(*prev, &next);
+        else next = initial_f_;
+        next.head(k).array() *= rel_b.col(i).array();  // padding stays 0
+        c = next.sum();
+      }
+      if (c > 1e-30 && std::isfinite(c)) {
+        next *= static_cast<float>(1.0 / c);
+        lc = std::log(c) + m;
+      } else {
+        lc = ScoreStep(prev, log_b.col(i), &next, &b, &scratch);
+      }
+      (*per_frame)[t] = lc;
+      total += lc;
       std::swap(alpha, next);
     }
   }

@@ -7,7 +7,8 @@
 // float halves its memory traffic and doubles its SIMD width - with emissions, their
 // maximum and every log c_t in double, so a frame's log-likelihood carries a relative
 // error of ~1e-6, far below the spread of training scores it is normalized by. Offline
-// and streaming scoring share ScoreStep and agree to rounding.
+// scoring runs ScoreStep's arithmetic with a block's relative emissions computed in one
+// pass; it and streaming scoring agree to rounding.
 #pragma once
 
 #include "core/common/status.h"
