@@ -55,3 +55,7 @@ add_library(natmo_offline
 target_link_libraries(natmo_offline PUBLIC natmo_runtime Threads::Threads)
 target_compile_definitions(natmo_offline PRIVATE NATMO_VERSION="${PROJECT_VERSION}")
 natmo_warnings(natmo_offline)
+
+# Never a unity build (CMakeLists.txt): compiled together, the numeric sources inline
+# into each other differently and training's last bits (and the default model's bytes) move.
+set_target_properties(natmo_runtime natmo_offline PROPERTIES UNITY_BUILD OFF)

@@ -36,6 +36,8 @@ natmo_proto(grpc/health/v1/health ON)
 add_library(natmo_grpc_proto ${NATMO_GEN_naturalness} ${NATMO_GEN_health})
 target_include_directories(natmo_grpc_proto PUBLIC ${NATMO_PROTO_OUT})
 target_link_libraries(natmo_grpc_proto PUBLIC natmo_bundle_proto protobuf::libprotobuf PkgConfig::GRPCPP)
+# Generated files define the same file-local tables: never in one unity TU.
+set_target_properties(natmo_bundle_proto natmo_grpc_proto PROPERTIES UNITY_BUILD OFF)
 
 # Python client stubs, generated at build time with Debian's grpc_python_plugin.
 find_program(GRPC_PYTHON_PLUGIN grpc_python_plugin)

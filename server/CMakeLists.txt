@@ -21,6 +21,8 @@ add_library(natmo_service
 )
 target_link_libraries(natmo_service PUBLIC natmo_runtime natmo_grpc_proto prometheus-cpp::pull spdlog::spdlog)
 natmo_warnings(natmo_service)
+# Its reactors hold types from its anonymous namespace (-Wsubobject-linkage in a unity TU).
+set_source_files_properties(naturalness_service.cc PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
 
 add_executable(natmo-server server_main.cc ${CMAKE_CURRENT_BINARY_DIR}/embedded_model.cc)
 target_link_libraries(natmo-server PRIVATE natmo_service ${GRPCPP_REFLECTION_LIB} CLI11::CLI11)

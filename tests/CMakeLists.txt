@@ -21,6 +21,9 @@ function(natmo_test name)
     NATMO_BINARY_DIR="${PROJECT_BINARY_DIR}"
     NATMO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   natmo_warnings(${name})
+  if(NATMO_TEST_OPT)
+    target_compile_options(${name} PRIVATE ${NATMO_TEST_OPT})
+  endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${T_LABELS}")
 endfunction()
 
