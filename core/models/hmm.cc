@@ -74,41 +74,56 @@ void HmmModel::BuildSparseTransition() {
 }
 
 namespace {
-// out[0 .. 64) = the first 64 rows of a column-major matrix with n rows and columns, times
-// x: the result's 8 packets stay in registers across all n columns. Eigen's general
-// matrix-vector product stores partial sums back every few columns, a third of the
-// memory traffic at 64 states; at 184 (two blocks and a tail) it is as fast or faster.
-// Measured (BM_HmmForward/60/8, in turn): +4-18% frames/s.
-void ProductOf64Rows(const float* a, Eigen::Index n, const float* x, float* out) {
+bool UsableNormalizer(double c) { return c > 1e-30 && std::isfinite(c); }
+
+// One frame of the scoring recursion at 64 (padded) states, in registers: the result's 8
+// packets of A^T x accumulate across all the columns of `a` (A^T, 64 x 64, column-major),
+// are multiplied by the relative emissions `b`, summed, and stored normalized into `out`
+// if the sum is usable (else `out` is left alone). Returns the sum. Eigen's general
+// matrix-vector product stores partial sums back every few columns, and the filter's
+// three passes over memory after it were as costly as the product itself.
+double FilterOf64Rows(const float* a, const float* x, const float* b, float* out) {
   using Packet = Eigen::Array<float, 8, 1>;
+  using Map = Eigen::Map<const Packet>;
   Packet a0 = Packet::Zero(), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0, a7 = a0;
-  for (Eigen::Index j = 0; j < n; ++j) {
+  for (Eigen::Index j = 0; j < 64; ++j) {
     const float s = x[j];
-    const float* col = a + j * n;
-    a0 += s * Eigen::Map<const Packet>(col);
-    a1 += s * Eigen::Map<const Packet>(col + 8);
-    a2 += s * Eigen::Map<const Packet>(col + 16);
-    a3 += s * Eigen::Map<const Packet>(col + 24);
-    a4 += s * Eigen::Map<const Packet>(col + 32);
-    a5 += s * Eigen::Map<const Packet>(col + 40);
-    a6 += s * Eigen::Map<const Packet>(col + 48);
-    a7 += s * Eigen::Map<const Packet>(col + 56);
+    const float* col = a + j * 64;
+    a0 += s * Map(col);
+    a1 += s * Map(col + 8);
+    a2 += s * Map(col + 16);
+    a3 += s * Map(col + 24);
+    a4 += s * Map(col + 32);
+    a5 += s * Map(col + 40);
+    a6 += s * Map(col + 48);
+    a7 += s * Map(col + 56);
   }
-  Eigen::Map<Packet>(out + 0) = a0;
-  Eigen::Map<Packet>(out + 8) = a1;
-  Eigen::Map<Packet>(out + 16) = a2;
-  Eigen::Map<Packet>(out + 24) = a3;
-  Eigen::Map<Packet>(out + 32) = a4;
-  Eigen::Map<Packet>(out + 40) = a5;
-  Eigen::Map<Packet>(out + 48) = a6;
-  Eigen::Map<Packet>(out + 56) = a7;
+  a0 *= Map(b);
+  a1 *= Map(b + 8);
+  a2 *= Map(b + 16);
+  a3 *= Map(b + 24);
+  a4 *= Map(b + 32);
+  a5 *= Map(b + 40);
+  a6 *= Map(b + 48);
+  a7 *= Map(b + 56);
+  const double c = (((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7))).sum();
+  if (!UsableNormalizer(c)) return c;
+  const float inv = static_cast<float>(1.0 / c);
+  Eigen::Map<Packet>(out + 0) = a0 * inv;
+  Eigen::Map<Packet>(out + 8) = a1 * inv;
+  Eigen::Map<Packet>(out + 16) = a2 * inv;
+  Eigen::Map<Packet>(out + 24) = a3 * inv;
+  Eigen::Map<Packet>(out + 32) = a4 * inv;
+  Eigen::Map<Packet>(out + 40) = a5 * inv;
+  Eigen::Map<Packet>(out + 48) = a6 * inv;
+  Eigen::Map<Packet>(out + 56) = a7 * inv;
+  return c;
 }
 }  // namespace
 
 void HmmModel::Predict(const Eigen::VectorXf& alpha_prev, Eigen::VectorXf* out) const {
   if (!sparse_step_) {
-    if (transition_t_f_.rows() == 64) ProductOf64Rows(transition_t_f_.data(), 64, alpha_prev.data(), out->data());
-    else out->noalias() = transition_t_f_ * alpha_prev;
+    out->noalias() = transition_t_f_ * alpha_prev;
     return;
   }
   const Eigen::Index k = p_.num_states();
@@ -143,13 +158,6 @@ void HmmModel::LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen
 
 double HmmModel::ScoreStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
                            Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch) const {
-  if (alpha_prev) Predict(*alpha_prev, alpha);
-  else *alpha = initial_f_;
-  return FilterStep(alpha_prev, log_b, alpha, b, scratch);
-}
-
-double HmmModel::FilterStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
-                            Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch) const {
   const double m = log_b.maxCoeff();
   if (!std::isfinite(m)) {
     *alpha = alpha_prev ? *alpha_prev : initial_f_;
@@ -157,16 +165,31 @@ double HmmModel::FilterStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<
   }
   // Relative emissions in (0, 1]: float's exp (8 lanes) is as exact as the float recursion.
   // Two statements so that Eigen vectorizes each (a mixed-type expression falls back to
-  // scalar expf); the clamp keeps exp away from float's denormals (e^-80 ~ 2e-35 ~ 0).
+  // scalar expf), over the whole padded vector so that every lane takes the packet exp,
+  // as LogLikelihood's block pass does; the clamp keeps exp away from float's denormals
+  // (e^-80 ~ 2e-35 ~ 0).
   const Eigen::Index k = log_b.size();
   b->head(k) = (log_b.array() - m).cast<float>();
-  b->head(k).array() = b->head(k).array().max(-80.0f).exp();  // padding stays 0
-  alpha->array() *= b->array();
-  const double c = alpha->sum();
-  if (c > 1e-30 && std::isfinite(c)) {
-    *alpha *= static_cast<float>(1.0 / c);
-    return std::log(c) + m;
+  *b = b->array().max(-80.0f).exp();
+  b->tail(b->size() - k).setZero();
+  return FilterRelative(alpha_prev, b->data(), m, log_b, alpha, scratch);
+}
+
+double HmmModel::FilterRelative(const Eigen::VectorXf* alpha_prev, const float* b, double m,
+                                const Eigen::Ref<const Eigen::VectorXd>& log_b, Eigen::VectorXf* alpha,
+                                Eigen::VectorXd* scratch) const {
+  const Eigen::Index k = log_b.size(), padded = initial_f_.size();
+  double c = 0.0;
+  if (alpha_prev && !sparse_step_ && padded == 64) {
+    c = FilterOf64Rows(transition_t_f_.data(), alpha_prev->data(), b, alpha->data());
+  } else {
+    if (alpha_prev) Predict(*alpha_prev, alpha);
+    else *alpha = initial_f_;
+    alpha->array() *= Eigen::Map<const Eigen::ArrayXf>(b, padded);
+    c = alpha->sum();
+    if (UsableNormalizer(c)) *alpha *= static_cast<float>(1.0 / c);
   }
+  if (UsableNormalizer(c)) return std::log(c) + m;
   // Underflow in float (the likely states are nearly unreachable): this step in double,
   // falling back to log space if double underflows too.
   Eigen::VectorXd prev_d, next_d(k);
@@ -244,37 +267,26 @@ double HmmModel::LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen
   Eigen::MatrixXd log_b;
   Eigen::MatrixXf rel_b;
   // Emissions by GEMM in blocks of frames (bounded scratch for long clips), and their
-  // relative values exp(log_b - max) for the whole block in one vectorized pass: per
-  // frame, FilterStep's work on a short vector (maximum, cast, exp with a scalar tail)
-  // was as costly as the transition product of a 60-state member. The recursion is
-  // ScoreStep's arithmetic; a frame whose maximum is not finite or whose float
-  // normalizer underflows takes ScoreStep itself.
+  // relative values exp(log_b - max) for the whole block in one vectorized pass (per
+  // frame on a short vector, that work cost as much as a 60-state member's transitions).
+  // The values are ScoreStep's, lane for lane; so is the recursion (FilterRelative).
   constexpr Eigen::Index kBlock = 256;
   double total = 0.0;
   for (Eigen::Index t0 = 0; t0 < t_len; t0 += kBlock) {
     const Eigen::Index n = std::min(kBlock, t_len - t0);
     LogEmissions(x.middleRows(t0, n), &log_b);
     max_log_b = log_b.colwise().maxCoeff().transpose();
-    rel_b = (log_b.rowwise() - max_log_b.transpose()).cast<float>();
+    rel_b.resize(padded, n);
+    rel_b.topRows(k) = (log_b.rowwise() - max_log_b.transpose()).cast<float>();
+    rel_b.bottomRows(padded - k).setZero();
     rel_b = rel_b.array().max(-80.0f).exp();
+    rel_b.bottomRows(padded - k).setZero();
     for (Eigen::Index i = 0; i < n; ++i) {
-      const Eigen::Index t = t0 + i;
-      const Eigen::VectorXf* prev = t == 0 ? nullptr : &alpha;
+      const Eigen::VectorXf* prev = t0 + i == 0 ? nullptr : &alpha;
       const double m = max_log_b[i];
-      double lc = 0.0, c = 0.0;
-      if (std::isfinite(m)) {
-        if (prev) Predict(*prev, &next);
-        else next = initial_f_;
-        next.head(k).array() *= rel_b.col(i).array();  // padding stays 0
-        c = next.sum();
-      }
-      if (c > 1e-30 && std::isfinite(c)) {
-        next *= static_cast<float>(1.0 / c);
-        lc = std::log(c) + m;
-      } else {
-        lc = ScoreStep(prev, log_b.col(i), &next, &b, &scratch);
-      }
-      (*per_frame)[t] = lc;
+      const double lc = std::isfinite(m) ? FilterRelative(prev, rel_b.col(i).data(), m, log_b.col(i), &next, &scratch)
+                                         : ScoreStep(prev, log_b.col(i), &next, &b, &scratch);
+      (*per_frame)[t0 + i] = lc;
       total += lc;
       std::swap(alpha, next);
     }
@@ -389,8 +401,8 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
   auto next = next_padded.topRows(batch);
   for (Eigen::Index r = 0; r < batch; ++r)
     if (!static_cast<const HmmStream*>(states[r])->started) next.row(r) = initial_f_.head(k).transpose();
-  // Relative emissions in (0, 1], as FilterStep computes them (two statements so that
-  // Eigen vectorizes each; a stream whose maximum is not finite takes FilterStep below).
+  // Relative emissions in (0, 1], as ScoreStep computes them (two statements so that
+  // Eigen vectorizes each; a stream whose maximum is not finite takes ScoreStep below).
   b = (log_b.colwise() - max_log_b).cast<float>();
   b = b.array().max(-80.0f).exp();
   next.array() *= b.array();

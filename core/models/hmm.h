@@ -7,8 +7,9 @@
 // float halves its memory traffic and doubles its SIMD width - with emissions, their
 // maximum and every log c_t in double, so a frame's log-likelihood carries a relative
 // error of ~1e-6, far below the spread of training scores it is normalized by. Offline
-// scoring runs ScoreStep's arithmetic with a block's relative emissions computed in one
-// pass; it and streaming scoring agree to rounding.
+// scoring computes a block's relative emissions in one pass, lane for lane as ScoreStep
+// does, and then runs ScoreStep's recursion (FilterRelative): it and streaming scoring
+// agree to rounding.
 #pragma once
 
 #include "core/common/status.h"
@@ -55,10 +56,12 @@ class HmmModel final : public SequenceModel {
   // `scratch` are caller-owned K-vectors so that no step allocates.
   double ScoreStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
                    Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch) const;
-  // ScoreStep after its transition product: `alpha` holds A^T alpha_prev (or the initial
-  // distribution) and leaves filtered; the rest as ScoreStep.
-  double FilterStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
-                    Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch) const;
+  // ScoreStep after its relative emissions: `b` (padded, 0 past K) = exp(log_b - m) with m =
+  // max log_b finite; alpha <- normalize((A^T alpha_prev or the initial distribution) .* b),
+  // in double (then log space) where float underflows. Returns log c.
+  double FilterRelative(const Eigen::VectorXf* alpha_prev, const float* b, double m,
+                        const Eigen::Ref<const Eigen::VectorXd>& log_b, Eigen::VectorXf* alpha,
+                        Eigen::VectorXd* scratch) const;
   // Log emission densities of one frame into `out` (K), the same expansion as LogEmissions.
   void LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* x2, Eigen::VectorXd* out) const;
   // Densities of the transitions' sparse part below which it replaces the dense product
