@@ -324,6 +324,32 @@ double HmmModel::Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd
 }
 
 namespace {
+// One next state's sparse part of the transitions: the previous states `from[0..n)` with
+// their values above the floor.
+struct SparseColumn {
+  const int* from;
+  const float* value;
+  int n;
+};
+
+// to[0 .. 8P) = base + sum_e value_e * prev[from_e * rows + (0 .. 8P)]: P packets of
+// streams, each an independent sum in a register, so one entry's index and value serve P
+// multiply-adds (one packet at a time, the loop waited on each add's latency).
+// Measured (BM_HmmEnsembleManyStreams/250/250/1, in turn): +5-9% frames/s; no change
+// at 8 streams a batch.
+template <int P>
+void AddSparseColumn(const SparseColumn& col, const float* prev, Eigen::Index rows, const float* base, float* to) {
+  using Packet = Eigen::Array<float, 8, 1>;
+  Packet acc[P];
+  for (int q = 0; q < P; ++q) acc[q] = Eigen::Map<const Packet>(base + 8 * q);
+  for (int e = 0; e < col.n; ++e) {
+    const float v = col.value[e];
+    const float* src = prev + static_cast<Eigen::Index>(col.from[e]) * rows;
+    for (int q = 0; q < P; ++q) acc[q] += v * Eigen::Map<const Packet>(src + 8 * q);
+  }
+  for (int q = 0; q < P; ++q) Eigen::Map<Packet>(to + 8 * q) = acc[q];
+}
+
 // A scoring thread's buffers for StepBatch, grown to the largest batch and kept: a batch
 // allocates nothing once they fit (Eigen matrices would reallocate at every new size).
 struct BatchScratch {
@@ -378,20 +404,29 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
     prev.middleRows(r0, 8) = group.transpose();
   }
   if (sparse_batch_) {
-    // Each next state's column of 8 streams at a time, summed in a register.
-    using Packet = Eigen::Array<float, 8, 1>;
+    // Each next state's column for up to 64 streams at a time, summed in registers.
     Eigen::Map<Eigen::VectorXf> floor_mass(BatchScratch::Fit(&w.floor_mass, rows), rows);
     floor_mass.noalias() = prev * floor_f_;
-    // Blocks of 64 streams: a block's filters (64 x K floats) stay in L1 across the states.
+    // Blocks of 64 streams: a block's filters (64 x K floats) stay in L1 across the states,
+    // and each sparse entry is applied to all of a block's packets at once.
     constexpr Eigen::Index kBlock = 64;
     for (Eigen::Index b0 = 0; b0 < rows; b0 += kBlock) {
-      const Eigen::Index b1 = std::min(rows, b0 + kBlock);
+      const Eigen::Index packets = (std::min(rows, b0 + kBlock) - b0) / 8;
       for (Eigen::Index i = 0; i < k; ++i) {
-        for (Eigen::Index r0 = b0; r0 < b1; r0 += 8) {
-          Packet acc = Eigen::Map<const Packet>(floor_mass.data() + r0);
-          for (int e = sparse_start_[i]; e < sparse_start_[i + 1]; ++e)
-            acc += sparse_value_[e] * Eigen::Map<const Packet>(prev.data() + sparse_from_[e] * rows + r0);
-          Eigen::Map<Packet>(next_padded.data() + i * rows + r0) = acc;
+        const SparseColumn col{sparse_from_.data() + sparse_start_[i], sparse_value_.data() + sparse_start_[i],
+                               sparse_start_[i + 1] - sparse_start_[i]};
+        const float* from = prev.data() + b0;
+        float* to = next_padded.data() + i * rows + b0;
+        const float* base = floor_mass.data() + b0;
+        switch (packets) {
+          case 8: AddSparseColumn<8>(col, from, rows, base, to); break;
+          case 7: AddSparseColumn<7>(col, from, rows, base, to); break;
+          case 6: AddSparseColumn<6>(col, from, rows, base, to); break;
+          case 5: AddSparseColumn<5>(col, from, rows, base, to); break;
+          case 4: AddSparseColumn<4>(col, from, rows, base, to); break;
+          case 3: AddSparseColumn<3>(col, from, rows, base, to); break;
+          case 2: AddSparseColumn<2>(col, from, rows, base, to); break;
+          default: AddSparseColumn<1>(col, from, rows, base, to); break;
         }
       }
     }
