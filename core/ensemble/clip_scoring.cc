@@ -4,6 +4,7 @@
 #include <atomic>
 #include <limits>
 
+#include "core/common/scratch.h"
 #include "core/features/groups.h"
 #include "core/motion/resample.h"
 
@@ -283,10 +284,6 @@ void StreamBatch::Run() {
   thread_local std::vector<size_t> wave;
   thread_local std::vector<StreamState*> states;
   entry_ll.assign(entries_.size() * nm, 0.0);
-  auto fit = [](std::vector<double>* v, size_t n) {
-    if (v->size() < n) v->resize(n);
-    return v->data();
-  };
   // A scorer's wave_ == wave_id: it has a frame in the current wave. Ids are unique across
   // runs and threads, so a mark left by an earlier run never matches.
   static std::atomic<long long> next_wave_id{1};
@@ -315,14 +312,14 @@ void StreamBatch::Run() {
       if (wave.empty()) continue;
       const auto rows = static_cast<Eigen::Index>(wave.size());
       const auto cols = static_cast<Eigen::Index>(m.columns.size());
-      Eigen::Map<Eigen::MatrixXd> selected(fit(&selected_buffer, wave.size() * m.columns.size()), rows, cols);
+      Eigen::Map<Eigen::MatrixXd> selected(GrowTo(&selected_buffer, wave.size() * m.columns.size()), rows, cols);
       for (size_t w = 0; w < wave.size(); ++w)
         for (size_t c = 0; c < m.columns.size(); ++c)
           selected(static_cast<Eigen::Index>(w), static_cast<Eigen::Index>(c)) = entries_[wave[w]].pending.row[m.columns[c]];
       const Eigen::Index out_cols = m.pca.is_identity() ? 0 : m.pca.output_dims();
-      Eigen::Map<Eigen::MatrixXd> projected(fit(&projected_buffer, static_cast<size_t>(rows * out_cols)), rows, out_cols);
+      Eigen::Map<Eigen::MatrixXd> projected(GrowTo(&projected_buffer, static_cast<size_t>(rows * out_cols)), rows, out_cols);
       m.pca.ProjectInPlace(selected, projected);
-      double* ll = fit(&ll_buffer, wave.size());
+      double* ll = GrowTo(&ll_buffer, wave.size());
       if (m.pca.is_identity()) m.model->StepBatch(states.data(), selected, ll);
       else m.model->StepBatch(states.data(), projected, ll);
       for (size_t w = 0; w < wave.size(); ++w)

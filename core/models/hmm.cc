@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "core/common/scratch.h"
 #include "core/models/gaussian.h"
 
 namespace natmo {
@@ -355,11 +356,6 @@ void AddSparseColumn(const SparseColumn& col, const float* prev, Eigen::Index ro
 struct BatchScratch {
   std::vector<double> x2, log_b, max_log_b;
   std::vector<float> prev, next, b, floor_mass, group, sums;
-  template <class T>
-  static T* Fit(std::vector<T>* v, Eigen::Index n) {
-    if (static_cast<Eigen::Index>(v->size()) < n) v->resize(static_cast<size_t>(n));
-    return v->data();
-  }
 };
 }  // namespace
 
@@ -374,12 +370,12 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
   thread_local BatchScratch w;
   const Eigen::Index batch = x.rows(), k = p_.num_states(), d = dims();
   const Eigen::Index rows = (batch + 7) / 8 * 8;  // the products' rows padded to packets of 8
-  MatD x2(BatchScratch::Fit(&w.x2, batch * (2 * d + 1)), batch, 2 * d + 1);
-  MatD log_b(BatchScratch::Fit(&w.log_b, batch * k), batch, k);
-  Eigen::Map<Eigen::VectorXd> max_log_b(BatchScratch::Fit(&w.max_log_b, batch), batch);
-  MatF prev(BatchScratch::Fit(&w.prev, rows * k), rows, k);
-  MatF next_padded(BatchScratch::Fit(&w.next, rows * k), rows, k);
-  MatF b(BatchScratch::Fit(&w.b, batch * k), batch, k);
+  MatD x2(GrowTo(&w.x2, static_cast<size_t>(batch * (2 * d + 1))), batch, 2 * d + 1);
+  MatD log_b(GrowTo(&w.log_b, static_cast<size_t>(batch * k)), batch, k);
+  Eigen::Map<Eigen::VectorXd> max_log_b(GrowTo(&w.max_log_b, static_cast<size_t>(batch)), batch);
+  MatF prev(GrowTo(&w.prev, static_cast<size_t>(rows * k)), rows, k);
+  MatF next_padded(GrowTo(&w.next, static_cast<size_t>(rows * k)), rows, k);
+  MatF b(GrowTo(&w.b, static_cast<size_t>(batch * k)), batch, k);
   // One product for the three terms: [x^2 x 1] (B x 2d+1) times [quad lin const]^T.
   x2.leftCols(d) = x.cwiseAbs2();
   x2.middleCols(d, d) = x;
@@ -389,7 +385,7 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
   // Gathering the streams' filters is where a batch waits for memory (each stream's state
   // is its own allocation, 1,000 streams' states far outgrow the cache): fetch ahead. A
   // group of 8 streams is copied as columns, then transposed into 8 rows (whole packets).
-  MatF group(BatchScratch::Fit(&w.group, k * 8), k, 8);
+  MatF group(GrowTo(&w.group, static_cast<size_t>(k * 8)), k, 8);
   constexpr Eigen::Index kAhead = 4;
   for (Eigen::Index r0 = 0; r0 < rows; r0 += 8) {
     for (Eigen::Index r = r0; r < r0 + 8; ++r) {
@@ -405,7 +401,7 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
   }
   if (sparse_batch_) {
     // Each next state's column for up to 64 streams at a time, summed in registers.
-    Eigen::Map<Eigen::VectorXf> floor_mass(BatchScratch::Fit(&w.floor_mass, rows), rows);
+    Eigen::Map<Eigen::VectorXf> floor_mass(GrowTo(&w.floor_mass, static_cast<size_t>(rows)), rows);
     floor_mass.noalias() = prev * floor_f_;
     // Blocks of 64 streams: a block's filters (64 x K floats) stay in L1 across the states,
     // and each sparse entry is applied to all of a block's packets at once.
@@ -442,7 +438,7 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
   b = b.array().max(-80.0f).exp();
   next.array() *= b.array();
   // Each stream's normalizer, then its filter back as a column of a group of 8.
-  Eigen::Map<Eigen::VectorXf> sums(BatchScratch::Fit(&w.sums, batch), batch);
+  Eigen::Map<Eigen::VectorXf> sums(GrowTo(&w.sums, static_cast<size_t>(batch)), batch);
   sums = next.rowwise().sum();
   for (Eigen::Index r0 = 0; r0 < batch; r0 += 8) {
     const Eigen::Index n = std::min<Eigen::Index>(8, batch - r0);
