@@ -17,6 +17,9 @@ struct Limits {
   int64_t max_frames = 200000;  // per clip / stream, at the input rate
   int max_streams = 2048;     // StreamScore calls and StreamScoreMany logical streams
   int max_many_calls = 256;   // StreamScoreMany calls, whatever they carry
+  // Answers (~1 KiB each) a StreamScore call queues for a client that does not read
+  // before it stops reading; StreamScoreMany stops at 64 answer messages.
+  int max_queued_answers = 1024;
   int max_transitions = 10000;
 };
 

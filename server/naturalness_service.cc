@@ -305,7 +305,10 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
       if (!finished_) FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "client gone"));
       return;
     }
-    AfterWriteLocked();
+    if (read_paused_ && queue_.size() <= max_queued_ / 2 && !finished_ && !finish_pending_) {
+      read_paused_ = false;
+      this->StartRead(FreshRequest());
+    }
     if (!queue_.empty()) {
       this->StartWrite(queue_.front().message->get());
     } else if (finish_pending_ && !finished_) {
@@ -314,12 +317,33 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
   }
 
  protected:
-  explicit AnsweringReactor(Metrics* metrics) : metrics_(metrics) {}
+  // `max_queued`: answers that may wait for a client before reading pauses (ReadNextLocked);
+  // `method` names the call in logs.
+  AnsweringReactor(Metrics* metrics, grpc::CallbackServerContext* ctx, const char* method, size_t max_queued)
+      : metrics_(metrics), ctx_(ctx), method_(method), max_queued_(max_queued) {}
 
   // With mu_ held, just before the call finishes.
   virtual void BeforeFinishLocked() {}
-  // With mu_ held, after each successful write.
-  virtual void AfterWriteLocked() {}
+  // The request buffer, emptied, for the next read.
+  virtual Request* FreshRequest() = 0;
+
+  // With mu_ held, once a message is handled: the next read, unless max_queued answers
+  // wait for a client that does not read; then reading pauses until half of them are
+  // written, and gRPC's flow control holds the client's sends, so a slow reader costs
+  // bounded memory instead of every answer its stream will ever get.
+  void ReadNextLocked() {
+    if (finished_ || finish_pending_) return;
+    if (queue_.size() >= max_queued_) {
+      read_paused_ = true;
+      metrics_->ReadPaused();
+      if (!paused_before_)
+        spdlog::info("{} from {}: {} answers wait for the client; reading paused until it catches up", method_,
+                     ctx_->peer(), queue_.size());
+      paused_before_ = true;
+    } else {
+      this->StartRead(FreshRequest());
+    }
+  }
 
   // With mu_ held: an empty response to fill (outside the lock too) and Enqueue.
   std::unique_ptr<Pooled> TakeResponseLocked() {
@@ -345,16 +369,15 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
     if (queue_.empty() && !finished_) FinishLocked(ToGrpcStatus(s));
   }
 
-  size_t queued() const { return queue_.size(); }
-  bool finished() const { return finished_; }
   const Status& final_status() const { return final_status_; }
 
   Metrics* metrics_;
+  grpc::CallbackServerContext* ctx_;
   std::mutex mu_;
 
  private:
   // Written responses kept for reuse: a burst's worth; a client that stops reading pauses
-  // the reads (StreamScoreMany) instead of growing this.
+  // the reads instead of growing this.
   static constexpr size_t kMaxSpare = 8;
   struct Outgoing {
     std::unique_ptr<Pooled> message;
@@ -368,6 +391,9 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
   }
   std::deque<Outgoing> queue_;
   std::vector<std::unique_ptr<Pooled>> spare_;
+  const char* method_;
+  const size_t max_queued_;
+  bool read_paused_ = false, paused_before_ = false;
   bool finish_pending_ = false, finished_ = false;
   Status final_status_;
 };
@@ -375,11 +401,17 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
 // --------------------------------------------------------------------------------------
 // StreamScore: one reactor per call. Reads and writes run on gRPC's threads; the mutex
 // guards the write queue and the finish state.
-// A frame's answer is ~100 bytes; the summary, at the end, may take more blocks.
+// A frame's answer is ~100 bytes; the summary, at the end, may take more blocks. A client
+// that does not read holds at most --max-queued-answers of them (default 1,024: ~1 MiB,
+// ~34 s of a 30 fps stream) before reading pauses; a client must read while it sends, as
+// with any bidi stream.
 class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::StreamScoreResponse, 1 << 10> {
  public:
   StreamReactor(NaturalnessService* service, grpc::CallbackServerContext* ctx)
-      : AnsweringReactor(service->metrics_), service_(service), ctx_(ctx), stream_(service->registry_, service->limits_) {
+      : AnsweringReactor(service->metrics_, ctx, "StreamScore",
+                         static_cast<size_t>(std::max(1, service->limits_.max_queued_answers))),
+        service_(service),
+        stream_(service->registry_, service->limits_) {
     t0_ = Now();
     metrics_->StreamOpened();
     Status slot = service_->AcquireStreamSlot();
@@ -402,7 +434,8 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
       Fail(s);
       return;
     }
-    StartRead(request_.Fresh());
+    std::lock_guard<std::mutex> lock(mu_);
+    ReadNextLocked();
   }
 
   void OnDone() override {
@@ -422,6 +455,7 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
   // in OnDone: the client can see the status (and open its next stream) before gRPC runs
   // OnDone.
   void BeforeFinishLocked() override { ReleaseSlot(); }
+  v1::StreamScoreRequest* FreshRequest() override { return request_.Fresh(); }
 
   Status HandleRequest(double arrived) {
     if (request_->has_start()) return stream_.Start(request_->start());
@@ -472,7 +506,6 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
   }
 
   NaturalnessService* service_;
-  grpc::CallbackServerContext* ctx_;
   double t0_ = 0;
   ArenaMessage<v1::StreamScoreRequest, 4 << 10> request_;
   LogicalStream stream_;
@@ -486,8 +519,8 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
 // frames of one message are scored together (StreamBatch: member by member, so each
 // member's parameters are read once per message, not once per frame); the batch runs
 // before anything that needs a logical stream's finished state (its end, its error).
-// When more than kMaxQueued responses wait for a client that does not read, reading
-// pauses until the queue has half drained, so a slow reader costs bounded memory.
+// When kMaxQueued responses wait for a client that does not read, reading pauses until the
+// queue has half drained (ReadNextLocked), so a slow reader costs bounded memory.
 // A 1 ms tick's answers (~8-30 frames at ~150 bytes each) fit the first block; a larger
 // message grows its arena. Queued answers hold a block each, so a call that pauses for a
 // slow reader (kMaxQueued) holds ~0.5 MiB of them at most.
@@ -496,7 +529,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   static constexpr size_t kMaxQueued = 64;
 
   StreamManyReactor(NaturalnessService* service, grpc::CallbackServerContext* ctx)
-      : AnsweringReactor(service->metrics_), service_(service), ctx_(ctx) {
+      : AnsweringReactor(service->metrics_, ctx, "StreamScoreMany", kMaxQueued), service_(service) {
     t0_ = Now();
     // A call holds memory before it holds any logical stream: calls are limited too, or a
     // client could open them without end.
@@ -530,16 +563,8 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     metrics_->FramesScored(frames_);
     std::lock_guard<std::mutex> lock(mu_);
     if (resp_->get()->answers_size() > 0) Enqueue(std::move(resp_), arrived, frames_);
-    if (!ok) {
-      RequestFinish(Status::Ok());
-    } else if (finished()) {
-      return;
-    } else if (queued() >= kMaxQueued) {
-      read_paused_ = true;
-      metrics_->ReadPaused();
-    } else {
-      StartRead(request_.Fresh());
-    }
+    if (!ok) RequestFinish(Status::Ok());
+    else ReadNextLocked();
   }
 
   void OnDone() override {
@@ -674,15 +699,9 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     while (!streams_.empty()) Close(streams_.begin());
   }
 
-  void AfterWriteLocked() override {
-    if (read_paused_ && queued() <= kMaxQueued / 2) {
-      read_paused_ = false;
-      StartRead(request_.Fresh());
-    }
-  }
+  v1::StreamManyRequest* FreshRequest() override { return request_.Fresh(); }
 
   NaturalnessService* service_;
-  grpc::CallbackServerContext* ctx_;
   double t0_ = 0;
   ArenaMessage<v1::StreamManyRequest, 64 << 10> request_;
   // Touched by OnReadDone (reads are serialized) and OnDone only.
@@ -692,7 +711,6 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   std::unique_ptr<Pooled> resp_;  // this message's answers (pooled; null once enqueued)
   int frames_ = 0;
   bool holds_call_slot_ = true;  // under --max-many-calls
-  bool read_paused_ = false;     // guarded by mu_
 };
 
 Status NaturalnessService::AcquireStreamSlot() { return AcquireSlot(&open_streams_, limits_.max_streams, "streams"); }

@@ -45,6 +45,7 @@ struct Flags {
   int64_t max_frames = 200000;
   int max_streams = 2048;
   int max_many_calls = 256;
+  int max_queued_answers = 1024;
   int max_transitions = 10000;
   double drain_seconds = 10.0;
   std::string log_level = "info";
@@ -94,6 +95,11 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--max-many-calls", f.max_many_calls, "Most concurrent StreamScoreMany calls, whatever they carry")
       ->capture_default_str();
+  app.add_option("--max-queued-answers", f.max_queued_answers,
+                 "Answers a StreamScore call queues for a client that does not read before it stops reading "
+                 "(StreamScoreMany: 64 messages)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1 << 20));
   app.add_option("--max-transitions", f.max_transitions, "Most transitions per ScoreTransitions call")->capture_default_str();
   app.add_option("--drain-seconds", f.drain_seconds, "Grace period for in-flight calls on SIGTERM")->capture_default_str();
   app.add_option("--log-level", f.log_level, "trace, debug, info, warn, error")->capture_default_str();
@@ -135,6 +141,7 @@ int main(int argc, char** argv) {
   limits.max_frames = f.max_frames;
   limits.max_streams = f.max_streams;
   limits.max_many_calls = f.max_many_calls;
+  limits.max_queued_answers = f.max_queued_answers;
   limits.max_transitions = f.max_transitions;
   natmo::server::NaturalnessService service(&registry, &metrics, limits);
 

@@ -15,6 +15,7 @@ data:
     max-frames = 200000
     max-streams = 2048
     max-many-calls = 256
+    max-queued-answers = 1024
     drain-seconds = 20
     log-level = "info"
 ---

@@ -440,6 +440,49 @@ TEST_F(ServerTest, StreamScoreManyPausesForASlowReader) {
   EXPECT_TRUE(many->Finish().ok());
   EXPECT_EQ(answered, rounds * static_cast<int>(input.size()));
   EXPECT_EQ(summaries, 1);
+  EXPECT_NE(server.log().find("StreamScoreMany from"), std::string::npos) << server.log();
+  EXPECT_NE(server.log().find("reading paused until it catches up"), std::string::npos) << server.log();
+}
+
+// The same for one stream per call: the daemon stops reading while --max-queued-answers
+// answers wait, and every answer still arrives, in order, once the client reads.
+TEST_F(ServerTest, StreamScorePausesForASlowReader) {
+  TempDir dir;
+  ServerProcess server(
+      {"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--max-queued-answers", "64"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  auto c = Connect(server);
+  auto motion = LoadMotionFile(clips_[2]);
+  ASSERT_TRUE(motion.ok());
+  auto input = *client::FramesFromMotion(*motion, *FindProfile("cmu-bvh"));
+  v1::StreamStart start;
+  start.set_frame_rate(motion->frame_rate);
+  start.set_member_frames(true);  // large answers fill the transport sooner
+  auto session = c->OpenStream(start);
+  ASSERT_TRUE(session.ok()) << session.status().ToString();
+  int answered = 0, in_order = 0, summaries = 0;
+  std::thread reader([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    v1::StreamScoreResponse resp;
+    while ((*session)->Read(&resp)) {
+      if (resp.has_frame()) {
+        in_order += resp.frame().frame() == answered;
+        answered += resp.frame().member_scores_size() == 26;
+      }
+      summaries += resp.has_summary();
+    }
+  });
+  const int rounds = 100;  // ~14,000 answers: more than the queue and the transport hold
+  for (int k = 0; k < rounds; ++k)
+    for (const auto& f : input) ASSERT_TRUE((*session)->Send(f));
+  (*session)->CloseSend();
+  reader.join();
+  EXPECT_TRUE((*session)->Finish().ok());
+  EXPECT_EQ(answered, rounds * static_cast<int>(input.size()));
+  EXPECT_EQ(in_order, answered);
+  EXPECT_EQ(summaries, 1);
+  EXPECT_NE(server.log().find("StreamScore from"), std::string::npos) << server.log();
+  EXPECT_NE(server.log().find("reading paused until it catches up"), std::string::npos) << server.log();
 }
 
 TEST_F(ServerTest, ModelsTransitionsAndCliCommands) {
