@@ -18,7 +18,8 @@ struct Limits {
   int max_streams = 2048;     // StreamScore calls and StreamScoreMany logical streams
   int max_many_calls = 256;   // StreamScoreMany calls, whatever they carry
   // Answers (~1 KiB each) a StreamScore call queues for a client that does not read
-  // before it stops reading; StreamScoreMany stops at 64 answer messages.
+  // before it stops reading; a StreamScoreMany call stops at 1/16 as many answer messages
+  // (at least 1: each holds a tick's answers for many streams, in 8 KiB blocks).
   int max_queued_answers = 1024;
   int max_transitions = 10000;
 };

@@ -519,17 +519,18 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
 // frames of one message are scored together (StreamBatch: member by member, so each
 // member's parameters are read once per message, not once per frame); the batch runs
 // before anything that needs a logical stream's finished state (its end, its error).
-// When kMaxQueued responses wait for a client that does not read, reading pauses until the
-// queue has half drained (ReadNextLocked), so a slow reader costs bounded memory.
+// When --max-queued-answers / 16 responses (default 64) wait for a client that does not
+// read, reading pauses until the queue has half drained (ReadNextLocked), so a slow reader
+// costs bounded memory.
 // A 1 ms tick's answers (~8-30 frames at ~150 bytes each) fit the first block; a larger
 // message grows its arena. Queued answers hold a block each, so a call that pauses for a
-// slow reader (kMaxQueued) holds ~0.5 MiB of them at most.
+// slow reader holds ~0.5 MiB of them at most (the default 64).
 class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v1::StreamManyResponse, 8 << 10> {
  public:
-  static constexpr size_t kMaxQueued = 64;
-
   StreamManyReactor(NaturalnessService* service, grpc::CallbackServerContext* ctx)
-      : AnsweringReactor(service->metrics_, ctx, "StreamScoreMany", kMaxQueued), service_(service) {
+      : AnsweringReactor(service->metrics_, ctx, "StreamScoreMany",
+                         static_cast<size_t>(std::max(1, service->limits_.max_queued_answers / 16))),
+        service_(service) {
     t0_ = Now();
     // A call holds memory before it holds any logical stream: calls are limited too, or a
     // client could open them without end.

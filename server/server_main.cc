@@ -97,7 +97,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--max-queued-answers", f.max_queued_answers,
                  "Answers a StreamScore call queues for a client that does not read before it stops reading "
-                 "(StreamScoreMany: 64 messages)")
+                 "(a StreamScoreMany call: 1/16 as many answer messages)")
       ->capture_default_str()
       ->check(CLI::Range(1, 1 << 20));
   app.add_option("--max-transitions", f.max_transitions, "Most transitions per ScoreTransitions call")->capture_default_str();

@@ -80,9 +80,10 @@ bool UsableNormalizer(double c) { return c > 1e-30 && std::isfinite(c); }
 // One frame of the scoring recursion at 64 (padded) states, in registers: the result's 8
 // packets of A^T x accumulate across all the columns of `a` (A^T, 64 x 64, column-major),
 // are multiplied by the relative emissions `b`, summed, and stored normalized into `out`
-// if the sum is usable (else `out` is left alone). Returns the sum. Eigen's general
-// matrix-vector product stores partial sums back every few columns, and the filter's
-// three passes over memory after it were as costly as the product itself.
+// if the sum is usable (else `out` is left alone). Returns the sum. Measured in turn
+// against Eigen's general matrix-vector product followed by the filter's passes over
+// memory: BM_HmmForward/60/8 +4-18% (the product with its sums in registers), then
+// BM_HmmStreamingStep +10% more with the filter folded in (offline: within noise).
 double FilterOf64Rows(const float* a, const float* x, const float* b, float* out) {
   using Packet = Eigen::Array<float, 8, 1>;
   using Map = Eigen::Map<const Packet>;
@@ -279,9 +280,9 @@ double HmmModel::LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen
     max_log_b = log_b.colwise().maxCoeff().transpose();
     rel_b.resize(padded, n);
     rel_b.topRows(k) = (log_b.rowwise() - max_log_b.transpose()).cast<float>();
-    rel_b.bottomRows(padded - k).setZero();
+    rel_b.bottomRows(padded - k).setZero();  // defined values for exp to read
     rel_b = rel_b.array().max(-80.0f).exp();
-    rel_b.bottomRows(padded - k).setZero();
+    rel_b.bottomRows(padded - k).setZero();  // the padding states: probability 0
     for (Eigen::Index i = 0; i < n; ++i) {
       const Eigen::VectorXf* prev = t0 + i == 0 ? nullptr : &alpha;
       const double m = max_log_b[i];

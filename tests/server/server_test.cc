@@ -397,11 +397,26 @@ TEST_F(ServerTest, StreamScoreManyMultiplexesLogicalStreams) {
   EXPECT_EQ(no_frames, 4);
 }
 
-// A client that stops reading: the server stops reading its requests once 64 answers
-// wait (bounded memory) and resumes when they drain; nothing is lost either way.
+// A client that does not read until the daemon says it paused reading (its log, once per
+// call): true once it has, false after a minute. Waiting on the pause, not a fixed time,
+// holds under sanitizers too. The tests run the daemon with --max-queued-answers 1 (one
+// answer message queued pauses the reads): the transport alone can absorb all of a
+// test's answers (it did under ASan, 14,000 with member scores), so only a small queue
+// makes every call pause and resume many times.
+bool AwaitReadPause(const ServerProcess& server) {
+  for (int i = 0; i < 3000; ++i) {
+    if (server.log().find("reading paused until it catches up") != std::string::npos) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return false;
+}
+
+// A client that stops reading: the server stops reading its requests while answers wait
+// (bounded memory) and resumes when they drain; nothing is lost either way.
 TEST_F(ServerTest, StreamScoreManyPausesForASlowReader) {
   TempDir dir;
-  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic"});
+  ServerProcess server(
+      {"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--max-queued-answers", "1"});
   ASSERT_GT(server.port(), 0) << server.log();
   auto c = Connect(server);
   auto motion = LoadMotionFile(clips_[2]);
@@ -414,11 +429,10 @@ TEST_F(ServerTest, StreamScoreManyPausesForASlowReader) {
   s->mutable_start()->set_frame_rate(motion->frame_rate);
   s->mutable_start()->set_member_frames(true);  // large answers fill the transport sooner
   ASSERT_TRUE(many->Send(r));
-  std::atomic<bool> reading{false};
   int answered = 0, summaries = 0;
+  bool paused = false;
   std::thread reader([&] {
-    std::this_thread::sleep_for(std::chrono::milliseconds(500));
-    reading = true;
+    paused = AwaitReadPause(server);
     v1::StreamManyResponse resp;
     while (many->Read(&resp))
       for (const auto& a : resp.answers()) {
@@ -426,7 +440,7 @@ TEST_F(ServerTest, StreamScoreManyPausesForASlowReader) {
         summaries += a.has_summary();
       }
   });
-  const int rounds = 100;  // ~14,000 answers: more than the transport buffers (verified to pause)
+  const int rounds = 10;  // 1,400 answers: the call pauses and resumes many times
   for (int k = 0; k < rounds; ++k)
     for (const auto& f : input) {
       v1::StreamManyRequest one;
@@ -440,8 +454,8 @@ TEST_F(ServerTest, StreamScoreManyPausesForASlowReader) {
   EXPECT_TRUE(many->Finish().ok());
   EXPECT_EQ(answered, rounds * static_cast<int>(input.size()));
   EXPECT_EQ(summaries, 1);
+  EXPECT_TRUE(paused) << server.log();
   EXPECT_NE(server.log().find("StreamScoreMany from"), std::string::npos) << server.log();
-  EXPECT_NE(server.log().find("reading paused until it catches up"), std::string::npos) << server.log();
 }
 
 // The same for one stream per call: the daemon stops reading while --max-queued-answers
@@ -449,7 +463,7 @@ TEST_F(ServerTest, StreamScoreManyPausesForASlowReader) {
 TEST_F(ServerTest, StreamScorePausesForASlowReader) {
   TempDir dir;
   ServerProcess server(
-      {"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--max-queued-answers", "64"});
+      {"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--max-queued-answers", "1"});
   ASSERT_GT(server.port(), 0) << server.log();
   auto c = Connect(server);
   auto motion = LoadMotionFile(clips_[2]);
@@ -461,8 +475,9 @@ TEST_F(ServerTest, StreamScorePausesForASlowReader) {
   auto session = c->OpenStream(start);
   ASSERT_TRUE(session.ok()) << session.status().ToString();
   int answered = 0, in_order = 0, summaries = 0;
+  bool paused = false;
   std::thread reader([&] {
-    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    paused = AwaitReadPause(server);
     v1::StreamScoreResponse resp;
     while ((*session)->Read(&resp)) {
       if (resp.has_frame()) {
@@ -472,7 +487,7 @@ TEST_F(ServerTest, StreamScorePausesForASlowReader) {
       summaries += resp.has_summary();
     }
   });
-  const int rounds = 100;  // ~14,000 answers: more than the queue and the transport hold
+  const int rounds = 10;  // 1,400 answers: the call pauses and resumes many times
   for (int k = 0; k < rounds; ++k)
     for (const auto& f : input) ASSERT_TRUE((*session)->Send(f));
   (*session)->CloseSend();
@@ -481,8 +496,8 @@ TEST_F(ServerTest, StreamScorePausesForASlowReader) {
   EXPECT_EQ(answered, rounds * static_cast<int>(input.size()));
   EXPECT_EQ(in_order, answered);
   EXPECT_EQ(summaries, 1);
+  EXPECT_TRUE(paused) << server.log();
   EXPECT_NE(server.log().find("StreamScore from"), std::string::npos) << server.log();
-  EXPECT_NE(server.log().find("reading paused until it catches up"), std::string::npos) << server.log();
 }
 
 TEST_F(ServerTest, ModelsTransitionsAndCliCommands) {
