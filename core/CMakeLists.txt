@@ -12,6 +12,7 @@ add_library(natmo_runtime
   common/rotation.cc
   common/text_scanner.cc
   common/file_util.cc
+  common/fork_join.cc
   motion/motion.cc
   motion/bvh.cc
   motion/asf_amc.cc
@@ -36,7 +37,7 @@ add_library(natmo_runtime
   ${CMAKE_CURRENT_BINARY_DIR}/embedded_profiles.cc
 )
 target_include_directories(natmo_runtime PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(natmo_runtime PUBLIC Eigen3::Eigen fmt::fmt spdlog::spdlog natmo_bundle_proto
+target_link_libraries(natmo_runtime PUBLIC Eigen3::Eigen fmt::fmt spdlog::spdlog natmo_bundle_proto Threads::Threads
   PRIVATE nlohmann_json::nlohmann_json OpenSSL::Crypto)
 natmo_warnings(natmo_runtime)
 

@@ -637,7 +637,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
 
   // Runs the batches and answers every frame they completed.
   void Flush() {
-    for (auto& b : batches_) b->Run();
+    for (auto& b : batches_) b->Run(&service_->scoring_pool_);
     for (const uint64_t id : queued_) {
       auto it = streams_.find(id);
       if (it == streams_.end()) continue;

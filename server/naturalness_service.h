@@ -5,6 +5,7 @@
 
 #include <atomic>
 
+#include "core/common/fork_join.h"
 #include "natmo/v1/naturalness.grpc.pb.h"
 #include "server/conversions.h"
 #include "server/metrics.h"
@@ -14,8 +15,10 @@ namespace natmo::server {
 
 class NaturalnessService final : public v1::Naturalness::CallbackService {
  public:
-  NaturalnessService(const ModelRegistry* registry, Metrics* metrics, Limits limits)
-      : registry_(registry), metrics_(metrics), limits_(limits) {}
+  // `scoring_workers`: threads that help score a StreamScoreMany message's frames
+  // (StreamBatch::Run), besides the gRPC thread that read it; 0: none.
+  NaturalnessService(const ModelRegistry* registry, Metrics* metrics, Limits limits, int scoring_workers = 0)
+      : registry_(registry), metrics_(metrics), limits_(limits), scoring_pool_(scoring_workers) {}
 
   grpc::ServerUnaryReactor* ScoreSequence(grpc::CallbackServerContext* ctx, const v1::ScoreSequenceRequest* req,
                                           v1::ScoreSequenceResponse* resp) override;
@@ -35,7 +38,6 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
  private:
   friend class StreamReactor;
   friend class StreamManyReactor;
-  friend class StreamManyReactor;
   Status DoScoreSequence(grpc::CallbackServerContext* ctx, const v1::ScoreSequenceRequest& req,
                          v1::ScoreSequenceResponse* resp);
   Status DoScoreTransitions(grpc::CallbackServerContext* ctx, const v1::ScoreTransitionsRequest& req,
@@ -49,6 +51,7 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
   const ModelRegistry* registry_;
   Metrics* metrics_;
   Limits limits_;
+  ForkJoinPool scoring_pool_;
   std::atomic<int> open_streams_{0};
   std::atomic<int> open_many_calls_{0};  // StreamScoreMany calls, under limits_.max_many_calls
 };

@@ -47,6 +47,7 @@ struct Flags {
   int max_many_calls = 256;
   int max_queued_answers = 1024;
   int max_transitions = 10000;
+  int scoring_threads = -1;
   double drain_seconds = 10.0;
   std::string log_level = "info";
 };
@@ -101,6 +102,12 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(1, 1 << 20));
   app.add_option("--max-transitions", f.max_transitions, "Most transitions per ScoreTransitions call")->capture_default_str();
+  app.add_option("--scoring-threads", f.scoring_threads,
+                 "Threads that help score a large StreamScoreMany message (its members split among them and the "
+                 "gRPC thread that read it), so a burst of frames is answered sooner; 0: none, -1: one less than "
+                 "the cores")
+      ->capture_default_str()
+      ->check(CLI::Range(-1, 256));
   app.add_option("--drain-seconds", f.drain_seconds, "Grace period for in-flight calls on SIGTERM")->capture_default_str();
   app.add_option("--log-level", f.log_level, "trace, debug, info, warn, error")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
@@ -143,7 +150,9 @@ int main(int argc, char** argv) {
   limits.max_many_calls = f.max_many_calls;
   limits.max_queued_answers = f.max_queued_answers;
   limits.max_transitions = f.max_transitions;
-  natmo::server::NaturalnessService service(&registry, &metrics, limits);
+  const int scoring_threads =
+      f.scoring_threads >= 0 ? f.scoring_threads : std::max(0, static_cast<int>(std::thread::hardware_concurrency()) - 1);
+  natmo::server::NaturalnessService service(&registry, &metrics, limits, scoring_threads);
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();

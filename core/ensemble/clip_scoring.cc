@@ -273,61 +273,80 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
   p.ready->push_back(std::move(r));
 }
 
-void StreamBatch::Run() {
+void StreamBatch::Run(ForkJoinPool* pool) {
   const auto& members = ensemble_->members();
   const size_t nm = members.size();
-  // A scoring thread's buffers, kept across runs: a run allocates nothing once they fit
-  // (an Eigen matrix reallocates at each new size, and sizes change member by member).
-  // Per thread, not per batch: a daemon's batches live for one message each.
-  thread_local std::vector<double> selected_buffer, projected_buffer, ll_buffer;
-  thread_local std::vector<double> entry_ll;  // entries x members, row-major
-  thread_local std::vector<size_t> wave;
-  thread_local std::vector<StreamState*> states;
+  // entries x members, row-major. Per thread, not per batch: a daemon's batches live for
+  // one message each, and a run then allocates nothing once the buffers fit.
+  thread_local std::vector<double> entry_ll;
+  thread_local std::vector<size_t> wave_end;
   entry_ll.assign(entries_.size() * nm, 0.0);
+  // Waves, the same for every member: a wave holds each stream at most once (a stream's
+  // later frame waits for the next wave, so every filter still steps its frames in order).
   // A scorer's wave_ == wave_id: it has a frame in the current wave. Ids are unique across
   // runs and threads, so a mark left by an earlier run never matches.
   static std::atomic<long long> next_wave_id{1};
-  long long wave_id = 0;
+  wave_end.clear();
+  for (size_t e = 0; e < entries_.size();) {
+    const long long wave_id = next_wave_id.fetch_add(1, std::memory_order_relaxed);
+    for (; e < entries_.size() && entries_[e].scorer->wave_ != wave_id; ++e) entries_[e].scorer->wave_ = wave_id;
+    wave_end.push_back(e);
+  }
   // Member-major: one member's parameters stay in cache across every stream's frame, and
   // its per-frame arithmetic runs over the whole wave at once (SequenceModel::StepBatch).
-  for (size_t i = 0; i < nm; ++i) {
-    const Member& m = members[i];
-    // A wave holds each stream at most once: a stream's later frame waits for the next
-    // wave, so every filter still steps its frames in order.
-    for (size_t e0 = 0; e0 < entries_.size();) {
-      wave.clear();
-      states.clear();
-      wave_id = next_wave_id.fetch_add(1, std::memory_order_relaxed);
-      size_t e = e0;
-      for (; e < entries_.size(); ++e) {
-        StreamScorer* scorer = entries_[e].scorer;
-        if (scorer->wave_ == wave_id) break;
-        scorer->wave_ = wave_id;
-        if (!scorer->states_[i]) continue;  // an inactive member: log-likelihood 0
-        if (entries_[e].pending.restart) scorer->states_[i] = m.model->NewStream();
-        wave.push_back(e);
-        states.push_back(scorer->states_[i].get());
-      }
-      e0 = e;
-      if (wave.empty()) continue;
-      const auto rows = static_cast<Eigen::Index>(wave.size());
-      const auto cols = static_cast<Eigen::Index>(m.columns.size());
-      Eigen::Map<Eigen::MatrixXd> selected(GrowTo(&selected_buffer, wave.size() * m.columns.size()), rows, cols);
-      for (size_t w = 0; w < wave.size(); ++w)
-        for (size_t c = 0; c < m.columns.size(); ++c)
-          selected(static_cast<Eigen::Index>(w), static_cast<Eigen::Index>(c)) = entries_[wave[w]].pending.row[m.columns[c]];
-      const Eigen::Index out_cols = m.pca.is_identity() ? 0 : m.pca.output_dims();
-      Eigen::Map<Eigen::MatrixXd> projected(GrowTo(&projected_buffer, static_cast<size_t>(rows * out_cols)), rows, out_cols);
-      m.pca.ProjectInPlace(selected, projected);
-      double* ll = GrowTo(&ll_buffer, wave.size());
-      if (m.pca.is_identity()) m.model->StepBatch(states.data(), selected, ll);
-      else m.model->StepBatch(states.data(), projected, ll);
-      for (size_t w = 0; w < wave.size(); ++w)
-        entry_ll[wave[w] * nm + i] = std::isfinite(ll[w]) ? ll[w] : -1e300;
-    }
+  // Members are independent (each touches only its own filters and its own column of
+  // entry_ll), so with a pool they run on several threads, costliest first; the results
+  // are the same bits either way.
+  const std::vector<size_t>& order = ensemble_->active_by_cost();
+  // This thread's buffers by name: inside the task, on a worker, the names would be the
+  // worker's own thread_locals.
+  double* const ll = entry_ll.data();
+  const std::vector<size_t>& waves = wave_end;
+  const auto member_task = [this, &order, ll, &waves](int k) { StepMember(order[static_cast<size_t>(k)], ll, waves); };
+  if (pool && entries_.size() >= kParallelEntries) {
+    pool->Run(static_cast<int>(order.size()), member_task);
+  } else {
+    for (size_t k = 0; k < order.size(); ++k) member_task(static_cast<int>(k));
   }
   for (size_t e = 0; e < entries_.size(); ++e) entries_[e].scorer->Finalize(entries_[e].pending, entry_ll.data() + e * nm);
   entries_.clear();
+}
+
+void StreamBatch::StepMember(size_t i, double* entry_ll, const std::vector<size_t>& wave_end) {
+  const Member& m = ensemble_->members()[i];
+  const size_t nm = ensemble_->members().size();
+  // A thread's buffers, kept across runs (an Eigen matrix reallocates at each new size,
+  // and sizes change member by member).
+  thread_local ScratchVector<double> selected_buffer, projected_buffer, ll_buffer;
+  thread_local std::vector<size_t> wave;
+  thread_local std::vector<StreamState*> states;
+  size_t e0 = 0;
+  for (const size_t e1 : wave_end) {
+    wave.clear();
+    states.clear();
+    for (size_t e = e0; e < e1; ++e) {
+      StreamScorer* scorer = entries_[e].scorer;
+      if (!scorer->states_[i]) continue;  // an inactive member: log-likelihood 0
+      if (entries_[e].pending.restart) scorer->states_[i] = m.model->NewStream();
+      wave.push_back(e);
+      states.push_back(scorer->states_[i].get());
+    }
+    e0 = e1;
+    if (wave.empty()) continue;
+    const auto rows = static_cast<Eigen::Index>(wave.size());
+    const auto cols = static_cast<Eigen::Index>(m.columns.size());
+    Eigen::Map<Eigen::MatrixXd> selected(GrowTo(&selected_buffer, wave.size() * m.columns.size()), rows, cols);
+    for (size_t w = 0; w < wave.size(); ++w)
+      for (size_t c = 0; c < m.columns.size(); ++c)
+        selected(static_cast<Eigen::Index>(w), static_cast<Eigen::Index>(c)) = entries_[wave[w]].pending.row[m.columns[c]];
+    const Eigen::Index out_cols = m.pca.is_identity() ? 0 : m.pca.output_dims();
+    Eigen::Map<Eigen::MatrixXd> projected(GrowTo(&projected_buffer, static_cast<size_t>(rows * out_cols)), rows, out_cols);
+    m.pca.ProjectInPlace(selected, projected);
+    double* ll = GrowTo(&ll_buffer, wave.size());
+    if (m.pca.is_identity()) m.model->StepBatch(states.data(), selected, ll);
+    else m.model->StepBatch(states.data(), projected, ll);
+    for (size_t w = 0; w < wave.size(); ++w) entry_ll[wave[w] * nm + i] = std::isfinite(ll[w]) ? ll[w] : -1e300;
+  }
 }
 
 Result<ClipScore> StreamScorer::Summary() const {

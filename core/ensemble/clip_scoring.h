@@ -9,6 +9,7 @@
 #include <memory>
 #include <vector>
 
+#include "core/common/fork_join.h"
 #include "core/common/status.h"
 #include "core/ensemble/ensemble.h"
 #include "core/features/features.h"
@@ -184,7 +185,12 @@ class StreamBatch {
   const Ensemble* ensemble() const { return ensemble_.get(); }
   size_t size() const { return entries_.size(); }
   // Steps every member over the queued frames and appends their results; empties the batch.
-  void Run();
+  // With a `pool`, a batch of kParallelEntries frames or more has its members stepped on
+  // the pool's threads too (the same results, sooner).
+  void Run(ForkJoinPool* pool = nullptr);
+  // Below this many frames a batch runs on the caller alone: handing members to another
+  // thread costs a wake-up (tens of microseconds here), more than a few frames' members.
+  static constexpr size_t kParallelEntries = 8;
 
  private:
   friend class StreamScorer;
@@ -192,6 +198,10 @@ class StreamBatch {
     StreamScorer* scorer;
     StreamScorer::Pending pending;
   };
+  // Member i's steps over every wave (wave_end: each wave's end in entries_), into its
+  // column of entry_ll (entries x members).
+  void StepMember(size_t i, double* entry_ll, const std::vector<size_t>& wave_end);
+
   std::shared_ptr<const Ensemble> ensemble_;
   std::vector<Entry> entries_;
 };

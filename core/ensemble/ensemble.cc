@@ -1,5 +1,6 @@
 #include "core/ensemble/ensemble.h"
 
+#include <algorithm>
 #include <limits>
 
 #include "core/features/groups.h"
@@ -14,6 +15,15 @@ int64_t Ensemble::num_parameters() const {
     if (!m.pca.is_identity()) n += m.pca.components.size() + m.pca.mean.size();
   }
   return n;
+}
+
+Ensemble::Ensemble(EnsembleInfo info, SkeletonProfile profile, std::vector<Member> members)
+    : info_(std::move(info)), profile_(std::move(profile)), members_(std::move(members)) {
+  for (size_t i = 0; i < members_.size(); ++i)
+    if (members_[i].active && members_[i].model) active_by_cost_.push_back(i);
+  std::stable_sort(active_by_cost_.begin(), active_by_cost_.end(), [&](size_t a, size_t b) {
+    return members_[a].model->num_parameters() > members_[b].model->num_parameters();
+  });
 }
 
 Result<SequenceScore> ScoreFeatures(const Ensemble& ensemble, const FeatureSequence& features) {

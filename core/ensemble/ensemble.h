@@ -66,17 +66,20 @@ struct EnsembleInfo {
 
 class Ensemble {
  public:
-  Ensemble(EnsembleInfo info, SkeletonProfile profile, std::vector<Member> members)
-      : info_(std::move(info)), profile_(std::move(profile)), members_(std::move(members)) {}
+  Ensemble(EnsembleInfo info, SkeletonProfile profile, std::vector<Member> members);
   const EnsembleInfo& info() const { return info_; }
   const SkeletonProfile& profile() const { return profile_; }
   const std::vector<Member>& members() const { return members_; }
+  // Indices of the active members, costliest first (by parameter count, which grows with
+  // states and dimensions as a step's cost does): the order to hand them to threads in.
+  const std::vector<size_t>& active_by_cost() const { return active_by_cost_; }
   int64_t num_parameters() const;
 
  private:
   EnsembleInfo info_;
   SkeletonProfile profile_;
   std::vector<Member> members_;
+  std::vector<size_t> active_by_cost_;
 };
 
 struct MemberScore {

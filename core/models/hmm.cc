@@ -355,8 +355,8 @@ void AddSparseColumn(const SparseColumn& col, const float* prev, Eigen::Index ro
 // A scoring thread's buffers for StepBatch, grown to the largest batch and kept: a batch
 // allocates nothing once they fit (Eigen matrices would reallocate at every new size).
 struct BatchScratch {
-  std::vector<double> x2, log_b, max_log_b;
-  std::vector<float> prev, next, b, floor_mass, group, sums;
+  ScratchVector<double> x2, log_b, max_log_b;
+  ScratchVector<float> prev, next, b, floor_mass, group, sums;
 };
 }  // namespace
 

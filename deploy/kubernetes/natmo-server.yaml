@@ -16,6 +16,9 @@ data:
     max-streams = 2048
     max-many-calls = 256
     max-queued-answers = 1024
+    # One helper thread for the 2-CPU limit below; the default (cores - 1) would count
+    # the node's cores, not the pod's limit.
+    scoring-threads = 1
     drain-seconds = 20
     log-level = "info"
 ---

@@ -15,6 +15,7 @@
 #include <random>
 
 #include "core/bundle/bundle_io.h"
+#include "core/common/fork_join.h"
 #include "core/ensemble/clip_scoring.h"
 #include "core/features/features.h"
 #include "core/features/groups.h"
@@ -222,9 +223,12 @@ BENCHMARK(BM_HmmEnsembleStreaming)->Unit(benchmark::kMillisecond);
 // member by member (StreamScoreMany). A daemon message carries a few frames per call (250
 // streams at 30 fps and a 1 ms tick: ~8), a client that sends every stream at once all of
 // them. Frames per second over all streams.
-// Arg 2 picks the ensemble (BenchEnsemble).
+// Arg 2 picks the ensemble (BenchEnsemble); arg 3 > 0 hands each batch's members to that
+// many pool workers besides the caller (natmo-server --scoring-threads), timed by the wall
+// clock: frames per second of elapsed time, which is what a burst's latency sees.
 void BM_HmmEnsembleManyStreams(benchmark::State& state) {
   const std::shared_ptr<const Ensemble> ensemble = BenchEnsemble(state.range(2));
+  ForkJoinPool pool(static_cast<int>(state.range(3)));
   const int streams = static_cast<int>(state.range(0));
   const int batch_size = static_cast<int>(state.range(1));
   const Motion m = natmo::testing::SyntheticWalk(99, 300);
@@ -240,22 +244,25 @@ void BM_HmmEnsembleManyStreams(benchmark::State& state) {
         ready[s].clear();
         benchmark::DoNotOptimize(
             scorers[s]->Push(frames[(t + 7 * s) % frames.size()], &ready[s], batch_size > 0 ? &batch : nullptr));
-        if (batch_size > 0 && static_cast<int>(batch.size()) >= batch_size) batch.Run();
+        if (batch_size > 0 && static_cast<int>(batch.size()) >= batch_size) batch.Run(&pool);
       }
-      batch.Run();
+      batch.Run(&pool);
     }
   }
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(frames.size()) * streams);
 }
 BENCHMARK(BM_HmmEnsembleManyStreams)
-    ->Args({1, 0, 0})
-    ->Args({250, 0, 0})
-    ->Args({250, 8, 0})
-    ->Args({250, 250, 0})
-    ->Args({250, 0, 1})
-    ->Args({250, 8, 1})
-    ->Args({250, 32, 1})
-    ->Args({250, 250, 1})
+    ->Args({1, 0, 0, 0})
+    ->Args({250, 0, 0, 0})
+    ->Args({250, 8, 0, 0})
+    ->Args({250, 250, 0, 0})
+    ->Args({250, 0, 1, 0})
+    ->Args({250, 8, 1, 0})
+    ->Args({250, 32, 1, 0})
+    ->Args({250, 32, 1, 1})
+    ->Args({250, 250, 1, 0})
+    ->Args({250, 250, 1, 1})
+    ->UseRealTime()
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace

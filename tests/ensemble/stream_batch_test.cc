@@ -8,6 +8,7 @@
 #include <cmath>
 
 #include "core/bundle/bundle_io.h"
+#include "core/common/fork_join.h"
 #include "core/ensemble/clip_scoring.h"
 #include "core/motion/resample.h"
 #include "core/train/trainer.h"
@@ -129,6 +130,55 @@ TEST_P(StreamBatchFamilyTest, BatchedStreamsScoreAsAlone) {
 }
 
 INSTANTIATE_TEST_SUITE_P(EveryFamily, StreamBatchFamilyTest, ::testing::Values("hmm", "slds", "mog", "nb"));
+
+// With a pool, a batch's members step on several threads; each member's work is the
+// same, so every result has the same bits as the batch run on one thread. Twelve streams
+// (the three above, four times) put 12 to 36 frames in each batch, above the size at
+// which Run hands members out, with several waves and the restart among them.
+TEST(StreamBatchTest, MembersOnAPoolGiveTheSameBits) {
+  const auto ensemble = SmallEnsemble("small");
+  ASSERT_GE(ensemble->active_by_cost().size(), 20u);
+  const auto streams = Streams();
+  ForkJoinPool pool(1);
+  auto run = [&](ForkJoinPool* p) {
+    std::vector<std::unique_ptr<StreamScorer>> scorers;
+    std::vector<std::vector<StreamScorer::FrameResult>> out(4 * streams.size());
+    for (size_t s = 0; s < out.size(); ++s)
+      scorers.push_back(std::make_unique<StreamScorer>(ensemble, streams[s % streams.size()].rate));
+    std::vector<size_t> next(out.size(), 0);
+    StreamBatch batch(ensemble);
+    for (bool more = true; more;) {
+      more = false;
+      for (size_t s = 0; s < out.size(); ++s) {
+        const auto& frames = streams[s % streams.size()].frames;
+        for (size_t k = 0; k < 1 + s % 3 && next[s] < frames.size(); ++k)
+          EXPECT_TRUE(scorers[s]->Push(frames[next[s]++], &out[s], &batch).ok());
+        more = more || next[s] < frames.size();
+      }
+      batch.Run(p);
+    }
+    for (size_t s = 0; s < out.size(); ++s) EXPECT_TRUE(scorers[s]->Finish(&out[s]).ok());
+    return out;
+  };
+  // Twice alone as well: a thread's scratch buffers, reused, must not move a bit either.
+  const auto alone = run(nullptr), again = run(nullptr), pooled = run(&pool);
+  for (const auto* other : {&again, &pooled}) {
+    const char* which = other == &again ? "again" : "pooled";
+    ASSERT_EQ(other->size(), alone.size());
+    for (size_t s = 0; s < alone.size(); ++s) {
+      const auto& a = alone[s];
+      const auto& b = (*other)[s];
+      ASSERT_EQ(b.size(), a.size());
+      ASSERT_FALSE(a.empty());
+      for (size_t i = 0; i < a.size(); ++i) {
+        EXPECT_EQ(b[i].score, a[i].score) << which << ": stream " << s << " frame " << i;
+        EXPECT_EQ(b[i].worst_member, a[i].worst_member) << which;
+        EXPECT_EQ(b[i].running_score, a[i].running_score) << which;
+        EXPECT_EQ(b[i].member_scores, a[i].member_scores) << which;
+      }
+    }
+  }
+}
 
 TEST(StreamBatchTest, AStreamJoinsOnlyABatchOfItsOwnModel) {
   const auto a = SmallEnsemble("a");
