@@ -47,7 +47,9 @@ struct Flags {
   int max_many_calls = 256;
   int max_queued_answers = 1024;
   int max_transitions = 10000;
-  int scoring_threads = -1;
+  // Off by default: on a 2-core machine shared with its clients, a helper cost ~0.1 core
+  // and no p99 (docs/PERFORMANCE.md, session 10).
+  int scoring_threads = 0;
   double drain_seconds = 10.0;
   std::string log_level = "info";
 };
@@ -104,8 +106,8 @@ int main(int argc, char** argv) {
   app.add_option("--max-transitions", f.max_transitions, "Most transitions per ScoreTransitions call")->capture_default_str();
   app.add_option("--scoring-threads", f.scoring_threads,
                  "Threads that help score a large StreamScoreMany message (its members split among them and the "
-                 "gRPC thread that read it), so a burst of frames is answered sooner; 0: none, -1: one less than "
-                 "the cores")
+                 "gRPC thread that read it): a burst is answered sooner where cores sit idle, at some CPU for "
+                 "the hand-offs; -1: one less than the cores")
       ->capture_default_str()
       ->check(CLI::Range(-1, 256));
   app.add_option("--drain-seconds", f.drain_seconds, "Grace period for in-flight calls on SIGTERM")->capture_default_str();

@@ -16,9 +16,10 @@ data:
     max-streams = 2048
     max-many-calls = 256
     max-queued-answers = 1024
-    # One helper thread for the 2-CPU limit below; the default (cores - 1) would count
-    # the node's cores, not the pod's limit.
-    scoring-threads = 1
+    # Helpers for a message's members (0: none). With the 2-CPU limit below they cost
+    # CPU and gained no p99 in the measurements (docs/PERFORMANCE.md, session 10); -1
+    # would count the node's cores, not the pod's limit.
+    scoring-threads = 0
     drain-seconds = 20
     log-level = "info"
 ---

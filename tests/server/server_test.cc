@@ -397,6 +397,70 @@ TEST_F(ServerTest, StreamScoreManyMultiplexesLogicalStreams) {
   EXPECT_EQ(no_frames, 4);
 }
 
+// --scoring-threads: a message's members stepped on helper threads answer with the same
+// bits as the daemon without them. Twelve logical streams (the clips, each four times,
+// phase-shifted) send one frame each per message: 12 frames, above the size at which a
+// batch hands members out.
+TEST_F(ServerTest, StreamScoreManyHelperThreadsGiveTheSameBits) {
+  auto profile = FindProfile("cmu-bvh");
+  std::vector<std::vector<v1::Frame>> inputs;
+  double rate = 0;
+  for (const auto& path : clips_) {
+    auto motion = LoadMotionFile(path);
+    ASSERT_TRUE(motion.ok());
+    rate = motion->frame_rate;
+    inputs.push_back(*client::FramesFromMotion(*motion, *profile));
+  }
+  constexpr uint64_t kStreams = 12;
+  auto scores = [&](const char* helpers) {
+    TempDir dir;
+    ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--scoring-threads", helpers});
+    EXPECT_GT(server.port(), 0) << server.log();
+    std::map<uint64_t, std::vector<double>> out;
+    if (server.port() <= 0) return out;
+    auto c = Connect(server);
+    auto many = c->OpenStreamMany();
+    std::thread reader([&] {
+      v1::StreamManyResponse resp;
+      while (many->Read(&resp))
+        for (const auto& a : resp.answers()) {
+          if (a.has_frame()) out[a.stream()].push_back(a.frame().score());
+          if (a.has_summary()) out[a.stream()].push_back(a.summary().score());
+          EXPECT_FALSE(a.has_error()) << a.error().message();
+        }
+    });
+    v1::StreamManyRequest r;
+    for (uint64_t id = 0; id < kStreams; ++id) {
+      auto* item = r.add_items();
+      item->set_stream(id);
+      item->mutable_start()->set_frame_rate(rate);
+    }
+    EXPECT_TRUE(many->Send(r));
+    const size_t length = inputs[0].size();
+    for (size_t t = 0; t < length; ++t) {
+      r.Clear();
+      for (uint64_t id = 0; id < kStreams; ++id) {
+        const auto& clip = inputs[id % inputs.size()];
+        auto* item = r.add_items();
+        item->set_stream(id);
+        *item->mutable_frame() = clip[(t + 5 * id) % clip.size()];
+      }
+      EXPECT_TRUE(many->Send(r));
+    }
+    many->CloseSend();
+    reader.join();
+    EXPECT_TRUE(many->Finish().ok());
+    return out;
+  };
+  const auto alone = scores("0"), helped = scores("1");
+  ASSERT_EQ(alone.size(), kStreams);
+  ASSERT_EQ(helped.size(), kStreams);
+  for (const auto& [id, s] : alone) {
+    ASSERT_GT(s.size(), 10u) << id;
+    EXPECT_EQ(helped.at(id), s) << "logical stream " << id;
+  }
+}
+
 // A client that does not read until the daemon says it paused reading (its log, once per
 // call): true once it has, false after a minute. Waiting on the pause, not a fixed time,
 // holds under sanitizers too. The tests run the daemon with --max-queued-answers 1 (one
