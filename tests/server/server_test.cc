@@ -57,6 +57,19 @@ class ServerTest : public ::testing::Test {
     EXPECT_TRUE(WriteBundleFile(b, p).ok());
     return dir.File("models");
   }
+  // The fixture clips as request frames (cmu-bvh), and their frame rate.
+  static std::vector<std::vector<v1::Frame>> ClipInputs(double* rate) {
+    auto profile = FindProfile("cmu-bvh");
+    std::vector<std::vector<v1::Frame>> inputs;
+    for (const auto& path : clips_) {
+      auto motion = LoadMotionFile(path);
+      EXPECT_TRUE(motion.ok()) << motion.status().ToString();
+      if (!motion.ok()) return {};
+      *rate = motion->frame_rate;
+      inputs.push_back(*client::FramesFromMotion(*motion, *profile));
+    }
+    return inputs;
+  }
   static std::unique_ptr<client::Client> Connect(const ServerProcess& s) {
     client::ClientOptions o;
     o.address = s.address();
@@ -270,21 +283,17 @@ TEST_F(ServerTest, StreamScoreManyMultiplexesLogicalStreams) {
   ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--max-streams", "4"});
   ASSERT_GT(server.port(), 0) << server.log();
   auto c = Connect(server);
-  auto profile = FindProfile("cmu-bvh");
-  std::vector<std::vector<v1::Frame>> inputs;
+  double rate = 0;
+  const auto inputs = ClipInputs(&rate);
+  ASSERT_EQ(inputs.size(), clips_.size());
   std::vector<std::vector<v1::FrameScore>> expected_frames;
   std::vector<v1::ScoreSequenceResponse> expected_summary;
-  double rate = 0;
-  for (const auto& path : clips_) {
-    auto motion = LoadMotionFile(path);
-    ASSERT_TRUE(motion.ok());
-    rate = motion->frame_rate;
-    inputs.push_back(*client::FramesFromMotion(*motion, *profile));
+  for (const auto& input : inputs) {
     v1::StreamStart start;
     start.set_frame_rate(rate);
     auto session = c->OpenStream(start);
     ASSERT_TRUE(session.ok());
-    for (const auto& f : inputs.back()) ASSERT_TRUE((*session)->Send(f));
+    for (const auto& f : input) ASSERT_TRUE((*session)->Send(f));
     (*session)->CloseSend();
     expected_frames.emplace_back();
     v1::StreamScoreResponse resp;
@@ -402,15 +411,9 @@ TEST_F(ServerTest, StreamScoreManyMultiplexesLogicalStreams) {
 // phase-shifted) send one frame each per message: 12 frames, above the size at which a
 // batch hands members out.
 TEST_F(ServerTest, StreamScoreManyHelperThreadsGiveTheSameBits) {
-  auto profile = FindProfile("cmu-bvh");
-  std::vector<std::vector<v1::Frame>> inputs;
   double rate = 0;
-  for (const auto& path : clips_) {
-    auto motion = LoadMotionFile(path);
-    ASSERT_TRUE(motion.ok());
-    rate = motion->frame_rate;
-    inputs.push_back(*client::FramesFromMotion(*motion, *profile));
-  }
+  const auto inputs = ClipInputs(&rate);
+  ASSERT_EQ(inputs.size(), clips_.size());
   constexpr uint64_t kStreams = 12;
   auto scores = [&](const char* helpers) {
     TempDir dir;
