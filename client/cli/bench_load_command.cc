@@ -463,13 +463,15 @@ int RunBenchLoad(const BenchLoadOptions& o) {
     // tick hands every call the frames that fell due since the last one.
     const double tick = o.tick_ms / 1000.0;
     std::vector<size_t> next(static_cast<size_t>(o.streams), 0);
+    std::vector<std::pair<int, int>> call_of(next.size());  // computed once, read every tick
+    for (size_t g = 0; g < next.size(); ++g) call_of[g] = CallOf(o, many_calls, static_cast<int>(g));
     size_t remaining = next.size() * ticks;
     for (size_t tk = 1; remaining > 0; ++tk) {
       const double now_s = static_cast<double>(tk) * tick;
       std::this_thread::sleep_until(t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(now_s)));
       for (size_t g = 0; g < next.size(); ++g) {
         const double offset = static_cast<double>(g) / static_cast<double>(next.size());
-        const auto [c, local] = CallOf(o, many_calls, static_cast<int>(g));
+        const auto [c, local] = call_of[g];
         while (next[g] < ticks && (static_cast<double>(next[g]) + offset) * period <= now_s) {
           const auto due = t0 + std::chrono::duration_cast<Clock::duration>(
                                     std::chrono::duration<double>((static_cast<double>(next[g]) + offset) * period));
