@@ -189,7 +189,8 @@ class StreamBatch {
   // the pool's threads too (the same results, sooner).
   void Run(ForkJoinPool* pool = nullptr);
   // Below this many frames a batch runs on the caller alone: handing members to another
-  // thread costs a wake-up (tens of microseconds here), more than a few frames' members.
+  // thread costs a wake-up (on this VM ~0.1 core at a thousand messages a second, some
+  // 100 us each), more than a few frames' members.
   static constexpr size_t kParallelEntries = 8;
 
  private:

@@ -2,7 +2,8 @@
 // member give what each stream's own StreamScorer gives frame by frame (to rounding: the
 // batch computes HMM emissions as one product, as offline scoring does), whatever the
 // input rates, the number of frames per stream in a batch, or a hemisphere crossing that
-// restarts every member's filter; misuse is refused, not miscounted.
+// restarts every member's filter; misuse is refused, not miscounted; run again, or with
+// its members on a pool's threads, a batch gives the same bits.
 #include <gtest/gtest.h>
 
 #include <cmath>
