@@ -170,9 +170,9 @@ int main(int argc, char** argv) {
     return 2;
   }
   server->GetHealthCheckService()->SetServingStatus(true);
-  spdlog::info("natmo-server serving on port {} ({}), {} model(s), metrics {}", port,
+  spdlog::info("natmo-server serving on port {} ({}), {} model(s), metrics {}, {} scoring helper thread(s)", port,
                (f.tls_cert.empty() ? "plaintext" : (f.require_client_cert ? "mutual TLS" : "TLS")), registry.size(),
-               f.metrics_listen.empty() ? "off" : f.metrics_listen);
+               f.metrics_listen.empty() ? "off" : f.metrics_listen, scoring_threads);
   if (!f.port_file.empty()) {
     if (auto s = natmo::WriteFileAtomic(f.port_file, std::to_string(port) + "\n"); !s.ok()) spdlog::error("{}", s.ToString());
   }

@@ -421,6 +421,8 @@ TEST_F(ServerTest, StreamScoreManyHelperThreadsGiveTheSameBits) {
     EXPECT_GT(server.port(), 0) << server.log();
     std::map<uint64_t, std::vector<double>> out;
     if (server.port() <= 0) return out;
+    // The flag took effect: the daemon says how many helpers it started.
+    EXPECT_NE(server.log().find(std::string(helpers) + " scoring helper thread(s)"), std::string::npos) << server.log();
     auto c = Connect(server);
     auto many = c->OpenStreamMany();
     std::thread reader([&] {
