@@ -488,14 +488,15 @@ TEST_F(ServerTest, StreamScoreManyPausesForASlowReader) {
       {"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--max-queued-answers", "1"});
   ASSERT_GT(server.port(), 0) << server.log();
   auto c = Connect(server);
-  auto motion = LoadMotionFile(clips_[2]);
-  ASSERT_TRUE(motion.ok());
-  auto input = *client::FramesFromMotion(*motion, *FindProfile("cmu-bvh"));
+  double rate = 0;  // ClipInputs' rate: the last clip's, clips_[2]
+  const auto inputs = ClipInputs(&rate);
+  ASSERT_EQ(inputs.size(), clips_.size());
+  const auto& input = inputs[2];
   auto many = c->OpenStreamMany();
   v1::StreamManyRequest r;
   auto* s = r.add_items();
   s->set_stream(7);
-  s->mutable_start()->set_frame_rate(motion->frame_rate);
+  s->mutable_start()->set_frame_rate(rate);
   s->mutable_start()->set_member_frames(true);  // large answers fill the transport sooner
   ASSERT_TRUE(many->Send(r));
   int answered = 0, summaries = 0;
@@ -535,11 +536,12 @@ TEST_F(ServerTest, StreamScorePausesForASlowReader) {
       {"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--max-queued-answers", "1"});
   ASSERT_GT(server.port(), 0) << server.log();
   auto c = Connect(server);
-  auto motion = LoadMotionFile(clips_[2]);
-  ASSERT_TRUE(motion.ok());
-  auto input = *client::FramesFromMotion(*motion, *FindProfile("cmu-bvh"));
+  double rate = 0;  // ClipInputs' rate: the last clip's, clips_[2]
+  const auto inputs = ClipInputs(&rate);
+  ASSERT_EQ(inputs.size(), clips_.size());
+  const auto& input = inputs[2];
   v1::StreamStart start;
-  start.set_frame_rate(motion->frame_rate);
+  start.set_frame_rate(rate);
   start.set_member_frames(true);  // large answers fill the transport sooner
   auto session = c->OpenStream(start);
   ASSERT_TRUE(session.ok()) << session.status().ToString();
