@@ -10,6 +10,12 @@
 
 namespace natmo {
 
+int LargestWindow(const Ensemble& ensemble) {
+  int w = 1;
+  for (const Member& m : ensemble.members()) w = std::max(w, m.norm.window_frames);
+  return w;
+}
+
 namespace {
 // Trailing-window normalized scores (window ending at each frame), shared by offline and streaming.
 double TrailingWindowScore(const Member& m, const Eigen::VectorXd& prefix, Eigen::Index t) {
@@ -61,7 +67,17 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
       out.running_score[t] = std::min(out.running_score[t], Normalize(m.norm, prefix[t + 1], static_cast<int>(t + 1)));
     }
   }
-  const double window_score = t_len ? *std::min_element(out.frame_score.begin(), out.frame_score.end()) : 0.0;
+  const int window = LargestWindow(ensemble);
+  double window_score = std::numeric_limits<double>::infinity(), any_window = window_score;
+  size_t next_split = 0;
+  int piece_start = 0;
+  for (Eigen::Index t = 0; t < t_len; ++t) {
+    while (next_split < splits.size() && splits[next_split] <= t) piece_start = splits[next_split++];
+    any_window = std::min(any_window, out.frame_score[t]);
+    if (CountsTowardWindowScore(static_cast<int>(t), piece_start, window))
+      window_score = std::min(window_score, out.frame_score[t]);
+  }
+  if (!std::isfinite(window_score)) window_score = t_len ? any_window : 0.0;
   ClipScore totals = SummarizeTotals(ensemble, std::move(sequence), std::move(splits), stats, window_score);
   totals.windowed = std::move(out.windowed);
   totals.frame_score = std::move(out.frame_score);
@@ -156,7 +172,7 @@ StreamScorer::StreamScorer(std::shared_ptr<const Ensemble> ensemble, double inpu
     selected_[i].resize(static_cast<Eigen::Index>(members[i].columns.size()));
     projected_[i].resize(members[i].model->dims());
   }
-  for (const Member& m : members) ll_rows_ = std::max(ll_rows_, std::max(1, m.norm.window_frames));
+  ll_rows_ = LargestWindow(*ensemble_);
   recent_ll_.assign(static_cast<size_t>(ll_rows_) * members.size(), 0.0);
 }
 
@@ -268,7 +284,14 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
     }
     r.running_score = std::min(r.running_score, Normalize(m.norm, cumulative_[i], t + 1));
   }
-  window_score_ = std::min(window_score_, r.score);
+  int piece_start = 0;  // splits_ may already hold later frames' splits while a batch waits
+  for (auto it = splits_.rbegin(); it != splits_.rend(); ++it)
+    if (*it <= t) {
+      piece_start = *it;
+      break;
+    }
+  any_window_score_ = std::min(any_window_score_, r.score);
+  if (CountsTowardWindowScore(t, piece_start, ll_rows_)) window_score_ = std::min(window_score_, r.score);
   ++scored_;
   p.ready->push_back(std::move(r));
 }
@@ -370,7 +393,8 @@ Result<ClipScore> StreamScorer::Summary() const {
       s.worst_member = static_cast<int>(i);
     }
   }
-  return SummarizeTotals(*ensemble_, std::move(s), splits_, stats_.Get(), window_score_);
+  return SummarizeTotals(*ensemble_, std::move(s), splits_, stats_.Get(),
+                         std::isfinite(window_score_) ? window_score_ : any_window_score_);
 }
 
 }  // namespace natmo

@@ -36,12 +36,27 @@ struct ClipScore {
   std::vector<double> frame_score;    // per frame: min over members of `windowed`
   std::vector<int> frame_worst;       // member index of that minimum
   std::vector<double> running_score;  // per frame: the sequence score of frames 0..t
-  double window_score = 0.0;          // min over frames of frame_score (catches short glitches)
+  double window_score = 0.0;          // min of frame_score past the start-up windows (short glitches)
   std::vector<int> flagged;           // members below the threshold, worst first
   std::vector<int> splits;
   std::vector<std::string> warnings;
   bool natural(const Ensemble& e) const { return score >= e.info().threshold; }
 };
+
+// The clip's window score leaves out each piece's start-up windows: those ending before
+// kStartupFrames + window - 1 frames past the clip's start or a hemisphere split (where
+// every filter restarts). Every member scores a piece's first frames under start-up
+// densities (an HMM's initial distribution, an SLDS's first-frame Gaussian and its second
+// frame predicted at rest), so a natural clip cut out of moving motion had its worst
+// window there: on the Bandai splits, EER 0.083 -> 0.074 and 0.043 -> 0.037 (docs/RESULTS.md).
+// A clip with no other window keeps the minimum over all of them.
+constexpr int kStartupFrames = 2;
+// `piece_start`: the clip's start or the latest split at or before frame t; `window`: the
+// ensemble's largest trailing window (LargestWindow).
+inline bool CountsTowardWindowScore(int t, int piece_start, int window) {
+  return t >= piece_start + kStartupFrames + window - 1;
+}
+int LargestWindow(const Ensemble& ensemble);
 
 // Optional cooperative cancellation: checked between members and pieces.
 using CancelFn = std::function<bool()>;
@@ -162,7 +177,9 @@ class StreamScorer {
   // the trailing windows read them, and the summary needs only their running minimum.
   int ll_rows_ = 1;
   std::vector<double> recent_ll_;
+  // Running minima of the frames' scores: those CountsTowardWindowScore admits, and all.
   double window_score_ = std::numeric_limits<double>::infinity();
+  double any_window_score_ = std::numeric_limits<double>::infinity();
   // Scratch, sized once.
   std::vector<Eigen::VectorXd> selected_, projected_;
   std::vector<double> member_ll_;

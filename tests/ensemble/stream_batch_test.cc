@@ -3,7 +3,8 @@
 // batch computes HMM emissions as one product, as offline scoring does), whatever the
 // input rates, the number of frames per stream in a batch, or a hemisphere crossing that
 // restarts every member's filter; misuse is refused, not miscounted; run again, or with
-// its members on a pool's threads, a batch gives the same bits.
+// its members on a pool's threads, a batch gives the same bits. The clip's window score
+// leaves out each piece's start-up windows, streamed or offline.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -224,6 +225,47 @@ TEST(StreamSummaryTest, EqualsOfflineScoreWithoutPerFrameHistory) {
             static_cast<long>(answers.size()) - ensemble->members()[0].norm.window_frames);
   EXPECT_TRUE(streamed->frame_score.empty());
   EXPECT_EQ(streamed->windowed.size(), 0);
+}
+
+// The clip's window score leaves out each piece's start-up windows (CountsTowardWindowScore):
+// a pop in a clip's first frame, scored under the members' start-up densities, moves it
+// far less than the same pop mid-clip; and with a hemisphere split, the minimum is that
+// of the frames outside both pieces' start-up windows, streamed or offline.
+TEST(WindowScoreTest, StartUpWindowsOfEachPieceAreLeftOut) {
+  const auto ensemble = SmallEnsemble("small");
+  const int window = LargestWindow(*ensemble);
+  const auto clean = Streams()[1].frames;
+  auto popped_at = [&](size_t t) {
+    auto f = clean;
+    f[t].local[5] = (f[t].local[5] * Eigen::Quaterniond(Eigen::AngleAxisd(1.2, Eigen::Vector3d::UnitZ()))).normalized();
+    return f;
+  };
+  auto window_score = [&](const std::vector<CanonicalFrame>& f) {
+    auto s = ScoreCanonicalFrames(*ensemble, f);
+    EXPECT_TRUE(s.ok()) << s.status().ToString();
+    return s.ok() ? s->window_score : 0.0;
+  };
+  const double base = window_score(clean), at_start = window_score(popped_at(0)), mid = window_score(popped_at(45));
+  EXPECT_LT(mid, base - 1.0);  // the pop is a glitch the window score is there to catch
+  EXPECT_LT(std::abs(at_start - base), 0.2 * (base - mid));
+
+  const auto split = Streams()[0].frames;
+  auto offline = ScoreCanonicalFrames(*ensemble, split);
+  ASSERT_TRUE(offline.ok()) << offline.status().ToString();
+  ASSERT_EQ(offline->splits.size(), 1u);
+  const int s = offline->splits[0];
+  double expected = std::numeric_limits<double>::infinity();
+  for (int t = 0; t < static_cast<int>(offline->frame_score.size()); ++t)
+    if (t >= kStartupFrames + window - 1 && (t < s || t >= s + kStartupFrames + window - 1))
+      expected = std::min(expected, offline->frame_score[t]);
+  EXPECT_EQ(offline->window_score, expected);
+  StreamScorer scorer(ensemble, 30.0);
+  std::vector<StreamScorer::FrameResult> answers;
+  for (const auto& f : split) ASSERT_TRUE(scorer.Push(f, &answers).ok());
+  ASSERT_TRUE(scorer.Finish(&answers).ok());
+  auto streamed = scorer.Summary();
+  ASSERT_TRUE(streamed.ok()) << streamed.status().ToString();
+  ExpectNear(streamed->window_score, offline->window_score);
 }
 
 }  // namespace
