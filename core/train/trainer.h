@@ -115,8 +115,10 @@ v1::ModelBundle BundleSkeleton(const TrainingData& data, const TrainOptions& opt
 // clusters separated half-speed clips from natural ones with AUC 0.98 (one global
 // distribution of the same statistic: 0.91).
 constexpr int kTempoClusters = 64;
-// Window (30 Hz frames) of the coordination statistic: an edit lasts 0.8-2 s.
-constexpr int kCoordinationWindowFrames = 30;
+// Window (30 Hz frames) of the coordination statistic. An edit lasts 0.8-2 s, and half a
+// second fits inside its raised-cosine peak: against 30 frames, edited 0.71 -> 0.78 and
+// 0.80 -> 0.88 at the EER threshold on the two Bandai splits (docs/RESULTS.md).
+constexpr int kCoordinationWindowFrames = 15;
 
 // Fits the tempo model, calibrates the windowed and tempo scores, and sets the decision
 // threshold from a quantile of the training clips' ensemble scores (used until an
