@@ -4,6 +4,10 @@
 #include <cmath>
 #include <limits>
 
+#if defined(__AVX__)
+#include <immintrin.h>
+#endif
+
 #include "core/common/scratch.h"
 #include "core/models/gaussian.h"
 
@@ -352,6 +356,37 @@ void AddSparseColumn(const SparseColumn& col, const float* prev, Eigen::Index ro
   for (int q = 0; q < P; ++q) Eigen::Map<Packet>(to + 8 * q) = acc[q];
 }
 
+// dst[a * dst_stride + b] = src[b * src_stride + a] for a, b < 8: one 8 x 8 block of
+// floats between StepBatch's layouts (a stream's filter is a column of states, the batch
+// steps packets of 8 streams per state). Element by element, these copies had been an
+// eighth of StepBatch's time; with AVX the block goes through registers (exact: no
+// arithmetic, the same bits).
+inline void Transpose8x8(const float* src, Eigen::Index src_stride, float* dst, Eigen::Index dst_stride) {
+#if defined(__AVX__)
+  __m256 r[8], t[8];
+  for (int b = 0; b < 8; ++b) r[b] = _mm256_loadu_ps(src + b * src_stride);
+  for (int b = 0; b < 8; b += 2) {
+    t[b] = _mm256_unpacklo_ps(r[b], r[b + 1]);
+    t[b + 1] = _mm256_unpackhi_ps(r[b], r[b + 1]);
+  }
+  // Pairs of rows interleaved; now groups of four (within each 128-bit half).
+  for (int g = 0; g < 8; g += 4) {
+    r[g] = _mm256_shuffle_ps(t[g], t[g + 2], _MM_SHUFFLE(1, 0, 1, 0));
+    r[g + 1] = _mm256_shuffle_ps(t[g], t[g + 2], _MM_SHUFFLE(3, 2, 3, 2));
+    r[g + 2] = _mm256_shuffle_ps(t[g + 1], t[g + 3], _MM_SHUFFLE(1, 0, 1, 0));
+    r[g + 3] = _mm256_shuffle_ps(t[g + 1], t[g + 3], _MM_SHUFFLE(3, 2, 3, 2));
+  }
+  // Halves: output a < 4 takes the low halves of rows 0-3 and 4-7, a >= 4 the high ones.
+  for (int a = 0; a < 4; ++a) {
+    _mm256_storeu_ps(dst + a * dst_stride, _mm256_permute2f128_ps(r[a], r[a + 4], 0x20));
+    _mm256_storeu_ps(dst + (a + 4) * dst_stride, _mm256_permute2f128_ps(r[a], r[a + 4], 0x31));
+  }
+#else
+  for (int a = 0; a < 8; ++a)
+    for (int b = 0; b < 8; ++b) dst[a * dst_stride + b] = src[b * src_stride + a];
+#endif
+}
+
 // A scoring thread's buffers for StepBatch, grown to the largest batch and kept: a batch
 // allocates nothing once they fit (Eigen matrices would reallocate at every new size).
 struct BatchScratch {
@@ -398,7 +433,9 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
       if (s && s->started) group.col(r - r0) = s->alpha.head(k);
       else group.col(r - r0).setZero();
     }
-    prev.middleRows(r0, 8) = group.transpose();
+    Eigen::Index i = 0;
+    for (; i + 8 <= k; i += 8) Transpose8x8(group.data() + i, k, prev.data() + i * rows + r0, rows);
+    for (; i < k; ++i) prev.block(r0, i, 8, 1) = group.row(i).transpose();
   }
   if (sparse_batch_) {
     // Each next state's column for up to 64 streams at a time, summed in registers.
@@ -443,7 +480,10 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
   sums = next.rowwise().sum();
   for (Eigen::Index r0 = 0; r0 < batch; r0 += 8) {
     const Eigen::Index n = std::min<Eigen::Index>(8, batch - r0);
-    group.leftCols(n) = next.middleRows(r0, n).transpose();
+    // All 8 rows of the padded product (rows past the batch hold zeros); n are used.
+    Eigen::Index i = 0;
+    for (; i + 8 <= k; i += 8) Transpose8x8(next_padded.data() + i * rows + r0, rows, group.data() + i, k);
+    for (; i < k; ++i) group.row(i) = next_padded.block(r0, i, 8, 1).transpose();
     for (Eigen::Index r = r0; r < r0 + n; ++r) {
       auto* s = static_cast<HmmStream*>(states[r]);
       const double m = max_log_b[r], c = sums[r];

@@ -124,13 +124,14 @@ HmmParams FlooredHmm(int k, int d, uint64_t seed) {
 
 // The floor-plus-sparse product equals the dense double recursion (training's Forward) to
 // the float recursion's precision, one stream at a time (180 states: the gathered product)
-// and in batches (60 and 180 states: columns of streams added), with streams joining a
-// batch unstarted and one frame that underflows every emission.
+// and in batches (60 and 180 states: columns of streams added; 10 streams, so a full
+// group of 8 and a partial one), with streams joining a batch unstarted and one frame
+// that underflows every emission.
 TEST(HmmTest, SparseTransitionsScoreAsTheDenseDoubleRecursion) {
   for (const int k : {60, 180}) {
     const HmmParams p = FlooredHmm(k, 6, 7);
     const HmmModel model(p);
-    Sequences seqs = SampleHmm(p, 3, 50, 11);
+    Sequences seqs = SampleHmm(p, 10, 50, 11);
     seqs[1].row(20).setConstant(1e3);  // astronomically far from every state
     for (size_t s = 0; s < seqs.size(); ++s) {
       Eigen::MatrixXd log_b, alpha;
