@@ -387,6 +387,21 @@ inline void Transpose8x8(const float* src, Eigen::Index src_stride, float* dst, 
 #endif
 }
 
+// dst[a * dst_stride + b] = src[b * src_stride + a] for a < na, b < nb: 8 x 8 blocks by
+// Transpose8x8, the edges element by element.
+void Transpose(const float* src, Eigen::Index src_stride, float* dst, Eigen::Index dst_stride, Eigen::Index na,
+               Eigen::Index nb) {
+  Eigen::Index a0 = 0;
+  for (; a0 + 8 <= na; a0 += 8) {
+    Eigen::Index b0 = 0;
+    for (; b0 + 8 <= nb; b0 += 8) Transpose8x8(src + b0 * src_stride + a0, src_stride, dst + a0 * dst_stride + b0, dst_stride);
+    for (Eigen::Index a = a0; a < a0 + 8; ++a)
+      for (Eigen::Index b = b0; b < nb; ++b) dst[a * dst_stride + b] = src[b * src_stride + a];
+  }
+  for (Eigen::Index a = a0; a < na; ++a)
+    for (Eigen::Index b = 0; b < nb; ++b) dst[a * dst_stride + b] = src[b * src_stride + a];
+}
+
 // A scoring thread's buffers for StepBatch, grown to the largest batch and kept: a batch
 // allocates nothing once they fit (Eigen matrices would reallocate at every new size).
 struct BatchScratch {
@@ -433,9 +448,7 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
       if (s && s->started) group.col(r - r0) = s->alpha.head(k);
       else group.col(r - r0).setZero();
     }
-    Eigen::Index i = 0;
-    for (; i + 8 <= k; i += 8) Transpose8x8(group.data() + i, k, prev.data() + i * rows + r0, rows);
-    for (; i < k; ++i) prev.block(r0, i, 8, 1) = group.row(i).transpose();
+    Transpose(group.data(), k, prev.data() + r0, rows, k, 8);  // prev.middleRows(r0, 8) = group'
   }
   if (sparse_batch_) {
     // Each next state's column for up to 64 streams at a time, summed in registers.
@@ -480,10 +493,9 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
   sums = next.rowwise().sum();
   for (Eigen::Index r0 = 0; r0 < batch; r0 += 8) {
     const Eigen::Index n = std::min<Eigen::Index>(8, batch - r0);
-    // All 8 rows of the padded product (rows past the batch hold zeros); n are used.
-    Eigen::Index i = 0;
-    for (; i + 8 <= k; i += 8) Transpose8x8(next_padded.data() + i * rows + r0, rows, group.data() + i, k);
-    for (; i < k; ++i) group.row(i) = next_padded.block(r0, i, 8, 1).transpose();
+    // group = next_padded.middleRows(r0, 8)': all 8 rows of the padded product (rows past
+    // the batch hold zeros); n are used.
+    Transpose(next_padded.data() + r0, rows, group.data(), k, 8, k);
     for (Eigen::Index r = r0; r < r0 + n; ++r) {
       auto* s = static_cast<HmmStream*>(states[r]);
       const double m = max_log_b[r], c = sums[r];
