@@ -1,6 +1,5 @@
 #include "server/naturalness_service.h"
 
-#include <google/protobuf/arena.h>
 #include <spdlog/spdlog.h>
 
 #include <chrono>
@@ -9,6 +8,7 @@
 #include <mutex>
 #include <unordered_map>
 
+#include "core/common/arena_message.h"
 #include "core/features/groups.h"
 #include "core/motion/transition.h"
 #include "server/grpc_status.h"
@@ -29,40 +29,6 @@ Status CheckDeadline(grpc::CallbackServerContext* ctx) {
 }
 
 std::string CodeName(const Status& s) { return std::string(StatusCodeName(s.code())); }
-
-// A streaming message in its own arena, reset before each reuse: requests are parsed into
-// one, answers built in one. A frame parses into a message per joint quaternion and an
-// answer is three objects (answer, frame score, worst member's name): on the heap those
-// were ~30 mallocs a frame and their frees (~8% of the daemon's CPU under 1,000 streams).
-// Reused, the arena's first block serves every message that fits it: no allocation.
-// `kBlockBytes`: sized per message kind (one block per call or queued answer: small).
-template <class Message, size_t kBlockBytes>
-class ArenaMessage {
- public:
-  ArenaMessage() : block_(new char[kBlockBytes]), arena_(Options(block_.get())) {
-    message_ = google::protobuf::Arena::CreateMessage<Message>(&arena_);
-  }
-  // The message for the next use: the previous one's contents are gone.
-  Message* Fresh() {
-    arena_.Reset();
-    message_ = google::protobuf::Arena::CreateMessage<Message>(&arena_);
-    return message_;
-  }
-  Message* get() { return message_; }
-  const Message* operator->() const { return message_; }
-
- private:
-  static google::protobuf::ArenaOptions Options(char* block) {
-    google::protobuf::ArenaOptions o;
-    o.initial_block = block;
-    o.initial_block_size = kBlockBytes;
-    o.max_block_size = 1 << 20;  // a larger message grows it in few steps
-    return o;
-  }
-  std::unique_ptr<char[]> block_;  // before arena_: the arena uses it until destroyed
-  google::protobuf::Arena arena_;
-  Message* message_;
-};
 
 // Canonical frames as a Motion over a root + 18-joint skeleton, so that transitions can be
 // spliced with the same code for every clip source.

@@ -22,6 +22,7 @@
 
 #include "client/cli/commands.h"
 #include "client/cli/remote.h"
+#include "core/common/arena_message.h"
 #include "core/features/features.h"
 #include "core/motion/motion_file.h"
 #include "core/motion/resample.h"
@@ -102,7 +103,7 @@ class LoadCall : public grpc::ClientBidiReactor<Request, Response> {
         close = true;
       }
     }
-    if (more) this->StartWrite(&request_);
+    if (more) this->StartWrite(InFlight());
     if (close) this->StartWritesDone();
   }
   void OnDone(const grpc::Status& s) override {
@@ -121,12 +122,13 @@ class LoadCall : public grpc::ClientBidiReactor<Request, Response> {
   const grpc::Status& status() const { return status_; }
 
  protected:
-  // With mu_ held, no write in flight: put the next message in request_ (false: none).
+  // With mu_ held, no write in flight: make the next message InFlight() (false: none).
   virtual bool TakeNextLocked() = 0;
+  // The message being written (stable until the write is done).
+  virtual Request* InFlight() = 0;
 
   grpc::ClientContext ctx_;
   std::mutex mu_;
-  Request request_;
   bool writing_ = false, closing_ = false, done_ = false;
 
  private:
@@ -203,8 +205,11 @@ class LoadStream final : public LoadCall<v1::StreamScoreRequest, v1::StreamScore
   bool summary() const { return summary_; }
 
  private:
+  v1::StreamScoreRequest* InFlight() override { return &request_; }
+
   const std::vector<v1::Frame>* frames_;
   double step_;
+  v1::StreamScoreRequest request_;
   v1::StreamScoreResponse response_;
   bool summary_ = false;
   size_t sent_ = 0, answers_ = 0, queued_ = 0, due_ = 0;
@@ -226,14 +231,16 @@ class LoadManyCall final : public LoadCall<v1::StreamManyRequest, v1::StreamMany
     for (auto& d : written_) d.reserve(expected_sends + 2);
     for (auto& l : latencies_) l.reserve(expected_sends + 2);
     stub->async()->StreamScoreMany(&ctx_, this);
+    v1::StreamManyRequest* first = buffers_[0].Fresh();
     for (int i = 0; i < count; ++i) {
-      auto* item = request_.add_items();
+      auto* item = first->add_items();
       item->set_stream(static_cast<uint64_t>(i));
       *item->mutable_start() = start;
     }
+    pending_ = buffers_[1].Fresh();
     writing_ = true;
-    StartWrite(&request_);
-    StartRead(&response_);
+    StartWrite(first);
+    StartRead(response_.Fresh());
     StartCall();
   }
 
@@ -243,7 +250,7 @@ class LoadManyCall final : public LoadCall<v1::StreamManyRequest, v1::StreamMany
     if (done_ || closing_ || failed_[i]) return;  // a failed logical stream sends no more
     due_[i].push_back(when);
     pending_streams_.push_back(i);
-    auto* item = pending_.add_items();
+    auto* item = pending_->add_items();
     item->set_stream(static_cast<uint64_t>(i));
     *item->mutable_frame() = frame;
     ++sent_;
@@ -252,20 +259,20 @@ class LoadManyCall final : public LoadCall<v1::StreamManyRequest, v1::StreamMany
   void Flush() {
     {
       std::lock_guard<std::mutex> lock(mu_);
-      if (done_ || writing_ || pending_.items_size() == 0) {
-        if (writing_ && pending_.items_size() > 0) ++merged_;
+      if (done_ || writing_ || pending_->items_size() == 0) {
+        if (writing_ && pending_->items_size() > 0) ++merged_;
         return;
       }
       TakePendingLocked();
     }
-    StartWrite(&request_);
+    StartWrite(InFlight());
   }
   void OnReadDone(bool ok) override {
     if (!ok) return;
     const auto now = Clock::now();
     {
       std::lock_guard<std::mutex> lock(mu_);
-      for (const auto& a : response_.answers()) {
+      for (const auto& a : response_.get()->answers()) {
         const size_t i = static_cast<size_t>(a.stream());
         if (i >= due_.size()) {
           ++errors_;
@@ -286,7 +293,7 @@ class LoadManyCall final : public LoadCall<v1::StreamManyRequest, v1::StreamMany
         }
       }
     }
-    StartRead(&response_);
+    StartRead(response_.Fresh());
   }
   // After WaitUntil() returned true.
   const std::vector<std::vector<FrameSample>>& latencies() const { return latencies_; }
@@ -302,19 +309,25 @@ class LoadManyCall final : public LoadCall<v1::StreamManyRequest, v1::StreamMany
     const auto now = Clock::now();
     for (const int i : pending_streams_) written_[i].push_back(now);
     pending_streams_.clear();
-    request_.Clear();
-    request_.Swap(&pending_);
+    // The pending message goes out; the last one written (its write is done) is reset to
+    // collect the next ticks' frames. Two arenas in turn: no copy, no allocation.
+    in_flight_ = 1 - in_flight_;
+    pending_ = buffers_[1 - in_flight_].Fresh();
     writing_ = true;
   }
   bool TakeNextLocked() override {
-    if (pending_.items_size() == 0) return false;
+    if (pending_->items_size() == 0) return false;
     TakePendingLocked();
     return true;
   }
+  v1::StreamManyRequest* InFlight() override { return buffers_[in_flight_].get(); }
 
   double step_;
-  v1::StreamManyRequest pending_;
-  v1::StreamManyResponse response_;
+  // A tick's message is ~30 frames of ~700 bytes; the answers ~30 of ~100.
+  ArenaMessage<v1::StreamManyRequest, 64 << 10> buffers_[2];
+  int in_flight_ = 0;                     // buffers_[in_flight_] is written or was last
+  v1::StreamManyRequest* pending_;        // buffers_[1 - in_flight_]: the next ticks' frames
+  ArenaMessage<v1::StreamManyResponse, 16 << 10> response_;
   size_t sent_ = 0, answers_ = 0, merged_ = 0, errors_ = 0;
   std::vector<std::vector<Clock::time_point>> due_, written_;  // per logical stream, per frame
   std::vector<int> pending_streams_;                           // whose frames pending_ holds
