@@ -16,6 +16,11 @@ int LargestWindow(const Ensemble& ensemble) {
   return w;
 }
 
+int PieceStart(const std::vector<int>& splits, int t) {
+  const auto after = std::upper_bound(splits.begin(), splits.end(), t);
+  return after == splits.begin() ? 0 : *(after - 1);
+}
+
 namespace {
 // Trailing-window normalized scores (window ending at each frame), shared by offline and streaming.
 double TrailingWindowScore(const Member& m, const Eigen::VectorXd& prefix, Eigen::Index t) {
@@ -67,17 +72,9 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
       out.running_score[t] = std::min(out.running_score[t], Normalize(m.norm, prefix[t + 1], static_cast<int>(t + 1)));
     }
   }
-  const int window = LargestWindow(ensemble);
-  double window_score = std::numeric_limits<double>::infinity(), any_window = window_score;
-  size_t next_split = 0;
-  int piece_start = 0;
-  for (Eigen::Index t = 0; t < t_len; ++t) {
-    while (next_split < splits.size() && splits[next_split] <= t) piece_start = splits[next_split++];
-    any_window = std::min(any_window, out.frame_score[t]);
-    if (CountsTowardWindowScore(static_cast<int>(t), piece_start, window))
-      window_score = std::min(window_score, out.frame_score[t]);
-  }
-  if (!std::isfinite(window_score)) window_score = t_len ? any_window : 0.0;
+  WindowScoreMinimum minimum(LargestWindow(ensemble));
+  for (int t = 0; t < static_cast<int>(t_len); ++t) minimum.Add(t, PieceStart(splits, t), out.frame_score[t]);
+  const double window_score = t_len ? minimum.Get() : 0.0;
   ClipScore totals = SummarizeTotals(ensemble, std::move(sequence), std::move(splits), stats, window_score);
   totals.windowed = std::move(out.windowed);
   totals.frame_score = std::move(out.frame_score);
@@ -173,6 +170,7 @@ StreamScorer::StreamScorer(std::shared_ptr<const Ensemble> ensemble, double inpu
     projected_[i].resize(members[i].model->dims());
   }
   ll_rows_ = LargestWindow(*ensemble_);
+  window_score_ = WindowScoreMinimum(ll_rows_);
   recent_ll_.assign(static_cast<size_t>(ll_rows_) * members.size(), 0.0);
 }
 
@@ -284,14 +282,7 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
     }
     r.running_score = std::min(r.running_score, Normalize(m.norm, cumulative_[i], t + 1));
   }
-  int piece_start = 0;  // splits_ may already hold later frames' splits while a batch waits
-  for (auto it = splits_.rbegin(); it != splits_.rend(); ++it)
-    if (*it <= t) {
-      piece_start = *it;
-      break;
-    }
-  any_window_score_ = std::min(any_window_score_, r.score);
-  if (CountsTowardWindowScore(t, piece_start, ll_rows_)) window_score_ = std::min(window_score_, r.score);
+  window_score_.Add(t, PieceStart(splits_, t), r.score);
   ++scored_;
   p.ready->push_back(std::move(r));
 }
@@ -393,8 +384,7 @@ Result<ClipScore> StreamScorer::Summary() const {
       s.worst_member = static_cast<int>(i);
     }
   }
-  return SummarizeTotals(*ensemble_, std::move(s), splits_, stats_.Get(),
-                         std::isfinite(window_score_) ? window_score_ : any_window_score_);
+  return SummarizeTotals(*ensemble_, std::move(s), splits_, stats_.Get(), window_score_.Get());
 }
 
 }  // namespace natmo

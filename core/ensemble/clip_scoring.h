@@ -4,6 +4,8 @@
 // streamed clip and the same clip scored at once agree.
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <functional>
 #include <limits>
 #include <memory>
@@ -57,6 +59,26 @@ inline bool CountsTowardWindowScore(int t, int piece_start, int window) {
   return t >= piece_start + kStartupFrames + window - 1;
 }
 int LargestWindow(const Ensemble& ensemble);
+// Where frame t's piece starts: the latest of `splits` (ascending) at or before t, else 0.
+// Later splits may follow (a stream's frames wait in a batch after a later one split).
+int PieceStart(const std::vector<int>& splits, int t);
+
+// The window score as frame scores arrive, offline and streamed alike: the minimum over
+// the frames CountsTowardWindowScore admits, or over all of them when it admits none.
+class WindowScoreMinimum {
+ public:
+  explicit WindowScoreMinimum(int window) : window_(window) {}
+  void Add(int t, int piece_start, double frame_score) {
+    any_ = std::min(any_, frame_score);
+    if (CountsTowardWindowScore(t, piece_start, window_)) counted_ = std::min(counted_, frame_score);
+  }
+  // Infinite before any frame.
+  double Get() const { return std::isfinite(counted_) ? counted_ : any_; }
+
+ private:
+  int window_;
+  double counted_ = std::numeric_limits<double>::infinity(), any_ = std::numeric_limits<double>::infinity();
+};
 
 // Optional cooperative cancellation: checked between members and pieces.
 using CancelFn = std::function<bool()>;
@@ -177,9 +199,7 @@ class StreamScorer {
   // the trailing windows read them, and the summary needs only their running minimum.
   int ll_rows_ = 1;
   std::vector<double> recent_ll_;
-  // Running minima of the frames' scores: those CountsTowardWindowScore admits, and all.
-  double window_score_ = std::numeric_limits<double>::infinity();
-  double any_window_score_ = std::numeric_limits<double>::infinity();
+  WindowScoreMinimum window_score_{1};  // set to the ensemble's largest window
   // Scratch, sized once.
   std::vector<Eigen::VectorXd> selected_, projected_;
   std::vector<double> member_ll_;
