@@ -302,29 +302,44 @@ double HmmModel::LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen
 
 namespace {
 struct HmmStream final : StreamState {
-  Eigen::VectorXf alpha, next, b;
-  Eigen::VectorXd log_b, scratch, x2;
+  // StepBatch's gather reads these two: they share the object's first cache line.
   bool started = false;
+  Eigen::VectorXf alpha;  // the filter, padded (the padding stays 0)
+  // What one stream's own step needs besides (Step, or StepBatch's fallback for a frame
+  // whose emissions underflow), made on first use. A daemon's streams step in batches:
+  // made up front, these ~1.5 KB would have spread the filters StepBatch gathers over
+  // five times the memory and pages (1,000 streams x 26 members).
+  struct Buffers {
+    Eigen::VectorXf next, b;
+    Eigen::VectorXd log_b, scratch, x2;
+  };
+  std::unique_ptr<Buffers> buffers;
+  Buffers& Own(Eigen::Index padded, Eigen::Index k, Eigen::Index d) {
+    if (!buffers) {
+      buffers = std::make_unique<Buffers>();
+      buffers->next = Eigen::VectorXf::Zero(padded);
+      buffers->b = Eigen::VectorXf::Zero(padded);
+      buffers->log_b.resize(k);
+      buffers->scratch.resize(k);
+      buffers->x2.resize(d);
+    }
+    return *buffers;
+  }
 };
 }  // namespace
 
 std::unique_ptr<StreamState> HmmModel::NewStream() const {
   auto s = std::make_unique<HmmStream>();
-  const int k = p_.num_states();
-  s->alpha = Eigen::VectorXf::Zero(initial_f_.size());  // the padding stays 0
-  s->next = Eigen::VectorXf::Zero(initial_f_.size());
-  s->log_b.resize(k);
-  s->b = Eigen::VectorXf::Zero(initial_f_.size());
-  s->scratch.resize(k);
-  s->x2.resize(dims());
+  s->alpha = Eigen::VectorXf::Zero(initial_f_.size());
   return s;
 }
 
 double HmmModel::Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd>& x) const {
   auto* s = static_cast<HmmStream*>(state);
-  LogEmissionsRow(x, &s->x2, &s->log_b);
-  const double lc = ScoreStep(s->started ? &s->alpha : nullptr, s->log_b, &s->next, &s->b, &s->scratch);
-  std::swap(s->alpha, s->next);
+  auto& w = s->Own(initial_f_.size(), p_.num_states(), dims());
+  LogEmissionsRow(x, &w.x2, &w.log_b);
+  const double lc = ScoreStep(s->started ? &s->alpha : nullptr, w.log_b, &w.next, &w.b, &w.scratch);
+  std::swap(s->alpha, w.next);
   s->started = true;
   return lc;
 }
@@ -503,9 +518,10 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
         s->alpha.head(k) = group.col(r - r0) * static_cast<float>(1.0 / c);
         ll[r] = std::log(c) + m;
       } else {  // underflow or an infinite emission: this stream alone, as Step runs it
-        s->log_b = log_b.row(r).transpose();
-        ll[r] = ScoreStep(s->started ? &s->alpha : nullptr, s->log_b, &s->next, &s->b, &s->scratch);
-        std::swap(s->alpha, s->next);
+        auto& own = s->Own(initial_f_.size(), k, d);
+        own.log_b = log_b.row(r).transpose();
+        ll[r] = ScoreStep(s->started ? &s->alpha : nullptr, own.log_b, &own.next, &own.b, &own.scratch);
+        std::swap(s->alpha, own.next);
       }
       s->started = true;
     }
