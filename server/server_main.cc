@@ -14,6 +14,8 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <thread>
 
@@ -72,6 +74,16 @@ natmo::Result<std::shared_ptr<grpc::ServerCredentials>> Credentials(const Flags&
     return natmo::InvalidArgument("--require-client-cert needs --tls-client-ca");
   }
   return grpc::SslServerCredentials(opts);
+}
+
+// glibc's malloc asks for transparent huge pages only when told at process start
+// (glibc >= 2.35; 1: madvise THP, 2: hugetlbfs pages). The models' parameters and the
+// streams' filters, read at every message, then sit on 2 MiB pages instead of thousands
+// of 4 KiB ones: a lower p99 (11 of 12 pairs in turn) and ~6% less CPU at 1,000 streams (docs/PERFORMANCE.md,
+// session 13). The launchers in scripts/ and deploy/ and the image set it.
+bool MallocHugePages() {
+  const char* t = std::getenv("GLIBC_TUNABLES");
+  return t && (std::strstr(t, "glibc.malloc.hugetlb=1") || std::strstr(t, "glibc.malloc.hugetlb=2"));
 }
 
 }  // namespace
@@ -170,9 +182,10 @@ int main(int argc, char** argv) {
     return 2;
   }
   server->GetHealthCheckService()->SetServingStatus(true);
-  spdlog::info("natmo-server serving on port {} ({}), {} model(s), metrics {}, {} scoring helper thread(s)", port,
-               (f.tls_cert.empty() ? "plaintext" : (f.require_client_cert ? "mutual TLS" : "TLS")), registry.size(),
-               f.metrics_listen.empty() ? "off" : f.metrics_listen, scoring_threads);
+  spdlog::info("natmo-server serving on port {} ({}), {} model(s), metrics {}, {} scoring helper thread(s), malloc huge pages {}",
+               port, (f.tls_cert.empty() ? "plaintext" : (f.require_client_cert ? "mutual TLS" : "TLS")), registry.size(),
+               f.metrics_listen.empty() ? "off" : f.metrics_listen, scoring_threads,
+               MallocHugePages() ? "on" : "off (GLIBC_TUNABLES=glibc.malloc.hugetlb=1 turns them on)");
   if (!f.port_file.empty()) {
     if (auto s = natmo::WriteFileAtomic(f.port_file, std::to_string(port) + "\n"); !s.ok()) spdlog::error("{}", s.ToString());
   }

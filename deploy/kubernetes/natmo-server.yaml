@@ -51,6 +51,9 @@ spec:
         - name: natmo-server
           image: natmo:0.1.0
           args: ["--config", "/etc/natmo/natmo-server.toml"]
+          env:
+            # malloc on transparent huge pages: a lower p99 and less CPU under load (docs/PERFORMANCE.md)
+            - {name: GLIBC_TUNABLES, value: "glibc.malloc.hugetlb=1"}
           ports:
             - {name: grpc, containerPort: 50051}
             - {name: metrics, containerPort: 9464}

@@ -73,21 +73,26 @@ class Kubernetes(unittest.TestCase):
                 f.write(toml)
             port_file = os.path.join(d, "port")
             os.mkdir(os.path.join(d, "models"))
+            # With the container's environment: the startup line says malloc's huge pages are on.
+            container = self.server["Deployment"]["spec"]["template"]["spec"]["containers"][0]
+            env = dict(os.environ, **{e["name"]: e["value"] for e in container.get("env", [])})
             p = subprocess.Popen([SERVER, "--config", cfg, "--listen", "127.0.0.1:0", "--metrics-listen", "127.0.0.1:0",
                                   "--model-dir", os.path.join(d, "models"), "--port-file", port_file],
-                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
             try:
                 for _ in range(200):
                     if os.path.exists(port_file) or p.poll() is not None:
                         break
                     time.sleep(0.05)
                 self.assertTrue(os.path.exists(port_file), "server did not start with the ConfigMap flags")
-                port = open(port_file).read().strip()
+                with open(port_file) as f:
+                    port = f.read().strip()
                 h = subprocess.run([CLI, "health", "--server", "127.0.0.1:" + port], capture_output=True, text=True)
                 self.assertEqual(h.stdout.strip(), "SERVING")
             finally:
                 p.terminate()
-                p.wait(20)
+                out = p.communicate(timeout=20)[0]
+            self.assertIn("malloc huge pages on", out)
 
     def test_training_jobs_use_real_flags(self):
         members = docs("natmo-train-job.yaml")[0]
@@ -139,6 +144,23 @@ class Dockerfile(unittest.TestCase):
         for p in pkgs:
             r = subprocess.run(["apt-cache", "show", p], capture_output=True)
             self.assertEqual(r.returncode, 0, f"Debian has no package {p}")
+
+
+class HugePages(unittest.TestCase):
+    """Every launcher starts the daemon with malloc on transparent huge pages (the same
+    setting as scripts/run; docs/PERFORMANCE.md, session 13, says what it saves)."""
+
+    SETTING = "GLIBC_TUNABLES=glibc.malloc.hugetlb=1"
+
+    def test_every_launcher_sets_it(self):
+        with open(os.path.join(SRC, "Dockerfile")) as f:
+            self.assertRegex(f.read(), r"(?m)^ENV\s+" + re.escape(self.SETTING) + r"\s*$")
+        with open(os.path.join(SRC, "deploy", "systemd", "natmo-server.service")) as f:
+            self.assertIn("Environment=" + self.SETTING, f.read())
+        container = {d["kind"]: d for d in docs("natmo-server.yaml")}["Deployment"]["spec"]["template"]["spec"]["containers"][0]
+        self.assertIn(self.SETTING, ["{}={}".format(e["name"], e["value"]) for e in container.get("env", [])])
+        with open(os.path.join(SRC, "scripts", "run")) as f:
+            self.assertIn("GLIBC_TUNABLES=${GLIBC_TUNABLES-glibc.malloc.hugetlb=1}", f.read())
 
 
 class Systemd(unittest.TestCase):
