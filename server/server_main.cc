@@ -77,10 +77,11 @@ natmo::Result<std::shared_ptr<grpc::ServerCredentials>> Credentials(const Flags&
 }
 
 // glibc's malloc asks for transparent huge pages only when told at process start
-// (glibc >= 2.35; 1: madvise THP, 2: hugetlbfs pages). The models' parameters and the
-// streams' filters, read at every message, then sit on 2 MiB pages instead of thousands
-// of 4 KiB ones: a lower p99 (11 of 12 pairs in turn) and ~6% less CPU at 1,000 streams (docs/PERFORMANCE.md,
-// session 13). The launchers in scripts/ and deploy/ and the image set it.
+// (glibc >= 2.35; 1: madvise THP, 2: hugetlbfs pages). Part of the heap then sits on
+// 2 MiB pages (14 of 114 MiB at 1,000 streams), with fewer page faults and TLB misses:
+// a lower p99 in 11 of 12 pairs run in turn and ~6% less CPU at 1,000 streams
+// (docs/PERFORMANCE.md, session 13). The launchers in scripts/ and deploy/ and the image
+// set it.
 bool MallocHugePages() {
   const char* t = std::getenv("GLIBC_TUNABLES");
   return t && (std::strstr(t, "glibc.malloc.hugetlb=1") || std::strstr(t, "glibc.malloc.hugetlb=2"));
