@@ -25,7 +25,7 @@ RUN apt-get update && apt-get install -y --no-install-recommends \
 COPY --from=build /build/server/natmo-server /build/client/natmo /build/client/natmo-train /usr/local/bin/
 USER natmo
 # malloc on transparent huge pages: a lower p99 and less CPU under load (docs/PERFORMANCE.md)
-ENV GLIBC_TUNABLES=glibc.malloc.hugetlb=1
+ENV GLIBC_TUNABLES=glibc.malloc.hugetlb=1:glibc.malloc.arena_max=1
 VOLUME ["/models"]
 EXPOSE 50051 9464
 HEALTHCHECK --interval=10s --timeout=3s --start-period=5s --retries=3 \

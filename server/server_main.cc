@@ -16,6 +16,7 @@
 #include <condition_variable>
 #include <cstdlib>
 #include <cstring>
+#include <string>
 #include <fstream>
 #include <thread>
 
@@ -77,14 +78,18 @@ natmo::Result<std::shared_ptr<grpc::ServerCredentials>> Credentials(const Flags&
 }
 
 // glibc's malloc asks for transparent huge pages only when told at process start
-// (glibc >= 2.35; 1: madvise THP, 2: hugetlbfs pages). Part of the heap then sits on
-// 2 MiB pages (14 of 114 MiB at 1,000 streams), with fewer page faults and TLB misses:
-// a lower p99 in 11 of 12 pairs run in turn and ~6% less CPU at 1,000 streams
-// (docs/PERFORMANCE.md, session 13). The launchers in scripts/ and deploy/ and the image
-// set it.
-bool MallocHugePages() {
-  const char* t = std::getenv("GLIBC_TUNABLES");
-  return t && (std::strstr(t, "glibc.malloc.hugetlb=1") || std::strstr(t, "glibc.malloc.hugetlb=2"));
+// (glibc >= 2.35; hugetlb 1: madvise THP, 2: hugetlbfs pages), and gets them mostly in the
+// main arena, whose heap grows by sbrk: the threads' own arenas grow 4 KiB at a time
+// and stay on small pages. With one arena the whole heap sits on 2 MiB pages (133 of
+// 145 MiB at 1,000 streams, against 14 of 114 with per-thread arenas) and page faults
+// under load fall from ~800 to ~3 a second: a lower p99 and less CPU (docs/PERFORMANCE.md,
+// session 13). The launchers in scripts/ and deploy/ and the image set both.
+std::string MallocPages() {
+  const char* env = std::getenv("GLIBC_TUNABLES");
+  const std::string t = env ? env : "";
+  const bool huge = t.find("glibc.malloc.hugetlb=1") != std::string::npos || t.find("glibc.malloc.hugetlb=2") != std::string::npos;
+  if (!huge) return "small pages (GLIBC_TUNABLES=glibc.malloc.hugetlb=1:glibc.malloc.arena_max=1 gives huge ones)";
+  return t.find("glibc.malloc.arena_max=1") != std::string::npos ? "huge pages, one arena" : "huge pages";
 }
 
 }  // namespace
@@ -183,10 +188,10 @@ int main(int argc, char** argv) {
     return 2;
   }
   server->GetHealthCheckService()->SetServingStatus(true);
-  spdlog::info("natmo-server serving on port {} ({}), {} model(s), metrics {}, {} scoring helper thread(s), malloc huge pages {}",
+  spdlog::info("natmo-server serving on port {} ({}), {} model(s), metrics {}, {} scoring helper thread(s), malloc on {}",
                port, (f.tls_cert.empty() ? "plaintext" : (f.require_client_cert ? "mutual TLS" : "TLS")), registry.size(),
                f.metrics_listen.empty() ? "off" : f.metrics_listen, scoring_threads,
-               MallocHugePages() ? "on" : "off (GLIBC_TUNABLES=glibc.malloc.hugetlb=1 turns them on)");
+               MallocPages());
   if (!f.port_file.empty()) {
     if (auto s = natmo::WriteFileAtomic(f.port_file, std::to_string(port) + "\n"); !s.ok()) spdlog::error("{}", s.ToString());
   }

@@ -53,7 +53,7 @@ spec:
           args: ["--config", "/etc/natmo/natmo-server.toml"]
           env:
             # malloc on transparent huge pages: a lower p99 and less CPU under load (docs/PERFORMANCE.md)
-            - {name: GLIBC_TUNABLES, value: "glibc.malloc.hugetlb=1"}
+            - {name: GLIBC_TUNABLES, value: "glibc.malloc.hugetlb=1:glibc.malloc.arena_max=1"}
           ports:
             - {name: grpc, containerPort: 50051}
             - {name: metrics, containerPort: 9464}

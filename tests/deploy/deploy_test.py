@@ -73,7 +73,7 @@ class Kubernetes(unittest.TestCase):
                 f.write(toml)
             port_file = os.path.join(d, "port")
             os.mkdir(os.path.join(d, "models"))
-            # With the container's environment: the startup line says malloc's huge pages are on.
+            # With the container's environment: the startup line says malloc is on huge pages.
             container = self.server["Deployment"]["spec"]["template"]["spec"]["containers"][0]
             env = dict(os.environ, **{e["name"]: e["value"] for e in container.get("env", [])})
             p = subprocess.Popen([SERVER, "--config", cfg, "--listen", "127.0.0.1:0", "--metrics-listen", "127.0.0.1:0",
@@ -92,7 +92,7 @@ class Kubernetes(unittest.TestCase):
             finally:
                 p.terminate()
                 out = p.communicate(timeout=20)[0]
-            self.assertIn("malloc huge pages on", out)
+            self.assertIn("malloc on huge pages, one arena", out)
 
     def test_training_jobs_use_real_flags(self):
         members = docs("natmo-train-job.yaml")[0]
@@ -150,7 +150,7 @@ class HugePages(unittest.TestCase):
     """Every launcher starts the daemon with malloc on transparent huge pages (the same
     setting as scripts/run; docs/PERFORMANCE.md, session 13, says what it saves)."""
 
-    SETTING = "GLIBC_TUNABLES=glibc.malloc.hugetlb=1"
+    SETTING = "GLIBC_TUNABLES=glibc.malloc.hugetlb=1:glibc.malloc.arena_max=1"
 
     def test_every_launcher_sets_it(self):
         with open(os.path.join(SRC, "Dockerfile")) as f:
@@ -160,7 +160,7 @@ class HugePages(unittest.TestCase):
         container = {d["kind"]: d for d in docs("natmo-server.yaml")}["Deployment"]["spec"]["template"]["spec"]["containers"][0]
         self.assertIn(self.SETTING, ["{}={}".format(e["name"], e["value"]) for e in container.get("env", [])])
         with open(os.path.join(SRC, "scripts", "run")) as f:
-            self.assertIn("GLIBC_TUNABLES=${GLIBC_TUNABLES-glibc.malloc.hugetlb=1}", f.read())
+            self.assertIn("GLIBC_TUNABLES=${GLIBC_TUNABLES-glibc.malloc.hugetlb=1:glibc.malloc.arena_max=1}", f.read())
 
 
 class Systemd(unittest.TestCase):
