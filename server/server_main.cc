@@ -16,8 +16,8 @@
 #include <condition_variable>
 #include <cstdlib>
 #include <cstring>
-#include <string>
 #include <fstream>
+#include <string>
 #include <thread>
 
 #include "core/common/embedded.h"

@@ -302,7 +302,7 @@ double HmmModel::LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen
 
 namespace {
 struct HmmStream final : StreamState {
-  // StepBatch's gather reads these two: they share the object's first cache line.
+  // StepBatch's gather reads these two, together at the object's start.
   bool started = false;
   Eigen::VectorXf alpha;  // the filter, padded (the padding stays 0)
   // What one stream's own step needs besides (Step, or StepBatch's fallback for a frame
