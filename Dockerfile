@@ -24,7 +24,7 @@ RUN apt-get update && apt-get install -y --no-install-recommends \
     && mkdir -p /models && chown natmo:natmo /models
 COPY --from=build /build/server/natmo-server /build/client/natmo /build/client/natmo-train /usr/local/bin/
 USER natmo
-# malloc on transparent huge pages: a lower p99 and less CPU under load (docs/PERFORMANCE.md)
+# malloc on transparent huge pages, in one arena: a lower p99 and less CPU under load (docs/PERFORMANCE.md)
 ENV GLIBC_TUNABLES=glibc.malloc.hugetlb=1:glibc.malloc.arena_max=1
 VOLUME ["/models"]
 EXPOSE 50051 9464

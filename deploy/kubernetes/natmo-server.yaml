@@ -52,7 +52,7 @@ spec:
           image: natmo:0.1.0
           args: ["--config", "/etc/natmo/natmo-server.toml"]
           env:
-            # malloc on transparent huge pages: a lower p99 and less CPU under load (docs/PERFORMANCE.md)
+            # malloc on transparent huge pages, in one arena: a lower p99 and less CPU under load (docs/PERFORMANCE.md)
             - {name: GLIBC_TUNABLES, value: "glibc.malloc.hugetlb=1:glibc.malloc.arena_max=1"}
           ports:
             - {name: grpc, containerPort: 50051}
