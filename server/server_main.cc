@@ -89,7 +89,14 @@ std::string MallocPages() {
   const std::string t = env ? env : "";
   const bool huge = t.find("glibc.malloc.hugetlb=1") != std::string::npos || t.find("glibc.malloc.hugetlb=2") != std::string::npos;
   if (!huge) return "small pages (GLIBC_TUNABLES=glibc.malloc.hugetlb=1:glibc.malloc.arena_max=1 gives huge ones)";
-  return t.find("glibc.malloc.arena_max=1") != std::string::npos ? "huge pages, one arena" : "huge pages";
+  std::string out = t.find("glibc.malloc.arena_max=1") != std::string::npos ? "huge pages, one arena" : "huge pages";
+  // hugetlb=1 madvises, which the kernel ignores when its THP setting is "never".
+  std::ifstream thp("/sys/kernel/mm/transparent_hugepage/enabled");
+  std::string mode;
+  if (t.find("glibc.malloc.hugetlb=1") != std::string::npos && std::getline(thp, mode) &&
+      mode.find("[never]") != std::string::npos)
+    out += " asked for, but the kernel's transparent huge pages are off";
+  return out;
 }
 
 }  // namespace
