@@ -15,7 +15,6 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdlib>
-#include <cstring>
 #include <fstream>
 #include <string>
 #include <thread>
@@ -87,13 +86,13 @@ natmo::Result<std::shared_ptr<grpc::ServerCredentials>> Credentials(const Flags&
 std::string MallocPages() {
   const char* env = std::getenv("GLIBC_TUNABLES");
   const std::string t = env ? env : "";
-  const bool huge = t.find("glibc.malloc.hugetlb=1") != std::string::npos || t.find("glibc.malloc.hugetlb=2") != std::string::npos;
-  if (!huge) return "small pages (GLIBC_TUNABLES=glibc.malloc.hugetlb=1:glibc.malloc.arena_max=1 gives huge ones)";
+  const bool thp = t.find("glibc.malloc.hugetlb=1") != std::string::npos;
+  if (!thp && t.find("glibc.malloc.hugetlb=2") == std::string::npos)
+    return "small pages (GLIBC_TUNABLES=glibc.malloc.hugetlb=1:glibc.malloc.arena_max=1 gives huge ones)";
   std::string out = t.find("glibc.malloc.arena_max=1") != std::string::npos ? "huge pages, one arena" : "huge pages";
   // hugetlb=1 madvises, which the kernel ignores when its THP setting is "never".
-  std::ifstream thp("/sys/kernel/mm/transparent_hugepage/enabled");
   std::string mode;
-  if (t.find("glibc.malloc.hugetlb=1") != std::string::npos && std::getline(thp, mode) &&
+  if (thp && std::getline(std::ifstream("/sys/kernel/mm/transparent_hugepage/enabled"), mode) &&
       mode.find("[never]") != std::string::npos)
     out += " asked for, but the kernel's transparent huge pages are off";
   return out;
