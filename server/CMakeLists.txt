@@ -17,8 +17,6 @@ add_library(natmo_service
   model_registry.cc
   conversions.cc
   metrics.cc
-  health_service.cc
-  work_queue.cc
   naturalness_service.cc
 )
 target_link_libraries(natmo_service PUBLIC natmo_runtime natmo_grpc_proto prometheus-cpp::pull spdlog::spdlog)

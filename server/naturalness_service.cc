@@ -18,11 +18,11 @@ namespace {
 
 double Now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
-CancelFn CancelOf(grpc::ServerContext* ctx) {
+CancelFn CancelOf(grpc::CallbackServerContext* ctx) {
   return [ctx] { return ctx->IsCancelled() || ctx->deadline() < std::chrono::system_clock::now(); };
 }
 
-Status CheckDeadline(grpc::ServerContext* ctx) {
+Status CheckDeadline(grpc::CallbackServerContext* ctx) {
   if (ctx->IsCancelled()) return Cancelled("the client cancelled the call");
   if (ctx->deadline() < std::chrono::system_clock::now()) return Status(StatusCode::kDeadlineExceeded, "deadline exceeded");
   return Status::Ok();
@@ -64,34 +64,16 @@ std::vector<CanonicalFrame> FromCanonicalMotion(const Motion& m) {
 
 }  // namespace
 
-NaturalnessService::NaturalnessService(const ModelRegistry* registry, Metrics* metrics, Limits limits,
-                                       int scoring_workers, int unary_workers, int max_queued_unary)
-    : registry_(registry),
-      metrics_(metrics),
-      limits_(limits),
-      scoring_pool_(scoring_workers),
-      unary_queue_(unary_workers, static_cast<size_t>(max_queued_unary)) {}
-
-NaturalnessService::~NaturalnessService() = default;
-
-template <class Req, class Resp, class RequestFn, class HandleFn>
-void NaturalnessService::ServeUnary(const char* name, RequestFn request, HandleFn handle, WorkQueue* queue) {
-  auto method = std::make_shared<UnaryMethod<Req, Resp>>();
-  method->request = [this, request](grpc::ServerContext* ctx, Req* req, grpc::ServerAsyncResponseWriter<Resp>* w,
-                                    CompletionTag* tag) { (this->*request)(ctx, req, w, cq_, cq_, tag); };
-  method->handle = [this, name, handle](grpc::ServerContext* ctx, const Req& req, Resp* resp) {
-    const double t0 = Now();
-    const Status s = (this->*handle)(ctx, req, resp);
-    metrics_->Request(name, CodeName(s), Now() - t0);
-    if (!s.ok() && s.code() != StatusCode::kCancelled) spdlog::info("{} from {}: {}", name, ctx->peer(), s.ToString());
-    return ToGrpcStatus(s);
-  };
-  method->queue = queue;
-  UnaryCall<Req, Resp>::Await(method.get());
-  unary_methods_.push_back(std::move(method));
+grpc::ServerUnaryReactor* NaturalnessService::Finish(grpc::CallbackServerContext* ctx, const char* method,
+                                                     const Status& s, double t0) {
+  metrics_->Request(method, CodeName(s), Now() - t0);
+  if (!s.ok() && s.code() != StatusCode::kCancelled) spdlog::info("{} from {}: {}", method, ctx->peer(), s.ToString());
+  auto* reactor = ctx->DefaultReactor();
+  reactor->Finish(ToGrpcStatus(s));
+  return reactor;
 }
 
-Status NaturalnessService::DoScoreSequence(grpc::ServerContext* ctx, const v1::ScoreSequenceRequest& req,
+Status NaturalnessService::DoScoreSequence(grpc::CallbackServerContext* ctx, const v1::ScoreSequenceRequest& req,
                                            v1::ScoreSequenceResponse* resp) {
   NATMO_ASSIGN_OR_RETURN(auto model, registry_->Get(req.model()));
   std::vector<std::string> warnings;
@@ -105,7 +87,14 @@ Status NaturalnessService::DoScoreSequence(grpc::ServerContext* ctx, const v1::S
   return Status::Ok();
 }
 
-Status NaturalnessService::DoScoreTransitions(grpc::ServerContext* ctx, const v1::ScoreTransitionsRequest& req,
+grpc::ServerUnaryReactor* NaturalnessService::ScoreSequence(grpc::CallbackServerContext* ctx,
+                                                            const v1::ScoreSequenceRequest* req,
+                                                            v1::ScoreSequenceResponse* resp) {
+  const double t0 = Now();
+  return Finish(ctx, "ScoreSequence", DoScoreSequence(ctx, *req, resp), t0);
+}
+
+Status NaturalnessService::DoScoreTransitions(grpc::CallbackServerContext* ctx, const v1::ScoreTransitionsRequest& req,
                                               v1::ScoreTransitionsResponse* resp) {
   NATMO_ASSIGN_OR_RETURN(auto model, registry_->Get(req.model()));
   if (req.transitions_size() > limits_.max_transitions)
@@ -157,25 +146,35 @@ Status NaturalnessService::DoScoreTransitions(grpc::ServerContext* ctx, const v1
   return Status::Ok();
 }
 
-Status NaturalnessService::DoListModels(grpc::ServerContext*, const v1::ListModelsRequest&,
-                                        v1::ListModelsResponse* resp) {
+grpc::ServerUnaryReactor* NaturalnessService::ScoreTransitions(grpc::CallbackServerContext* ctx,
+                                                               const v1::ScoreTransitionsRequest* req,
+                                                               v1::ScoreTransitionsResponse* resp) {
+  const double t0 = Now();
+  return Finish(ctx, "ScoreTransitions", DoScoreTransitions(ctx, *req, resp), t0);
+}
+
+grpc::ServerUnaryReactor* NaturalnessService::ListModels(grpc::CallbackServerContext* ctx, const v1::ListModelsRequest*,
+                                                         v1::ListModelsResponse* resp) {
+  const double t0 = Now();
   auto def = registry_->Get(v1::ModelSpec());
   for (const auto& m : registry_->List()) {
     auto* info = resp->add_models();
     *info = m->info;
     info->set_is_default(def.ok() && *def == m);
   }
-  return Status::Ok();
+  return Finish(ctx, "ListModels", Status::Ok(), t0);
 }
 
-Status NaturalnessService::DoGetModel(grpc::ServerContext*, const v1::GetModelRequest& req, v1::ModelInfo* resp) {
-  auto m = registry_->Get(req.model());
+grpc::ServerUnaryReactor* NaturalnessService::GetModel(grpc::CallbackServerContext* ctx, const v1::GetModelRequest* req,
+                                                       v1::ModelInfo* resp) {
+  const double t0 = Now();
+  auto m = registry_->Get(req->model());
   if (m.ok()) {
     *resp = (*m)->info;
     auto def = registry_->Get(v1::ModelSpec());
     resp->set_is_default(def.ok() && *def == *m);
   }
-  return m.status();
+  return Finish(ctx, "GetModel", m.status(), t0);
 }
 
 // Takes one of `limit` places counted by `open`: RESOURCE_EXHAUSTED, and none taken, when
@@ -254,7 +253,7 @@ class LogicalStream {
 // messages (TakeResponseLocked), which go back to the pool once written. Subclasses hold
 // mu_ around TakeResponseLocked, Enqueue and RequestFinish.
 template <class Request, class Response, size_t kResponseBlockBytes>
-class AnsweringReactor : public BidiReactor<Request, Response> {
+class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
  public:
   using Pooled = ArenaMessage<Response, kResponseBlockBytes>;
 
@@ -286,9 +285,8 @@ class AnsweringReactor : public BidiReactor<Request, Response> {
  protected:
   // `max_queued`: answers that may wait for a client before reading pauses (ReadNextLocked);
   // `method` names the call in logs.
-  AnsweringReactor(BidiCall<Request, Response>* call, Metrics* metrics, const char* method, size_t max_queued)
-      : BidiReactor<Request, Response>(call), metrics_(metrics), ctx_(this->context()), method_(method),
-        max_queued_(max_queued) {}
+  AnsweringReactor(Metrics* metrics, grpc::CallbackServerContext* ctx, const char* method, size_t max_queued)
+      : metrics_(metrics), ctx_(ctx), method_(method), max_queued_(max_queued) {}
 
   // With mu_ held, just before the call finishes.
   virtual void BeforeFinishLocked() {}
@@ -340,7 +338,7 @@ class AnsweringReactor : public BidiReactor<Request, Response> {
   const Status& final_status() const { return final_status_; }
 
   Metrics* metrics_;
-  grpc::ServerContext* ctx_;
+  grpc::CallbackServerContext* ctx_;
   std::mutex mu_;
 
  private:
@@ -367,16 +365,16 @@ class AnsweringReactor : public BidiReactor<Request, Response> {
 };
 
 // --------------------------------------------------------------------------------------
-// StreamScore: one reactor per call. Reads and writes complete on the polling thread(s);
-// the mutex guards the write queue and the finish state.
+// StreamScore: one reactor per call. Reads and writes run on gRPC's threads; the mutex
+// guards the write queue and the finish state.
 // A frame's answer is ~100 bytes; the summary, at the end, may take more blocks. A client
 // that does not read holds at most --max-queued-answers of them (default 1,024: ~1 MiB,
 // ~34 s of a 30 fps stream) before reading pauses; a client must read while it sends, as
 // with any bidi stream.
 class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::StreamScoreResponse, 1 << 10> {
  public:
-  StreamReactor(NaturalnessService* service, BidiCall<v1::StreamScoreRequest, v1::StreamScoreResponse>* call)
-      : AnsweringReactor(call, service->metrics_, "StreamScore",
+  StreamReactor(NaturalnessService* service, grpc::CallbackServerContext* ctx)
+      : AnsweringReactor(service->metrics_, ctx, "StreamScore",
                          static_cast<size_t>(std::max(1, service->limits_.max_queued_answers))),
         service_(service),
         stream_(service->registry_, service->limits_) {
@@ -415,6 +413,8 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
     }
     delete this;
   }
+
+  void OnCancel() override {}
 
  private:
   // The stream's slot under --max-streams is freed when the server finishes the call, not
@@ -493,8 +493,8 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
 // slow reader holds ~0.5 MiB of them at most (the default 64).
 class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v1::StreamManyResponse, 8 << 10> {
  public:
-  StreamManyReactor(NaturalnessService* service, BidiCall<v1::StreamManyRequest, v1::StreamManyResponse>* call)
-      : AnsweringReactor(call, service->metrics_, "StreamScoreMany",
+  StreamManyReactor(NaturalnessService* service, grpc::CallbackServerContext* ctx)
+      : AnsweringReactor(service->metrics_, ctx, "StreamScoreMany",
                          static_cast<size_t>(std::max(1, service->limits_.max_queued_answers / 16))),
         service_(service) {
     t0_ = Now();
@@ -540,6 +540,8 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     metrics_->Request("StreamScoreMany", CodeName(final_status()), Now() - t0_);
     delete this;
   }
+
+  void OnCancel() override {}
 
  private:
   struct Logical {
@@ -680,27 +682,14 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
 
 Status NaturalnessService::AcquireStreamSlot() { return AcquireSlot(&open_streams_, limits_.max_streams, "streams"); }
 
-void NaturalnessService::Serve(grpc::ServerCompletionQueue* cq) {
-  cq_ = cq;
-  ServeUnary<v1::ScoreSequenceRequest, v1::ScoreSequenceResponse>(
-      "ScoreSequence", &NaturalnessService::RequestScoreSequence, &NaturalnessService::DoScoreSequence, &unary_queue_);
-  ServeUnary<v1::ScoreTransitionsRequest, v1::ScoreTransitionsResponse>(
-      "ScoreTransitions", &NaturalnessService::RequestScoreTransitions, &NaturalnessService::DoScoreTransitions,
-      &unary_queue_);
-  ServeUnary<v1::ListModelsRequest, v1::ListModelsResponse>("ListModels", &NaturalnessService::RequestListModels,
-                                                             &NaturalnessService::DoListModels, nullptr);
-  ServeUnary<v1::GetModelRequest, v1::ModelInfo>("GetModel", &NaturalnessService::RequestGetModel,
-                                                 &NaturalnessService::DoGetModel, nullptr);
-  stream_score_.request = [this](grpc::ServerContext* ctx, auto* stream, CompletionTag* tag) {
-    RequestStreamScore(ctx, stream, cq_, cq_, tag);
-  };
-  stream_score_.start = [this](auto* call) { return new StreamReactor(this, call); };
-  BidiCall<v1::StreamScoreRequest, v1::StreamScoreResponse>::Await(&stream_score_);
-  stream_many_.request = [this](grpc::ServerContext* ctx, auto* stream, CompletionTag* tag) {
-    RequestStreamScoreMany(ctx, stream, cq_, cq_, tag);
-  };
-  stream_many_.start = [this](auto* call) { return new StreamManyReactor(this, call); };
-  BidiCall<v1::StreamManyRequest, v1::StreamManyResponse>::Await(&stream_many_);
+grpc::ServerBidiReactor<v1::StreamScoreRequest, v1::StreamScoreResponse>* NaturalnessService::StreamScore(
+    grpc::CallbackServerContext* ctx) {
+  return new StreamReactor(this, ctx);
+}
+
+grpc::ServerBidiReactor<v1::StreamManyRequest, v1::StreamManyResponse>* NaturalnessService::StreamScoreMany(
+    grpc::CallbackServerContext* ctx) {
+  return new StreamManyReactor(this, ctx);
 }
 
 }  // namespace natmo::server

@@ -4,6 +4,7 @@
 // change, and drains gracefully on SIGTERM/SIGINT.
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/security/server_credentials.h>
 #include <signal.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -17,12 +18,9 @@
 #include <fstream>
 #include <string>
 #include <thread>
-#include <vector>
 
 #include "core/common/embedded.h"
 #include "core/common/file_util.h"
-#include "server/async_calls.h"
-#include "server/health_service.h"
 #include "server/model_registry.h"
 #include "server/naturalness_service.h"
 
@@ -54,11 +52,6 @@ struct Flags {
   // Off by default: on a 2-core machine shared with its clients, a helper cost ~0.1 core
   // and no p99 (docs/PERFORMANCE.md, session 10).
   int scoring_threads = 0;
-  // One: a second thread polling the same queue hands the poller role back and forth, the
-  // context switches the async API was chosen to avoid (docs/PERFORMANCE.md, session 14).
-  int polling_threads = 1;
-  int unary_threads = 2;
-  int max_queued_unary = 256;
   double drain_seconds = 10.0;
   std::string log_level = "info";
 };
@@ -137,22 +130,10 @@ int main(int argc, char** argv) {
   app.add_option("--max-transitions", f.max_transitions, "Most transitions per ScoreTransitions call")->capture_default_str();
   app.add_option("--scoring-threads", f.scoring_threads,
                  "Threads that help score a large StreamScoreMany message (its members split among them and the "
-                 "polling thread that read it): a burst is answered sooner where cores sit idle, at some CPU for "
+                 "gRPC thread that read it): a burst is answered sooner where cores sit idle, at some CPU for "
                  "the hand-offs; -1: one less than the cores")
       ->capture_default_str()
       ->check(CLI::Range(-1, 256));
-  app.add_option("--polling-threads", f.polling_threads,
-                 "Threads that poll gRPC's completion queue and run the streams (and the cheap unary calls)")
-      ->capture_default_str()
-      ->check(CLI::Range(1, 64));
-  app.add_option("--unary-threads", f.unary_threads,
-                 "Threads for ScoreSequence and ScoreTransitions calls, off the polling thread")
-      ->capture_default_str()
-      ->check(CLI::Range(1, 256));
-  app.add_option("--max-queued-unary", f.max_queued_unary,
-                 "ScoreSequence and ScoreTransitions calls that may wait or run at once (more: RESOURCE_EXHAUSTED)")
-      ->capture_default_str()
-      ->check(CLI::Range(1, 1 << 20));
   app.add_option("--drain-seconds", f.drain_seconds, "Grace period for in-flight calls on SIGTERM")->capture_default_str();
   app.add_option("--log-level", f.log_level, "trace, debug, info, warn, error")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
@@ -197,10 +178,9 @@ int main(int argc, char** argv) {
   limits.max_transitions = f.max_transitions;
   const int scoring_threads =
       f.scoring_threads >= 0 ? f.scoring_threads : std::max(0, static_cast<int>(std::thread::hardware_concurrency()) - 1);
-  natmo::server::NaturalnessService service(&registry, &metrics, limits, scoring_threads, f.unary_threads,
-                                            f.max_queued_unary);
-  natmo::server::HealthService health;
+  natmo::server::NaturalnessService service(&registry, &metrics, limits, scoring_threads);
 
+  grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
@@ -208,22 +188,15 @@ int main(int argc, char** argv) {
   builder.SetMaxReceiveMessageSize(f.max_message_mb * 1024 * 1024);
   builder.SetMaxSendMessageSize(f.max_message_mb * 1024 * 1024);
   builder.RegisterService(&service);
-  builder.RegisterService(&health);
-  std::unique_ptr<grpc::ServerCompletionQueue> cq = builder.AddCompletionQueue();
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || port == 0) {
     spdlog::error("cannot listen on {}", f.listen);
     return 2;
   }
-  service.Serve(cq.get());
-  health.Serve(cq.get());
-  std::vector<std::thread> pollers;
-  for (int i = 0; i < f.polling_threads; ++i) pollers.emplace_back(natmo::server::RunCompletionQueue, cq.get());
-  health.SetServing(true);
-  spdlog::info("natmo-server serving on port {} ({}), {} model(s), metrics {}, {} polling thread(s), {} unary "
-               "thread(s), {} scoring helper thread(s), malloc on {}",
+  server->GetHealthCheckService()->SetServingStatus(true);
+  spdlog::info("natmo-server serving on port {} ({}), {} model(s), metrics {}, {} scoring helper thread(s), malloc on {}",
                port, (f.tls_cert.empty() ? "plaintext" : (f.require_client_cert ? "mutual TLS" : "TLS")), registry.size(),
-               f.metrics_listen.empty() ? "off" : f.metrics_listen, f.polling_threads, f.unary_threads, scoring_threads,
+               f.metrics_listen.empty() ? "off" : f.metrics_listen, scoring_threads,
                MallocPages());
   if (!f.port_file.empty()) {
     if (auto s = natmo::WriteFileAtomic(f.port_file, std::to_string(port) + "\n"); !s.ok()) spdlog::error("{}", s.ToString());
@@ -252,13 +225,10 @@ int main(int argc, char** argv) {
   }
   spdlog::info("draining: refusing new calls, {:.0f}s for {} open stream(s) and in-flight calls", f.drain_seconds,
                service.open_streams());
-  health.Shutdown();  // NOT_SERVING, and Watch streams end: the drain waits only for real work
+  server->GetHealthCheckService()->SetServingStatus(false);
   server->Shutdown(std::chrono::system_clock::now() +
                    std::chrono::milliseconds(static_cast<int64_t>(f.drain_seconds * 1000)));
-  // Every call has finished; the queue's last completions (refused waits) are drained
-  // before the service and its methods go away.
-  cq->Shutdown();
-  for (auto& t : pollers) t.join();
+  server->Wait();
   spdlog::info("natmo-server stopped");
   return 0;
 }
