@@ -52,6 +52,10 @@ struct Flags {
   // Off by default: on a 2-core machine shared with its clients, a helper cost ~0.1 core
   // and no p99 (docs/PERFORMANCE.md, session 10).
   int scoring_threads = 0;
+  // Off by default: HTTP/2's bandwidth-delay-product probe (ping, then resize the receive
+  // window) made the daemon's 1,000-stream p99 worse, 4.1 -> 2.8 ms without it measured in
+  // turn, and every second's p99 under 5 ms more often (docs/PERFORMANCE.md, session 14).
+  bool bdp_probe = false;
   double drain_seconds = 10.0;
   std::string log_level = "info";
 };
@@ -134,6 +138,9 @@ int main(int argc, char** argv) {
                  "the hand-offs; -1: one less than the cores")
       ->capture_default_str()
       ->check(CLI::Range(-1, 256));
+  app.add_flag("--bdp-probe", f.bdp_probe,
+               "Let HTTP/2 probe the bandwidth-delay product and grow each connection's receive window (gRPC's "
+               "default; off here: the fixed 64 KiB stream window served 1,000 streams with a lower p99)");
   app.add_option("--drain-seconds", f.drain_seconds, "Grace period for in-flight calls on SIGTERM")->capture_default_str();
   app.add_option("--log-level", f.log_level, "trace, debug, info, warn, error")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
@@ -187,6 +194,7 @@ int main(int argc, char** argv) {
   builder.AddListeningPort(f.listen, *creds, &port);
   builder.SetMaxReceiveMessageSize(f.max_message_mb * 1024 * 1024);
   builder.SetMaxSendMessageSize(f.max_message_mb * 1024 * 1024);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, f.bdp_probe ? 1 : 0);
   builder.RegisterService(&service);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || port == 0) {
@@ -194,9 +202,10 @@ int main(int argc, char** argv) {
     return 2;
   }
   server->GetHealthCheckService()->SetServingStatus(true);
-  spdlog::info("natmo-server serving on port {} ({}), {} model(s), metrics {}, {} scoring helper thread(s), malloc on {}",
+  spdlog::info("natmo-server serving on port {} ({}), {} model(s), metrics {}, {} scoring helper thread(s), "
+               "HTTP/2 BDP probe {}, malloc on {}",
                port, (f.tls_cert.empty() ? "plaintext" : (f.require_client_cert ? "mutual TLS" : "TLS")), registry.size(),
-               f.metrics_listen.empty() ? "off" : f.metrics_listen, scoring_threads,
+               f.metrics_listen.empty() ? "off" : f.metrics_listen, scoring_threads, f.bdp_probe ? "on" : "off",
                MallocPages());
   if (!f.port_file.empty()) {
     if (auto s = natmo::WriteFileAtomic(f.port_file, std::to_string(port) + "\n"); !s.ok()) spdlog::error("{}", s.ToString());

@@ -410,19 +410,25 @@ TEST_F(ServerTest, StreamScoreManyMultiplexesLogicalStreams) {
 // bits as the daemon without them. Twelve logical streams (the clips, each four times,
 // phase-shifted) send one frame each per message: 12 frames, above the size at which a
 // batch hands members out.
-TEST_F(ServerTest, StreamScoreManyHelperThreadsGiveTheSameBits) {
+// Helper threads, and HTTP/2's BDP probe (off by default), change only speed: the same bits.
+TEST_F(ServerTest, StreamScoreManyHelperThreadsAndTheBdpProbeGiveTheSameBits) {
   double rate = 0;
   const auto inputs = ClipInputs(&rate);
   ASSERT_EQ(inputs.size(), clips_.size());
   constexpr uint64_t kStreams = 12;
-  auto scores = [&](const char* helpers) {
+  auto scores = [&](const char* helpers, bool bdp_probe) {
     TempDir dir;
-    ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--scoring-threads", helpers});
+    std::vector<std::string> flags = {"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic",
+                                      "--scoring-threads", helpers};
+    if (bdp_probe) flags.push_back("--bdp-probe");
+    ServerProcess server(flags);
     EXPECT_GT(server.port(), 0) << server.log();
     std::map<uint64_t, std::vector<double>> out;
     if (server.port() <= 0) return out;
-    // The flag took effect: the daemon says how many helpers it started.
+    // The flags took effect: the daemon says how many helpers it started, and the probe's state.
     EXPECT_NE(server.log().find(std::string(helpers) + " scoring helper thread(s)"), std::string::npos) << server.log();
+    EXPECT_NE(server.log().find(bdp_probe ? "HTTP/2 BDP probe on" : "HTTP/2 BDP probe off"), std::string::npos)
+        << server.log();
     auto c = Connect(server);
     auto many = c->OpenStreamMany();
     std::thread reader([&] {
@@ -457,7 +463,7 @@ TEST_F(ServerTest, StreamScoreManyHelperThreadsGiveTheSameBits) {
     EXPECT_TRUE(many->Finish().ok());
     return out;
   };
-  const auto alone = scores("0"), helped = scores("1");
+  const auto alone = scores("0", false), helped = scores("1", true);
   ASSERT_EQ(alone.size(), kStreams);
   ASSERT_EQ(helped.size(), kStreams);
   for (const auto& [id, s] : alone) {
