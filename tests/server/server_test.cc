@@ -406,11 +406,11 @@ TEST_F(ServerTest, StreamScoreManyMultiplexesLogicalStreams) {
   EXPECT_EQ(no_frames, 4);
 }
 
-// --scoring-threads: a message's members stepped on helper threads answer with the same
-// bits as the daemon without them. Twelve logical streams (the clips, each four times,
+// --scoring-threads and --bdp-probe change only speed: a message's members stepped on
+// helper threads, over a connection whose window the probe grows, answer with the same
+// bits as the daemon without either. Twelve logical streams (the clips, each four times,
 // phase-shifted) send one frame each per message: 12 frames, above the size at which a
 // batch hands members out.
-// Helper threads, and HTTP/2's BDP probe (off by default), change only speed: the same bits.
 TEST_F(ServerTest, StreamScoreManyHelperThreadsAndTheBdpProbeGiveTheSameBits) {
   double rate = 0;
   const auto inputs = ClipInputs(&rate);
