@@ -150,7 +150,8 @@ class HugePages(unittest.TestCase):
     """Every launcher starts the daemon with malloc on transparent huge pages (the same
     setting as scripts/run; docs/PERFORMANCE.md, session 13, says what it saves)."""
 
-    SETTING = "GLIBC_TUNABLES=glibc.malloc.hugetlb=1:glibc.malloc.arena_max=1"
+    VALUE = "glibc.malloc.hugetlb=1:glibc.malloc.arena_max=1"
+    SETTING = "GLIBC_TUNABLES=" + VALUE
 
     def test_every_launcher_sets_it(self):
         with open(os.path.join(SRC, "Dockerfile")) as f:
@@ -160,7 +161,7 @@ class HugePages(unittest.TestCase):
         container = {d["kind"]: d for d in docs("natmo-server.yaml")}["Deployment"]["spec"]["template"]["spec"]["containers"][0]
         self.assertIn(self.SETTING, ["{}={}".format(e["name"], e["value"]) for e in container.get("env", [])])
         with open(os.path.join(SRC, "scripts", "run")) as f:
-            self.assertIn("GLIBC_TUNABLES=${GLIBC_TUNABLES-glibc.malloc.hugetlb=1:glibc.malloc.arena_max=1}", f.read())
+            self.assertIn("GLIBC_TUNABLES=${GLIBC_TUNABLES-" + self.VALUE + "}", f.read())
 
 
 class Systemd(unittest.TestCase):
