@@ -1,5 +1,7 @@
 #include "server/conversions.h"
 
+#include <fmt/format.h>
+
 #include <cmath>
 
 #include "core/features/groups.h"
@@ -48,6 +50,17 @@ Result<CanonicalFrame> FrameFromProto(const v1::Frame& f, const SkeletonProfile&
   return cf;
 }
 
+Status CheckFrameLimit(std::string_view what, int64_t frames, double rate, const Limits& limits) {
+  if (frames > limits.max_frames)
+    return ResourceExhausted(fmt::format("{}{} frames exceed the server's limit of {}", what, frames, limits.max_frames));
+  const double at_feature_rate = ResampledFrameCount(static_cast<double>(frames), rate, kFeatureRate);
+  if (at_feature_rate > static_cast<double>(limits.max_frames))
+    return ResourceExhausted(fmt::format("{}{} frames at {:g} Hz are {:.0f} frames at {:g} Hz, which exceed the "
+                                         "server's limit of {}",
+                                         what, frames, rate, at_feature_rate, kFeatureRate, limits.max_frames));
+  return Status::Ok();
+}
+
 Result<std::vector<CanonicalFrame>> ClipFrames(const v1::Clip& clip, const Ensemble& ensemble, const Limits& limits,
                                                std::vector<std::string>* warnings) {
   if (clip.has_file()) {
@@ -55,9 +68,7 @@ Result<std::vector<CanonicalFrame>> ClipFrames(const v1::Clip& clip, const Ensem
     const std::string name = file.name().empty() ? "<request>" : file.name();
     const double rate = file.amc_frame_rate() > 0 ? file.amc_frame_rate() : 120.0;
     NATMO_ASSIGN_OR_RETURN(Motion m, ParseMotionText(file.format(), file.text(), file.asf_text(), rate, name));
-    if (m.num_frames > limits.max_frames)
-      return ResourceExhausted(name + ": " + std::to_string(m.num_frames) + " frames exceed the server's limit of " +
-                               std::to_string(limits.max_frames));
+    NATMO_RETURN_IF_ERROR(CheckFrameLimit(name + ": ", m.num_frames, m.frame_rate, limits));
     auto match = MatchProfile(ensemble.profile(), m.skeleton);
     if (!match.ok())
       return FailedPrecondition(name + ": wrong skeleton for model '" + ensemble.info().name + "': " +
@@ -71,11 +82,9 @@ Result<std::vector<CanonicalFrame>> ClipFrames(const v1::Clip& clip, const Ensem
     if (!sm.profile().empty() && sm.profile() != ensemble.profile().name)
       return FailedPrecondition("frames follow profile '" + sm.profile() + "' but model '" + ensemble.info().name +
                                 "' was trained on '" + ensemble.profile().name + "'");
-    if (sm.frames_size() > limits.max_frames)
-      return ResourceExhausted(std::to_string(sm.frames_size()) + " frames exceed the server's limit of " +
-                               std::to_string(limits.max_frames));
     if (!(sm.frame_rate() > 0) || !std::isfinite(sm.frame_rate()))
       return InvalidArgument("frames need a positive frame_rate");
+    NATMO_RETURN_IF_ERROR(CheckFrameLimit("", sm.frames_size(), sm.frame_rate(), limits));
     std::vector<CanonicalFrame> in;
     in.reserve(sm.frames_size());
     for (int i = 0; i < sm.frames_size(); ++i) {

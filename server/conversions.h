@@ -30,6 +30,11 @@ struct Limits {
 Result<CanonicalFrame> FrameFromProto(const v1::Frame& f, const SkeletonProfile& profile, std::string_view what,
                                       int64_t index);
 
+// RESOURCE_EXHAUSTED (beginning `what`) when `frames` at `rate` exceed the frame limit,
+// before or after resampling to 30 Hz: a low rate makes a short clip long (the limit
+// bounds the work a request costs, and that is the 30 Hz frames').
+Status CheckFrameLimit(std::string_view what, int64_t frames, double rate, const Limits& limits);
+
 // Canonical frames of a clip at 30 Hz, from either source. Checks the frame limit.
 Result<std::vector<CanonicalFrame>> ClipFrames(const v1::Clip& clip, const Ensemble& ensemble, const Limits& limits,
                                                std::vector<std::string>* warnings);

@@ -204,6 +204,7 @@ class LogicalStream {
     const double rate = st.frame_rate() > 0 ? st.frame_rate() : kFeatureRate;
     if (!std::isfinite(rate) || rate > 10000) return InvalidArgument("frame_rate must be between 0 and 10000 Hz");
     member_frames_ = st.member_frames();
+    rate_ = rate;
     scorer_ = std::make_unique<StreamScorer>(model_->ensemble, rate, member_frames_);
     return Status::Ok();
   }
@@ -212,8 +213,10 @@ class LogicalStream {
   // `batch`, when the batch runs).
   Status AddFrame(const v1::Frame& frame, std::vector<StreamScorer::FrameResult>* ready, StreamBatch* batch = nullptr) {
     if (!scorer_) return InvalidArgument("the first stream message must be StreamStart");
-    if (++frames_in_ > limits_.max_frames)
-      return ResourceExhausted("stream exceeds the server's limit of " + std::to_string(limits_.max_frames) + " frames");
+    // The limit counts input frames and the 30 Hz frames they make (a stream at 0.01 Hz
+    // makes 3,000 of them a frame).
+    ++frames_in_;
+    NATMO_RETURN_IF_ERROR(CheckFrameLimit("stream: ", frames_in_, rate_, limits_));
     NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(frame, model_->ensemble->profile(), "stream frame", frames_in_ - 1));
     return scorer_->Push(f, ready, batch);
   }
@@ -243,6 +246,7 @@ class LogicalStream {
   std::shared_ptr<const LoadedModel> model_;  // held for the stream's life: reloads never disturb it
   std::unique_ptr<StreamScorer> scorer_;
   bool member_frames_ = false;
+  double rate_ = kFeatureRate;
   int64_t frames_in_ = 0;
 };
 

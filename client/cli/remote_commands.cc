@@ -48,7 +48,9 @@ Result<v1::ScoreSequenceResponse> ScoreOffline(const Ensemble& e, const std::str
   v1::ScoreOptions so;
   so.set_omit_frames(!o.frames);
   so.set_member_frames(o.members);
-  return server::ScoreMotionResponse(e, m, so);
+  auto r = server::ScoreMotionResponse(e, m, so);
+  if (!r.ok()) return r.status().WithContext(path);  // as the daemon names the clip
+  return r;
 }
 
 void PrintScoreTable(const std::string& file, const v1::ScoreSequenceResponse& r, bool members) {

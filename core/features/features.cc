@@ -83,10 +83,12 @@ CanonicalFrame InterpolateCanonicalFrame(const CanonicalFrame& a, const Canonica
   return out;
 }
 
-std::vector<CanonicalFrame> ResampleCanonicalFrames(const std::vector<CanonicalFrame>& in, double rate) {
+Result<std::vector<CanonicalFrame>> ResampleCanonicalFrames(const std::vector<CanonicalFrame>& in, double rate) {
   if (in.empty() || std::abs(rate - kFeatureRate) < 1e-9 * kFeatureRate) return in;
+  const double frames = static_cast<double>(in.size());
+  NATMO_RETURN_IF_ERROR(CheckResampledFrameCount(frames, rate, kFeatureRate));
   const double ratio = rate / kFeatureRate;
-  const int n = static_cast<int>(std::floor((static_cast<double>(in.size()) - 1) / ratio + 1e-9)) + 1;
+  const int n = static_cast<int>(ResampledFrameCount(frames, rate, kFeatureRate));
   std::vector<CanonicalFrame> out(n);
   const int last = static_cast<int>(in.size()) - 1;
   for (int k = 0; k < n; ++k) {

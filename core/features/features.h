@@ -83,8 +83,9 @@ Result<FeatureSequence> ExtractFeaturesFromFrames(const std::vector<CanonicalFra
 
 // Slerp/lerp between two canonical frames (t = 0 gives a).
 CanonicalFrame InterpolateCanonicalFrame(const CanonicalFrame& a, const CanonicalFrame& b, double t);
-// Frames at times k / kFeatureRate from frames at `rate` (same sampling as Resample()).
-std::vector<CanonicalFrame> ResampleCanonicalFrames(const std::vector<CanonicalFrame>& frames, double rate);
+// Frames at times k / kFeatureRate from frames at `rate` (same sampling as Resample(),
+// and its RESOURCE_EXHAUSTED past kMaxResampledFrames).
+Result<std::vector<CanonicalFrame>> ResampleCanonicalFrames(const std::vector<CanonicalFrame>& frames, double rate);
 
 // Every frame of `motion` reduced with the binding.
 std::vector<CanonicalFrame> ToCanonicalFrames(const Motion& motion, const ProfileMatch& match);

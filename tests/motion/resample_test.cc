@@ -1,5 +1,6 @@
 #include "core/motion/resample.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 namespace natmo {
@@ -54,6 +55,27 @@ TEST(ResampleTest, RejectsBadRates) {
   EXPECT_EQ(Resample(Ramp(3, 30), 0.0).status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(Resample(Ramp(3, 30), -1.0).status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(TimeScale(Ramp(3, 30), 0.0).status().code(), StatusCode::kInvalidArgument);
+}
+
+// A low source rate multiplies a clip's frames: the count is known before any frame is
+// made, and past kMaxResampledFrames resampling refuses instead of allocating for ever
+// (or overflowing the int count: 2 frames at 1e-9 Hz are 3e10 frames at 30 Hz).
+TEST(ResampleTest, LowRatesAreCountedFirstAndRefusedPastTheLimit) {
+  EXPECT_EQ(ResampledFrameCount(2, 0.001, 30.0), 30001.0);
+  EXPECT_EQ(ResampledFrameCount(449, 120.0, 30.0), 113.0);  // as IntegerRatioPicksEveryKthFrame makes
+  EXPECT_EQ(ResampledFrameCount(0, 0.001, 30.0), 0.0);
+  EXPECT_EQ(ResampledFrameCount(1, 1e-12, 30.0), 1.0);  // one frame stays one frame
+  auto ok = Resample(Ramp(2, 0.01), 30.0);
+  ASSERT_TRUE(ok.ok()) << ok.status().ToString();
+  EXPECT_EQ(ok->num_frames, 3001);
+  for (const double rate : {1e-9, 1e-6}) {
+    auto huge = Resample(Ramp(2, rate), 30.0);
+    ASSERT_FALSE(huge.ok()) << rate;
+    EXPECT_EQ(huge.status().code(), StatusCode::kResourceExhausted) << rate;
+    EXPECT_NE(huge.status().message().find("2 frames at " + fmt::format("{:g}", rate) + " Hz"), std::string::npos)
+        << huge.status().message();
+  }
+  EXPECT_EQ(TimeScale(Ramp(3, 30), 1e-9).status().code(), StatusCode::kResourceExhausted);
 }
 
 }  // namespace

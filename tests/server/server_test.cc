@@ -164,6 +164,35 @@ TEST_F(ServerTest, ErrorsAreClearAndTheServerKeepsServing) {
   expect(big, StatusCode::kResourceExhausted, "exceed the server's limit of 500");
   big.mutable_clip()->mutable_file()->set_text(std::string(2 << 20, ' '));
   expect(big, StatusCode::kResourceExhausted, "");
+  // Few frames at a low rate are many at 30 Hz: the limit counts those (20 frames at
+  // 0.1 Hz are 5,701), in a file and in structured frames alike, before resampling.
+  Motion slow = natmo::testing::SyntheticWalk(4, 20);
+  slow.frame_rate = 0.1;
+  *big.mutable_clip() = *client::ClipFromFile(fixtures_->Write("slow.bvh", WriteBvh(slow)));
+  expect(big, StatusCode::kResourceExhausted, "20 frames at 0.1 Hz are 5701 frames at 30 Hz");
+  {
+    v1::ScoreSequenceRequest few;
+    auto* sm = few.mutable_clip()->mutable_frames();
+    sm->set_frame_rate(0.1);
+    auto request_frames = client::FramesFromMotion(slow, *FindProfile("cmu-bvh"));
+    ASSERT_TRUE(request_frames.ok()) << request_frames.status().ToString();
+    for (const auto& fr : *request_frames) *sm->add_frames() = fr;
+    expect(few, StatusCode::kResourceExhausted, "20 frames at 0.1 Hz are 5701 frames at 30 Hz");
+    // A stream at 0.1 Hz: its third frame would make 601 frames at 30 Hz.
+    v1::StreamStart start;
+    start.set_frame_rate(0.1);
+    auto stream = c->OpenStream(start);
+    ASSERT_TRUE(stream.ok()) << stream.status().ToString();
+    for (int i = 0; i < 3; ++i) (*stream)->Send((*request_frames)[static_cast<size_t>(i)]);
+    (*stream)->CloseSend();
+    v1::StreamScoreResponse resp;
+    int answers = 0;
+    while ((*stream)->Read(&resp)) answers += resp.has_frame();
+    const Status st = (*stream)->Finish();
+    EXPECT_EQ(st.code(), StatusCode::kResourceExhausted) << st.ToString();
+    EXPECT_NE(st.message().find("stream: 3 frames at 0.1 Hz are 601 frames at 30 Hz"), std::string::npos) << st.message();
+    EXPECT_LE(answers, 601);
+  }
   // Bad structured frames.
   v1::ScoreSequenceRequest frames;
   frames.mutable_clip()->mutable_frames()->set_frame_rate(30);
