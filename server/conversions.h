@@ -22,6 +22,8 @@ struct Limits {
   // (at least 1: each holds a tick's answers for many streams, in 8 KiB blocks).
   int max_queued_answers = 1024;
   int max_transitions = 10000;
+  // All open streams' per-frame histories together (StreamHistoryBudget).
+  int64_t max_stream_history_bytes = int64_t{4096} << 20;
 };
 
 // A request frame as a CanonicalFrame: 18 joints, finite, unit (normalised when within

@@ -18,6 +18,11 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
                         .Register(*registry_)
                         .Add({}, LatencyBuckets());
   streams_ = &prometheus::BuildGauge().Name("natmo_open_streams").Help("Streams in progress: StreamScore calls and StreamScoreMany logical streams").Register(*registry_).Add({});
+  history_bytes_ = &prometheus::BuildGauge()
+                       .Name("natmo_stream_history_bytes")
+                       .Help("Memory the open streams keep for their summaries (under --max-stream-history-mb)")
+                       .Register(*registry_)
+                       .Add({});
   models_ = &prometheus::BuildGauge().Name("natmo_models_loaded").Help("Model versions serving").Register(*registry_).Add({});
   read_pauses_ = &prometheus::BuildCounter()
                      .Name("natmo_stream_read_pauses_total")

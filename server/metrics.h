@@ -26,6 +26,7 @@ class Metrics {
   void StreamOpened() { streams_->Increment(); }
   void StreamClosed() { streams_->Decrement(); }
   void ReadPaused() { read_pauses_->Increment(); }
+  void StreamHistoryBytes(double delta) { history_bytes_->Increment(delta); }
   void ModelsLoaded(double n) { models_->Set(n); }
   void ReloadFailures(double n) { reload_failures_->Increment(n); }
 
@@ -36,6 +37,7 @@ class Metrics {
   prometheus::Counter* frames_;
   prometheus::Histogram* frame_latency_;
   prometheus::Gauge* streams_;
+  prometheus::Gauge* history_bytes_;
   prometheus::Gauge* models_;
   prometheus::Counter* reload_failures_;
   prometheus::Counter* read_pauses_;

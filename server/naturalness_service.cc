@@ -1,5 +1,6 @@
 #include "server/naturalness_service.h"
 
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include <chrono>
@@ -193,7 +194,13 @@ static Status AcquireSlot(std::atomic<int>* open, int limit, const char* what) {
 // one per logical stream. Not thread-safe: its reactor's reads are serialized.
 class LogicalStream {
  public:
-  LogicalStream(const ModelRegistry* registry, const Limits& limits) : registry_(registry), limits_(limits) {}
+  LogicalStream(const ModelRegistry* registry, const Limits& limits, StreamHistoryBudget* budget)
+      : registry_(registry), limits_(limits), budget_(budget) {}
+  LogicalStream(const LogicalStream&) = delete;
+  LogicalStream& operator=(const LogicalStream&) = delete;
+  ~LogicalStream() {
+    if (charged_ != 0) budget_->Add(-charged_);
+  }
 
   Status Start(const v1::StreamStart& st) {
     if (scorer_) return InvalidArgument("a second StreamStart in one stream");
@@ -217,8 +224,19 @@ class LogicalStream {
     // makes 3,000 of them a frame).
     ++frames_in_;
     NATMO_RETURN_IF_ERROR(CheckFrameLimit("stream: ", frames_in_, rate_, limits_));
+    if (!budget_->Fits(static_cast<int64_t>(scorer_->history_next_frame_bytes())))
+      return ResourceExhausted(fmt::format(
+          "stream frame {}: the open streams' frame histories fill the server's {} MiB (--max-stream-history-mb); "
+          "end long streams (each keeps its frames until its summary) and start new ones",
+          frames_in_ - 1, budget_->limit() >> 20));
     NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(frame, model_->ensemble->profile(), "stream frame", frames_in_ - 1));
-    return scorer_->Push(f, ready, batch);
+    const Status pushed = scorer_->Push(f, ready, batch);
+    const auto grown = static_cast<int64_t>(scorer_->history_bytes()) - charged_;
+    if (grown != 0) {  // a new chunk: every 256 frames, not every frame
+      budget_->Add(grown);
+      charged_ += grown;
+    }
+    return pushed;
   }
 
   // No more frames: the last answers into `ready`, then the summary.
@@ -243,6 +261,8 @@ class LogicalStream {
  private:
   const ModelRegistry* registry_;
   const Limits& limits_;
+  StreamHistoryBudget* budget_;
+  int64_t charged_ = 0;  // this stream's history bytes, counted in budget_
   std::shared_ptr<const LoadedModel> model_;  // held for the stream's life: reloads never disturb it
   std::unique_ptr<StreamScorer> scorer_;
   bool member_frames_ = false;
@@ -381,7 +401,7 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
       : AnsweringReactor(service->metrics_, ctx, "StreamScore",
                          static_cast<size_t>(std::max(1, service->limits_.max_queued_answers))),
         service_(service),
-        stream_(service->registry_, service->limits_) {
+        stream_(service->registry_, service->limits_, &service->history_budget_) {
     t0_ = Now();
     metrics_->StreamOpened();
     Status slot = service_->AcquireStreamSlot();
@@ -549,7 +569,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
 
  private:
   struct Logical {
-    explicit Logical(NaturalnessService* s) : stream(s->registry_, s->limits_) {}
+    explicit Logical(NaturalnessService* s) : stream(s->registry_, s->limits_, &s->history_budget_) {}
     LogicalStream stream;
     std::vector<StreamScorer::FrameResult> answers;  // completed by this message's batch
     bool queued = false;                              // has frames in this message's batch

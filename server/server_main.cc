@@ -49,6 +49,7 @@ struct Flags {
   int max_many_calls = 256;
   int max_queued_answers = 1024;
   int max_transitions = 10000;
+  int max_stream_history_mb = 4096;
   // Off by default: on a 2-core machine shared with its clients, a helper cost ~0.1 core
   // and no p99 (docs/PERFORMANCE.md, session 10).
   int scoring_threads = 0;
@@ -133,6 +134,12 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(1, 1 << 20));
   app.add_option("--max-transitions", f.max_transitions, "Most transitions per ScoreTransitions call")->capture_default_str();
+  app.add_option("--max-stream-history-mb", f.max_stream_history_mb,
+                 "Memory all open streams may keep for their summaries, together (each keeps ~288 B a 30 Hz frame "
+                 "with the CMU model until it ends); a frame that finds it full fails its stream with "
+                 "RESOURCE_EXHAUSTED")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1 << 24));
   app.add_option("--scoring-threads", f.scoring_threads,
                  "Threads that help score a large StreamScoreMany message (its members split among them and the "
                  "gRPC thread that read it): a burst is answered sooner where cores sit idle, at some CPU for "
@@ -185,6 +192,7 @@ int main(int argc, char** argv) {
   limits.max_many_calls = f.max_many_calls;
   limits.max_queued_answers = f.max_queued_answers;
   limits.max_transitions = f.max_transitions;
+  limits.max_stream_history_bytes = int64_t{f.max_stream_history_mb} << 20;
   const int scoring_threads =
       f.scoring_threads >= 0 ? f.scoring_threads : std::max(0, static_cast<int>(std::thread::hardware_concurrency()) - 1);
   natmo::server::NaturalnessService service(&registry, &metrics, limits, scoring_threads);

@@ -19,6 +19,11 @@ class ChunkedRows {
 
   size_t width() const { return width_; }
   size_t rows() const { return rows_; }
+  // The memory the rows hold (whole chunks), and what the next Append adds to it (a
+  // chunk when the last is full, else nothing).
+  size_t allocated_bytes() const { return chunks_.size() * chunk_bytes(); }
+  size_t next_append_bytes() const { return rows_ == chunks_.size() * per_chunk_ ? chunk_bytes() : 0; }
+  size_t chunk_bytes() const { return width_ * per_chunk_ * sizeof(T); }
 
   // A new last row (its values unset).
   T* Append() {

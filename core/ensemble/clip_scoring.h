@@ -161,6 +161,10 @@ class StreamScorer {
   Result<ClipScore> Summary() const;
   int frames_scored() const { return scored_; }
   const Ensemble& ensemble() const { return *ensemble_; }
+  // What the stream keeps for every frame until its summary (the coordination residuals,
+  // which the clip's median needs), in bytes, and what its next 30 Hz frame adds.
+  size_t history_bytes() const { return stats_.coordination().history_bytes(); }
+  size_t history_next_frame_bytes() const { return stats_.coordination().history_next_frame_bytes(); }
 
  private:
   friend class StreamBatch;

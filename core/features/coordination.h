@@ -88,6 +88,10 @@ class CoordinationAccumulator {
   // max over joints of (worst window - max_mean) / max_stddev; `worst_joint` gets its
   // canonical joint and `worst_frame` the window's first frame (-1 when off).
   double Statistic(int* worst_joint = nullptr, int* worst_frame = nullptr) const;
+  // The residual history's memory (it grows a chunk at a time; 0 when off), and what the
+  // next frame adds to it.
+  size_t history_bytes() const { return residuals_.allocated_bytes(); }
+  size_t history_next_frame_bytes() const { return residuals_.next_append_bytes(); }
 
  private:
   const CoordinationModel* model_ = nullptr;

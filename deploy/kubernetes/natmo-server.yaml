@@ -16,6 +16,10 @@ data:
     max-streams = 2048
     max-many-calls = 256
     max-queued-answers = 1024
+    # The open streams' per-frame histories, together (~288 B a 30 Hz frame each until
+    # the stream ends): half the 2Gi limit below, so a flood of long streams is refused
+    # before the kernel kills the pod (the daemon itself takes ~150 MiB at 1,000 streams).
+    max-stream-history-mb = 1024
     # Helpers for a message's members (0: none). With the 2-CPU limit below they cost
     # CPU and gained no p99 in the measurements (docs/PERFORMANCE.md, session 10); -1
     # would count the node's cores, not the pod's limit.

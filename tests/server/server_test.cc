@@ -278,6 +278,52 @@ TEST_F(ServerTest, StreamProtocolErrors) {
 // StreamScoreMany calls are limited whatever they carry (--max-many-calls): an empty call
 // still holds memory. Over the limit a call is refused with RESOURCE_EXHAUSTED; a finished
 // call gives its place back.
+// Every open stream keeps its frames' coordination residuals until its summary, and all
+// of them share one budget (--max-stream-history-mb): the stream that finds it full fails
+// with RESOURCE_EXHAUSTED naming the flag, the daemon keeps serving, and the memory of a
+// stream that has ended counts as free again.
+TEST_F(ServerTest, StreamHistoriesShareOneBudget) {
+  TempDir dir;
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic",
+                        "--max-stream-history-mb", "1"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  auto c = Connect(server);
+  const Motion long_walk = natmo::testing::SyntheticWalk(5, 4000);  // at 30 Hz
+  auto frames = client::FramesFromMotion(long_walk, *FindProfile("cmu-bvh"));
+  ASSERT_TRUE(frames.ok()) << frames.status().ToString();
+  // Sends the first n frames in one stream; its answers and its final status.
+  auto run = [&](size_t n) -> std::pair<int, Status> {
+    v1::StreamStart start;
+    start.set_frame_rate(30);
+    auto stream = c->OpenStream(start);
+    if (!stream.ok()) return {0, stream.status()};
+    for (size_t i = 0; i < n && (*stream)->Send((*frames)[i]); ++i) {
+    }
+    (*stream)->CloseSend();
+    v1::StreamScoreResponse resp;
+    int answers = 0;
+    while ((*stream)->Read(&resp)) answers += resp.has_frame();
+    return {answers, (*stream)->Finish()};
+  };
+  // 18 joints x 4 floats a frame in chunks of 256 frames (73,728 B): 14 chunks fit in
+  // 1 MiB, 3,584 frames, and the frame that needs the 15th is refused.
+  const auto [answers, status] = run(frames->size());
+  EXPECT_EQ(status.code(), StatusCode::kResourceExhausted) << status.ToString();
+  EXPECT_NE(status.message().find("--max-stream-history-mb"), std::string::npos) << status.message();
+  EXPECT_EQ(answers, 3584);
+  // That stream has ended: its history is freed (once the server has let the call go,
+  // which may be a moment after the client saw its status), and a stream of 3,000
+  // frames is scored in full.
+  std::pair<int, Status> after{0, Status::Ok()};
+  for (int attempt = 0; attempt < 50; ++attempt) {
+    after = run(3000);
+    if (after.second.code() != StatusCode::kResourceExhausted) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  EXPECT_TRUE(after.second.ok()) << after.second.ToString();
+  EXPECT_EQ(after.first, 3000);
+}
+
 TEST_F(ServerTest, StreamScoreManyCallsAreLimited) {
   TempDir dir;
   ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--max-many-calls", "1"});
