@@ -50,6 +50,13 @@ Result<CanonicalFrame> FrameFromProto(const v1::Frame& f, const SkeletonProfile&
   return cf;
 }
 
+Result<double> RateOrDefault(double rate, double unset, std::string_view field) {
+  if (rate == 0) return unset;
+  if (!(rate > 0) || !(rate <= 10000))
+    return InvalidArgument(fmt::format("{} must be 0 (unset) or above 0 and at most 10000 Hz, got {:g}", field, rate));
+  return rate;
+}
+
 Status CheckFrameLimit(std::string_view what, int64_t frames, double rate, const Limits& limits) {
   if (frames > limits.max_frames)
     return ResourceExhausted(fmt::format("{}{} frames exceed the server's limit of {}", what, frames, limits.max_frames));
@@ -66,7 +73,7 @@ Result<std::vector<CanonicalFrame>> ClipFrames(const v1::Clip& clip, const Ensem
   if (clip.has_file()) {
     const auto& file = clip.file();
     const std::string name = file.name().empty() ? "<request>" : file.name();
-    const double rate = file.amc_frame_rate() > 0 ? file.amc_frame_rate() : 120.0;
+    NATMO_ASSIGN_OR_RETURN(const double rate, RateOrDefault(file.amc_frame_rate(), 120.0, name + ": amc_frame_rate"));
     NATMO_ASSIGN_OR_RETURN(Motion m, ParseMotionText(file.format(), file.text(), file.asf_text(), rate, name));
     NATMO_RETURN_IF_ERROR(CheckFrameLimit(name + ": ", m.num_frames, m.frame_rate, limits));
     auto match = MatchProfile(ensemble.profile(), m.skeleton);
@@ -82,8 +89,8 @@ Result<std::vector<CanonicalFrame>> ClipFrames(const v1::Clip& clip, const Ensem
     if (!sm.profile().empty() && sm.profile() != ensemble.profile().name)
       return FailedPrecondition("frames follow profile '" + sm.profile() + "' but model '" + ensemble.info().name +
                                 "' was trained on '" + ensemble.profile().name + "'");
-    if (!(sm.frame_rate() > 0) || !std::isfinite(sm.frame_rate()))
-      return InvalidArgument("frames need a positive frame_rate");
+    if (sm.frame_rate() == 0) return InvalidArgument("frames need a frame_rate");
+    NATMO_RETURN_IF_ERROR(RateOrDefault(sm.frame_rate(), 0, "frame_rate").status());
     NATMO_RETURN_IF_ERROR(CheckFrameLimit("", sm.frames_size(), sm.frame_rate(), limits));
     std::vector<CanonicalFrame> in;
     in.reserve(sm.frames_size());

@@ -32,6 +32,10 @@ struct Limits {
 Result<CanonicalFrame> FrameFromProto(const v1::Frame& f, const SkeletonProfile& profile, std::string_view what,
                                       int64_t index);
 
+// A request's optional rate: 0 (unset) is `unset`; negative, NaN, infinite or above
+// 10 kHz is INVALID_ARGUMENT naming `field` (never silently the default).
+Result<double> RateOrDefault(double rate, double unset, std::string_view field);
+
 // RESOURCE_EXHAUSTED (beginning `what`) when `frames` at `rate` exceed the frame limit,
 // before or after resampling to 30 Hz: a low rate makes a short clip long (the limit
 // bounds the work a request costs, and that is the 30 Hz frames').

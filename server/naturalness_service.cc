@@ -208,8 +208,7 @@ class LogicalStream {
     if (!st.profile().empty() && st.profile() != model_->ensemble->profile().name)
       return FailedPrecondition("stream frames follow profile '" + st.profile() + "' but model '" +
                                 model_->ensemble->info().name + "' needs '" + model_->ensemble->profile().name + "'");
-    const double rate = st.frame_rate() > 0 ? st.frame_rate() : kFeatureRate;
-    if (!std::isfinite(rate) || rate > 10000) return InvalidArgument("frame_rate must be between 0 and 10000 Hz");
+    NATMO_ASSIGN_OR_RETURN(const double rate, RateOrDefault(st.frame_rate(), kFeatureRate, "StreamStart frame_rate"));
     member_frames_ = st.member_frames();
     rate_ = rate;
     scorer_ = std::make_unique<StreamScorer>(model_->ensemble, rate, member_frames_);

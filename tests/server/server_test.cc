@@ -192,6 +192,24 @@ TEST_F(ServerTest, ErrorsAreClearAndTheServerKeepsServing) {
     EXPECT_EQ(st.code(), StatusCode::kResourceExhausted) << st.ToString();
     EXPECT_NE(st.message().find("stream: 3 frames at 0.1 Hz are 601 frames at 30 Hz"), std::string::npos) << st.message();
     EXPECT_LE(answers, 601);
+    // A rate that is not a rate is an error, never silently the default.
+    sm->set_frame_rate(std::nan(""));
+    expect(few, StatusCode::kInvalidArgument, "frame_rate must be 0 (unset) or above 0");
+    sm->set_frame_rate(-30);
+    expect(few, StatusCode::kInvalidArgument, "got -30");
+    v1::ScoreSequenceRequest amc = few;
+    *amc.mutable_clip() = *client::ClipFromFile(clips_[0]);
+    amc.mutable_clip()->mutable_file()->set_amc_frame_rate(-1);
+    expect(amc, StatusCode::kInvalidArgument, "amc_frame_rate must be 0 (unset)");
+    start.set_frame_rate(-5);
+    auto negative = c->OpenStream(start);
+    ASSERT_TRUE(negative.ok()) << negative.status().ToString();
+    (*negative)->CloseSend();
+    while ((*negative)->Read(&resp)) {
+    }
+    const Status refused = (*negative)->Finish();
+    EXPECT_EQ(refused.code(), StatusCode::kInvalidArgument) << refused.ToString();
+    EXPECT_NE(refused.message().find("StreamStart frame_rate must be"), std::string::npos) << refused.message();
   }
   // Bad structured frames.
   v1::ScoreSequenceRequest frames;
