@@ -38,15 +38,16 @@ Result<Motion> SpliceTransition(const Motion& a, const Motion& b, const Transiti
                              b.skeleton.joints[j].name + ")");
   if (std::abs(a.frame_rate - b.frame_rate) > 1e-9) return InvalidArgument("transition clips have different frame rates");
   const int blend = std::max(0, s.blend_frames), ctx = std::max(1, s.context_frames);
-  // The blend reads A's frames after from_frame and B's before to_frame.
-  if (s.from_frame < 0 || s.from_frame + blend >= a.num_frames)
+  // The blend reads A's frames after from_frame and B's before to_frame. In 64 bits: a
+  // request's frame and blend may each be near INT_MAX, and their int sum would overflow.
+  if (s.from_frame < 0 || int64_t{s.from_frame} + blend >= a.num_frames)
     return InvalidArgument("from_frame " + std::to_string(s.from_frame) + " + blend " + std::to_string(blend) +
                            " is outside clip A (" + std::to_string(a.num_frames) + " frames)");
-  if (s.to_frame - blend < 0 || s.to_frame >= b.num_frames)
+  if (int64_t{s.to_frame} - blend < 0 || s.to_frame >= b.num_frames)
     return InvalidArgument("to_frame " + std::to_string(s.to_frame) + " - blend " + std::to_string(blend) +
                            " is outside clip B (" + std::to_string(b.num_frames) + " frames)");
-  const int a0 = std::max(0, s.from_frame - ctx + 1);
-  const int b1 = std::min(b.num_frames, s.to_frame + ctx);
+  const int a0 = static_cast<int>(std::max<int64_t>(0, int64_t{s.from_frame} - ctx + 1));
+  const int b1 = static_cast<int>(std::min<int64_t>(b.num_frames, int64_t{s.to_frame} + ctx));
   const int nj = a.skeleton.num_joints();
   const int root = s.root_joint;
   if (root < 0 || root >= nj) return InvalidArgument("transition root joint out of range");

@@ -3,6 +3,8 @@
 // SIGTERM drain, and 64 concurrent streams whose scores equal the offline scores.
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include <atomic>
 #include <filesystem>
 #include <fstream>
@@ -709,12 +711,27 @@ TEST_F(ServerTest, ModelsTransitionsAndCliCommands) {
   auto* t2 = tr.add_transitions();
   *t2 = *t0;
   t2->set_to_clip(7);
+  // Frames and blends near INT_MAX are checked in 64 bits (their int sums overflowed),
+  // and a context longer than the clips takes what the clips have.
+  auto* t3 = tr.add_transitions();
+  *t3 = *t0;
+  t3->set_from_frame(std::numeric_limits<int32_t>::max() - 5);
+  t3->set_blend_frames(std::numeric_limits<int32_t>::max() - 5);
+  auto* t4 = tr.add_transitions();
+  *t4 = *t0;
+  t4->set_to_frame(std::numeric_limits<int32_t>::min() + 5);  // minus the blend of 10
+  auto* t5 = tr.add_transitions();
+  *t5 = *t0;
+  t5->set_context_frames(std::numeric_limits<int32_t>::max());
   auto r = c->ScoreTransitions(tr);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
-  ASSERT_EQ(r->results_size(), 3);
+  ASSERT_EQ(r->results_size(), 6);
   EXPECT_TRUE(r->results(0).error().empty()) << r->results(0).error();
   EXPECT_TRUE(r->results(1).error().empty());
   EXPECT_NE(r->results(2).error().find("out of range"), std::string::npos);
+  EXPECT_NE(r->results(3).error().find("is outside clip A"), std::string::npos) << r->results(3).error();
+  EXPECT_NE(r->results(4).error().find("is outside clip B"), std::string::npos) << r->results(4).error();
+  EXPECT_TRUE(r->results(5).error().empty()) << r->results(5).error();
   // CLI: score (exit 0/1 by verdict), models, health, stream, transitions, json.
   const std::string natmo = Binary("client/natmo") + " ";
   auto score = RunCommand(natmo + "score --json --model synthetic --server " + server.address() + " " + clips_[0]);
