@@ -26,7 +26,8 @@ class Metrics {
   void StreamOpened() { streams_->Increment(); }
   void StreamClosed() { streams_->Decrement(); }
   void ReadPaused() { read_pauses_->Increment(); }
-  void StreamHistoryBytes(double delta) { history_bytes_->Increment(delta); }
+  // Some prometheus-cpp releases ignore a negative Gauge::Increment: a release decrements.
+  void StreamHistoryBytes(double delta) { delta >= 0 ? history_bytes_->Increment(delta) : history_bytes_->Decrement(-delta); }
   void ModelsLoaded(double n) { models_->Set(n); }
   void ReloadFailures(double n) { reload_failures_->Increment(n); }
 

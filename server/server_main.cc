@@ -215,7 +215,8 @@ int main(int argc, char** argv) {
   spdlog::info("natmo-server serving on port {} ({}), {} model(s), metrics {}, {} scoring helper thread(s), "
                "HTTP/2 BDP probe {}, malloc on {}",
                port, (f.tls_cert.empty() ? "plaintext" : (f.require_client_cert ? "mutual TLS" : "TLS")), registry.size(),
-               f.metrics_listen.empty() ? "off" : f.metrics_listen, scoring_threads, f.bdp_probe ? "on" : "off",
+               f.metrics_listen.empty() ? "off" : f.metrics_listen + " (port " + metrics.bound_address() + ")",
+               scoring_threads, f.bdp_probe ? "on" : "off",
                MallocPages());
   if (!f.port_file.empty()) {
     if (auto s = natmo::WriteFileAtomic(f.port_file, std::to_string(port) + "\n"); !s.ok()) spdlog::error("{}", s.ToString());

@@ -2,12 +2,17 @@
 // stops it (SIGTERM, then SIGKILL after a grace period) when the object dies.
 #pragma once
 
+#include <arpa/inet.h>
 #include <fcntl.h>
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <string>
 #include <thread>
@@ -77,6 +82,31 @@ class ServerProcess {
     }
   }
   const TempDir& dir() const { return dir_; }
+
+  // One sample of the daemon's /metrics (the port its startup line names), or NaN when
+  // the page cannot be had or lacks `name`. A plain HTTP/1.0 GET over a socket.
+  double Metric(const std::string& name) const {
+    const std::string text = log();
+    const size_t at = text.find("(port ", text.find("metrics "));
+    if (at == std::string::npos) return std::nan("");
+    const int port = std::atoi(text.c_str() + at + 6);
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_port = htons(static_cast<uint16_t>(port));
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    std::string page;
+    if (fd >= 0 && ::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0) {
+      const std::string get = "GET /metrics HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n";
+      if (::write(fd, get.data(), get.size()) == static_cast<ssize_t>(get.size())) {
+        char buf[4096];
+        for (ssize_t n; (n = ::read(fd, buf, sizeof buf)) > 0;) page.append(buf, static_cast<size_t>(n));
+      }
+    }
+    if (fd >= 0) ::close(fd);
+    const size_t line = page.find("\n" + name + " ");
+    return line == std::string::npos ? std::nan("") : std::atof(page.c_str() + line + name.size() + 2);
+  }
 
  private:
   bool Exited() {

@@ -342,6 +342,26 @@ TEST_F(ServerTest, StreamHistoriesShareOneBudget) {
   }
   EXPECT_TRUE(after.second.ok()) << after.second.ToString();
   EXPECT_EQ(after.first, 3000);
+  // Both streams' shares given back (the gauge falls to 0 once the server lets them go).
+  double held = -1;
+  for (int attempt = 0; attempt < 50 && held != 0; ++attempt) {
+    if (attempt) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    held = server.Metric("natmo_stream_history_bytes");
+  }
+  EXPECT_EQ(held, 0.0);
+  // While a stream is open, the gauge holds its whole chunks: 100 frames, one chunk.
+  v1::StreamStart start;
+  start.set_frame_rate(30);
+  auto open = c->OpenStream(start);
+  ASSERT_TRUE(open.ok()) << open.status().ToString();
+  for (size_t i = 0; i < 100; ++i) ASSERT_TRUE((*open)->Send((*frames)[i]));
+  v1::StreamScoreResponse resp;
+  for (int i = 0; i < 99; ++i) ASSERT_TRUE((*open)->Read(&resp));  // frame 99 waits for frame 100
+  EXPECT_EQ(server.Metric("natmo_stream_history_bytes"), 73728.0);
+  (*open)->CloseSend();
+  while ((*open)->Read(&resp)) {
+  }
+  EXPECT_TRUE((*open)->Finish().ok());
 }
 
 TEST_F(ServerTest, StreamScoreManyCallsAreLimited) {
