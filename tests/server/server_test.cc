@@ -3,11 +3,10 @@
 // SIGTERM drain, and 64 concurrent streams whose scores equal the offline scores.
 #include <gtest/gtest.h>
 
-#include <limits>
-
 #include <atomic>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -295,9 +294,6 @@ TEST_F(ServerTest, StreamProtocolErrors) {
   EXPECT_EQ((*first)->Finish().code(), StatusCode::kInvalidArgument);  // no frames at all
 }
 
-// StreamScoreMany calls are limited whatever they carry (--max-many-calls): an empty call
-// still holds memory. Over the limit a call is refused with RESOURCE_EXHAUSTED; a finished
-// call gives its place back.
 // Every open stream keeps its frames' coordination residuals until its summary, and all
 // of them share one budget (--max-stream-history-mb): the stream that finds it full fails
 // with RESOURCE_EXHAUSTED naming the flag, the daemon keeps serving, and the memory of a
@@ -364,6 +360,9 @@ TEST_F(ServerTest, StreamHistoriesShareOneBudget) {
   EXPECT_TRUE((*open)->Finish().ok());
 }
 
+// StreamScoreMany calls are limited whatever they carry (--max-many-calls): an empty call
+// still holds memory. Over the limit a call is refused with RESOURCE_EXHAUSTED; a finished
+// call gives its place back.
 TEST_F(ServerTest, StreamScoreManyCallsAreLimited) {
   TempDir dir;
   ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--max-many-calls", "1"});
