@@ -85,10 +85,8 @@ CanonicalFrame InterpolateCanonicalFrame(const CanonicalFrame& a, const Canonica
 
 Result<std::vector<CanonicalFrame>> ResampleCanonicalFrames(const std::vector<CanonicalFrame>& in, double rate) {
   if (in.empty() || std::abs(rate - kFeatureRate) < 1e-9 * kFeatureRate) return in;
-  const double frames = static_cast<double>(in.size());
-  NATMO_RETURN_IF_ERROR(CheckResampledFrameCount(frames, rate, kFeatureRate));
+  NATMO_ASSIGN_OR_RETURN(const int n, CheckedResampledFrameCount(static_cast<double>(in.size()), rate, kFeatureRate));
   const double ratio = rate / kFeatureRate;
-  const int n = static_cast<int>(ResampledFrameCount(frames, rate, kFeatureRate));
   std::vector<CanonicalFrame> out(n);
   const int last = static_cast<int>(in.size()) - 1;
   for (int k = 0; k < n; ++k) {

@@ -45,9 +45,9 @@ double ResampledFrameCount(double frames, double from_rate, double to_rate) {
   return std::floor((frames - 1) / ratio + 1e-9) + 1;
 }
 
-Status CheckResampledFrameCount(double frames, double from_rate, double to_rate) {
+Result<int> CheckedResampledFrameCount(double frames, double from_rate, double to_rate) {
   const double n = ResampledFrameCount(frames, from_rate, to_rate);
-  if (n <= kMaxResampledFrames) return Status::Ok();
+  if (n <= kMaxResampledFrames) return static_cast<int>(n);
   return ResourceExhausted(fmt::format("{:.0f} frames at {:g} Hz are {:.4g} frames at {:g} Hz, more than the {:.0f} "
                                        "that resampling makes",
                                        frames, from_rate, n, to_rate, kMaxResampledFrames));
@@ -57,9 +57,8 @@ Result<Motion> Resample(const Motion& motion, double target_rate) {
   if (!(target_rate > 0) || !std::isfinite(target_rate))
     return InvalidArgument("target frame rate must be positive, got " + std::to_string(target_rate));
   if (motion.num_frames == 0 || std::abs(motion.frame_rate - target_rate) < 1e-9 * target_rate) return motion;
-  NATMO_RETURN_IF_ERROR(CheckResampledFrameCount(motion.num_frames, motion.frame_rate, target_rate));
+  NATMO_ASSIGN_OR_RETURN(const int n, CheckedResampledFrameCount(motion.num_frames, motion.frame_rate, target_rate));
   const double ratio = motion.frame_rate / target_rate;
-  const int n = static_cast<int>(ResampledFrameCount(motion.num_frames, motion.frame_rate, target_rate));
   return SampleAt(motion, n, target_rate, [ratio](int k) { return k * ratio; });
 }
 
@@ -67,8 +66,7 @@ Result<Motion> TimeScale(const Motion& motion, double speed) {
   if (!(speed > 0) || !std::isfinite(speed)) return InvalidArgument("speed must be positive");
   if (motion.num_frames == 0) return motion;
   // Playing at `speed` is resampling from speed x the rate back to the rate.
-  NATMO_RETURN_IF_ERROR(CheckResampledFrameCount(motion.num_frames, speed, 1.0));
-  const int n = static_cast<int>(ResampledFrameCount(motion.num_frames, speed, 1.0));
+  NATMO_ASSIGN_OR_RETURN(const int n, CheckedResampledFrameCount(motion.num_frames, speed, 1.0));
   return SampleAt(motion, n, motion.frame_rate, [speed](int k) { return k * speed; });
 }
 

@@ -18,9 +18,9 @@ double ResampledFrameCount(double frames, double from_rate, double to_rate);
 // 31-joint Motion. A 2-frame clip at 0.001 Hz would ask for 30,001 frames, at 1e-9 Hz
 // for more than an int counts.
 constexpr double kMaxResampledFrames = 1 << 22;
-// RESOURCE_EXHAUSTED when resampling `frames` from `from_rate` to `to_rate` makes more
-// than kMaxResampledFrames frames.
-Status CheckResampledFrameCount(double frames, double from_rate, double to_rate);
+// ResampledFrameCount as the int a resampler allocates, or RESOURCE_EXHAUSTED when it is
+// more than kMaxResampledFrames.
+Result<int> CheckedResampledFrameCount(double frames, double from_rate, double to_rate);
 
 // Frames at times k / target_rate for k = 0 .. while within the clip. Returns the input
 // unchanged when the rates agree. INVALID_ARGUMENT for a non-positive rate.
