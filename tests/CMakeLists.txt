@@ -56,12 +56,21 @@ natmo_test(cmu_training_test train/cmu_training_test.cc LIBS natmo_offline LABEL
 # libFuzzer targets (clang only): scripts/fuzz builds them in their own tree and runs
 # each for a bounded time.
 if(NATMO_BUILD_FUZZERS)
-  foreach(f fuzz_bvh fuzz_asf_amc fuzz_profile)
+  foreach(f fuzz_bvh fuzz_asf_amc fuzz_profile fuzz_bundle fuzz_request)
     add_executable(${f} fuzz/${f}.cc)
     target_link_libraries(${f} PRIVATE natmo_runtime)
     target_compile_options(${f} PRIVATE -fsanitize=fuzzer)
     target_link_options(${f} PRIVATE -fsanitize=fuzzer)
   endforeach()
+  # The model-file and request fuzzers train their tiny models on the tests' synthetic
+  # clips (tests/fuzz/fuzz_util.h); the request fuzzer runs the daemon's conversions.
+  foreach(f fuzz_bundle fuzz_request)
+    target_link_libraries(${f} PRIVATE natmo_offline)
+    target_include_directories(${f} PRIVATE ${PROJECT_SOURCE_DIR})
+    target_compile_definitions(${f} PRIVATE NATMO_SHARED_DATA_DIR="${NATMO_SHARED_DATA_DIR}"
+                               NATMO_BINARY_DIR="${PROJECT_BINARY_DIR}" NATMO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  endforeach()
+  target_link_libraries(fuzz_request PRIVATE natmo_service natmo_client)
 endif()
 
 # Deployment files, checked against the real binaries (Python: Debian's python3-yaml).
