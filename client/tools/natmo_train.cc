@@ -58,6 +58,7 @@ nlohmann::json Summary(const natmo::v1::ModelBundle& b, const std::string& out) 
 }  // namespace
 
 int main(int argc, char** argv) {
+  natmo::FixEigenBlockingForReproducibleModels();  // the same model file on every host
   CLI::App app{"natmo-train - fit naturalness models on natural motion capture (offline job)"};
   std::vector<std::string> data;
   natmo::LoadOptions load;

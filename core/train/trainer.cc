@@ -431,6 +431,8 @@ Result<v1::ModelBundle> TrainBundle(const TrainingData& data, const TrainOptions
   return bundle;
 }
 
+void FixEigenBlockingForReproducibleModels() { Eigen::setCpuCacheSizes(48 << 10, 1280 << 10, 32 << 20); }
+
 Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::ModelBundle* bundle) {
   // First fit the tempo model and calibrate natmo's extra scores on the training clips,
   // then set the threshold on the combined score they produce.

@@ -125,4 +125,14 @@ constexpr int kCoordinationWindowFrames = 15;
 // evaluation sets the EER threshold).
 Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::ModelBundle* bundle);
 
+// Eigen sizes its matrix products' blocks from the host's cache sizes, and the blocks
+// decide the order of each product's sums: the same data and seed gave a default model
+// with other last bits (PCA components 1e-14 apart) on a host with 32 KiB / 512 KiB
+// caches than on one with 48 KiB / 1.25 MiB. A model file is compared bit for bit
+// (default_model_reproducible), so the offline job fixes the sizes Eigen assumes, for
+// every thread, before it starts any: 48 KiB / 1.25 MiB / 32 MiB, the hosts the committed
+// default model came from. Scoring keeps the host's own (its bits are not compared
+// across hosts).
+void FixEigenBlockingForReproducibleModels();
+
 }  // namespace natmo
