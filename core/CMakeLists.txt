@@ -26,6 +26,7 @@ add_library(natmo_runtime
   features/coordination.cc
   models/model.cc
   models/gaussian.cc
+  models/param_checks.cc
   models/pca.cc
   models/naive_bayes.cc
   models/mixture.cc

@@ -8,6 +8,8 @@
 
 #include <Eigen/Cholesky>
 
+#include "core/models/param_checks.h"
+
 namespace natmo {
 
 void CoordinationModel::Prepare(int clusters) {
@@ -76,6 +78,8 @@ Status CoordinationModel::Validate(int clusters) const {
         !(j.max_stddev > 0) || !std::isfinite(j.max_stddev) || !std::isfinite(j.energy_mean) ||
         !(j.energy_stddev > 0) || !std::isfinite(j.energy_stddev))
       return DataLoss(what + ": non-finite statistics or a spread that is not positive");
+    NATMO_RETURN_IF_ERROR(CheckMagnitudes(j.weights, what + ": regression weight"));
+    NATMO_RETURN_IF_ERROR(CheckMagnitudes(j.inverse_covariance, what + ": residual precision"));
     for (int k = 0; k < clusters; ++k)
       if (Eigen::LLT<Eigen::Matrix4d>(Eigen::Matrix4d(j.inverse_covariance.middleRows<4>(4 * k))).info() != Eigen::Success)
         return DataLoss(what + ": residual precision of pose cluster " + std::to_string(k) + " is not positive definite");

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <string>
 
+#include "core/models/param_checks.h"
+
 namespace natmo {
 namespace {
 // Rotation vector (axis * angle) of a unit quaternion stored at row[at..at+3] as (w, x, y, z).
@@ -49,7 +51,9 @@ Status TempoModel::Validate() const {
                     std::to_string(mean.size()) + " means and " + std::to_string(stddev.size()) + " spreads");
   if (!centroids.allFinite() || !mean.allFinite() || !stddev.allFinite() || !(stddev.minCoeff() > 0))
     return DataLoss("tempo model: non-finite statistics or a spread that is not positive");
-  return Status::Ok();
+  NATMO_RETURN_IF_ERROR(CheckMagnitudes(centroids, "tempo model: centroid"));
+  NATMO_RETURN_IF_ERROR(CheckMagnitudes(mean, "tempo model: mean"));
+  return CheckVariances(stddev, "tempo model: spread");
 }
 
 std::optional<TempoSample> LogOmegaTracker::Add(const FeatureRow& row) {

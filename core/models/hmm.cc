@@ -10,6 +10,7 @@
 
 #include "core/common/scratch.h"
 #include "core/models/gaussian.h"
+#include "core/models/param_checks.h"
 
 namespace natmo {
 
@@ -25,7 +26,8 @@ Status HmmParams::Validate() const {
   if ((transition.array() < 0).any() || ((transition.rowwise().sum().array() - 1.0).abs() > 1e-6).any())
     return DataLoss("HMM transition rows do not sum to 1");
   if ((variances.array() <= 0).any()) return DataLoss("HMM variance is not positive");
-  return Status::Ok();
+  NATMO_RETURN_IF_ERROR(CheckMagnitudes(means, "HMM mean"));
+  return CheckVariances(variances, "HMM variance");
 }
 
 HmmModel::HmmModel(HmmParams p) : p_(std::move(p)) {

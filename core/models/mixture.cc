@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "core/models/gaussian.h"
+#include "core/models/param_checks.h"
 
 namespace natmo {
 
@@ -15,7 +16,8 @@ Status MixtureParams::Validate() const {
   if ((weights.array() < 0).any() || std::abs(weights.sum() - 1.0) > 1e-6)
     return DataLoss("mixture weights are not a distribution");
   if ((variances.array() <= 0).any()) return DataLoss("mixture variance is not positive");
-  return Status::Ok();
+  NATMO_RETURN_IF_ERROR(CheckMagnitudes(means, "mixture mean"));
+  return CheckVariances(variances, "mixture variance");
 }
 
 MixtureModel::MixtureModel(MixtureParams p) : p_(std::move(p)) {

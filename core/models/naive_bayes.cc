@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "core/models/param_checks.h"
+
 namespace natmo {
 
 Status NaiveBayesParams::Validate() const {
@@ -11,7 +13,10 @@ Status NaiveBayesParams::Validate() const {
   if (!lo.allFinite() || !hi.allFinite() || !log_density.allFinite() || !log_floor.allFinite())
     return DataLoss("naive Bayes tables hold non-finite numbers");
   if ((hi.array() < lo.array()).any()) return DataLoss("naive Bayes range has hi < lo");
-  return Status::Ok();
+  NATMO_RETURN_IF_ERROR(CheckMagnitudes(lo, "naive Bayes range start"));
+  NATMO_RETURN_IF_ERROR(CheckMagnitudes(hi, "naive Bayes range end"));
+  NATMO_RETURN_IF_ERROR(CheckMagnitudes(log_density, "naive Bayes log density"));
+  return CheckMagnitudes(log_floor, "naive Bayes log floor");
 }
 
 double NaiveBayesModel::FrameLogDensity(const double* x, Eigen::Index stride) const {

@@ -1,5 +1,7 @@
 #include "core/models/pca.h"
 
+#include "core/models/param_checks.h"
+
 namespace natmo {
 
 Eigen::MatrixXd Pca::Project(const Eigen::Ref<const Eigen::MatrixXd>& x) const {
@@ -31,7 +33,9 @@ Status Pca::Validate() const {
   if (components.cols() < 1) return DataLoss("PCA keeps no component");
   if (!components.allFinite() || !mean.allFinite() || !scale.allFinite()) return DataLoss("PCA holds non-finite numbers");
   if (scale.size() != 0 && scale.size() != mean.size()) return DataLoss("PCA scale has the wrong size");
-  return Status::Ok();
+  NATMO_RETURN_IF_ERROR(CheckMagnitudes(mean, "PCA mean"));
+  NATMO_RETURN_IF_ERROR(CheckMagnitudes(components, "PCA component"));
+  return CheckMagnitudes(scale, "PCA scale");
 }
 
 }  // namespace natmo

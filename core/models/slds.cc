@@ -2,8 +2,10 @@
 
 #include <cmath>
 #include <limits>
+#include <string>
 
 #include "core/models/gaussian.h"
+#include "core/models/param_checks.h"
 
 namespace natmo {
 
@@ -25,7 +27,11 @@ Status SldsParams::Validate() const {
     return DataLoss("SLDS transition rows do not sum to 1");
   if ((init_variances.array() <= 0).any() || (noise_variances.array() <= 0).any())
     return DataLoss("SLDS variance is not positive");
-  return Status::Ok();
+  NATMO_RETURN_IF_ERROR(CheckMagnitudes(init_means, "SLDS initial mean"));
+  for (size_t state = 0; state < dynamics.size(); ++state)
+    NATMO_RETURN_IF_ERROR(CheckMagnitudes(dynamics[state], "SLDS dynamics of state " + std::to_string(state) + ":"));
+  NATMO_RETURN_IF_ERROR(CheckVariances(init_variances, "SLDS initial variance"));
+  return CheckVariances(noise_variances, "SLDS noise variance");
 }
 
 SldsModel::SldsModel(SldsParams p) : p_(std::move(p)) {

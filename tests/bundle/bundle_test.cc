@@ -12,6 +12,7 @@
 #include "core/common/file_util.h"
 #include "core/train/trainer.h"
 #include "tests/fixtures.h"
+#include "tests/tiny_models.h"
 
 namespace natmo {
 namespace {
@@ -212,6 +213,86 @@ TEST(GoldenBundleTest, FormatV1StillLoadsAndScoresAsRecorded) {
   // 1e-6: the recorded score predates float scoring (hmm.h states its ~1e-6 precision);
   // a format or feature regression moves the score by far more.
   EXPECT_NEAR(s->score, expected, 1e-6 * std::max(1.0, std::abs(expected)));
+}
+
+
+// Numbers that are finite but no trained model holds (a variance whose inverse
+// overflows, a mean whose square does, a log density near DBL_MAX) are refused at load,
+// naming where they are. Before they were checked, such files loaded and scored clips
+// near -1e298 (or, one state's emissions -inf, as if the state were absent).
+TEST(BundleNumbersTest, FiniteButOverflowingParametersAreRefused) {
+  TempDir dir;
+  auto d = LoadTrainingData({natmo::testing::WriteSyntheticClips(dir, "x", 4, 60, 5)}, LoadOptions{});
+  ASSERT_TRUE(d.ok()) << d.status().ToString();
+  auto train = [&](const std::string& method) {
+    auto b = natmo::testing::TrainTinyBundle(*d, method, /*ensemble=*/false);
+    EXPECT_TRUE(b.ok()) << b.status().ToString();
+    return *b;
+  };
+  const v1::ModelBundle hmm = train("hmm"), mog = train("mog"), nb = train("nb"), slds = train("slds");
+  ASSERT_TRUE(hmm.calibration().has_tempo_model() && hmm.calibration().has_coordination_model());
+  for (const auto* b : {&hmm, &mog, &nb, &slds}) ASSERT_TRUE(BuildEnsemble(*b, "trained.natmo").ok());
+  struct Case {
+    std::string what, expected;
+    v1::ModelBundle bundle;
+  };
+  std::vector<Case> cases;
+  auto member = [&](const std::string& what, const std::string& expected, const v1::ModelBundle& base, auto edit) {
+    v1::ModelBundle b = base;
+    edit(b.mutable_members(0));
+    cases.push_back({what, "member 0 (all): " + expected, std::move(b)});
+  };
+  member("hmm variance 1e-310", "HMM variance 1e-310 (row 0, column 0) is outside [1e-30, 1e+30]", hmm,
+         [](v1::Member* m) { m->mutable_hmm()->mutable_variances()->set_data(0, 1e-310); });
+  member("hmm variance 1e300", "HMM variance 1e+300", hmm,
+         [](v1::Member* m) { m->mutable_hmm()->mutable_variances()->set_data(3, 1e300); });
+  member("hmm mean 1e300", "HMM mean 1e+300", hmm,
+         [](v1::Member* m) { m->mutable_hmm()->mutable_means()->set_data(0, 1e300); });
+  member("pca scale 1e300", "PCA scale 1e+300", hmm, [](v1::Member* m) {
+    auto* p = m->mutable_pca();
+    if (p->scale_size() == 0)
+      for (int i = 0; i < p->mean_size(); ++i) p->add_scale(1.0);
+    p->set_scale(0, 1e300);
+  });
+  member("pca component -1e300", "PCA component -1e+300", hmm,
+         [](v1::Member* m) { m->mutable_pca()->mutable_components()->set_data(0, -1e300); });
+  member("mog variance 1e-310", "mixture variance 1e-310", mog,
+         [](v1::Member* m) { m->mutable_mixture()->set_variances(0, 1e-310); });
+  member("mog mean 1e300", "mixture mean 1e+300", mog,
+         [](v1::Member* m) { m->mutable_mixture()->mutable_means()->set_data(0, 1e300); });
+  member("nb log density 1e308", "naive Bayes log density", nb, [](v1::Member* m) {
+    auto* t = m->mutable_naive_bayes()->mutable_log_density();
+    for (int i = 0; i < t->data_size(); ++i) t->set_data(i, i % 2 ? 1e308 : -1e308);
+  });
+  member("nb log floor -1e308", "naive Bayes log floor -1e+308", nb, [](v1::Member* m) {
+    for (int i = 0; i < m->naive_bayes().log_floor_size(); ++i) m->mutable_naive_bayes()->set_log_floor(i, -1e308);
+  });
+  member("nb range 1e308", "naive Bayes range start -1e+308", nb, [](v1::Member* m) {
+    m->mutable_naive_bayes()->set_lo(0, -1e308);
+    m->mutable_naive_bayes()->set_hi(0, 1e308);
+  });
+  member("slds noise variance 1e-310", "SLDS noise variance 1e-310", slds,
+         [](v1::Member* m) { m->mutable_slds()->mutable_noise_variances()->set_data(0, 1e-310); });
+  member("slds initial variance 1e-310", "SLDS initial variance 1e-310", slds,
+         [](v1::Member* m) { m->mutable_slds()->mutable_init_variances()->set_data(0, 1e-310); });
+  member("slds dynamics 1e300", "SLDS dynamics of state 1: 1e+300", slds,
+         [](v1::Member* m) { m->mutable_slds()->mutable_dynamics(1)->set_data(0, 1e300); });
+  member("slds initial mean 1e300", "SLDS initial mean 1e+300", slds,
+         [](v1::Member* m) { m->mutable_slds()->mutable_init_means()->set_data(0, 1e300); });
+  v1::ModelBundle tempo = hmm;
+  tempo.mutable_calibration()->mutable_tempo_model()->mutable_centroids()->set_data(5, 1e300);
+  cases.push_back({"tempo centroid 1e300", "tempo model: centroid 1e+300", tempo});
+  v1::ModelBundle coordination = hmm;
+  coordination.mutable_calibration()->mutable_coordination_model()->mutable_joints(2)->mutable_weights()->set_data(7, -1e300);
+  cases.push_back({"coordination weight -1e300", ": regression weight -1e+300", coordination});
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.what);
+    auto e = BuildEnsemble(c.bundle, "extreme.natmo");
+    ASSERT_FALSE(e.ok()) << "accepted";
+    EXPECT_EQ(e.status().code(), StatusCode::kDataLoss) << e.status().ToString();
+    EXPECT_NE(e.status().message().find(c.expected), std::string::npos) << e.status().message();
+    EXPECT_NE(e.status().message().find("extreme.natmo"), std::string::npos) << e.status().message();
+  }
 }
 
 }  // namespace

@@ -15,6 +15,7 @@
 #include "core/ensemble/clip_scoring.h"
 #include "core/train/trainer.h"
 #include "tests/fixtures.h"
+#include "tests/tiny_models.h"
 
 namespace natmo::fuzz {
 
@@ -37,22 +38,12 @@ inline void WriteSeedsIfAsked(void (*write)(const std::string& dir)) {
   }
 }
 
-// A bundle of `method` with 2 states / components (6 buckets) and 2 iterations, on five
-// synthetic CMU-skeleton walks: seconds to train even under ASan, deterministic.
+// A tiny bundle of `method` (tests/tiny_models.h) on five synthetic CMU-skeleton walks.
 inline v1::ModelBundle TinyBundle(const std::string& method, bool ensemble) {
   natmo::testing::TempDir tmp;
   auto data = LoadTrainingData({natmo::testing::WriteSyntheticClips(tmp, "s", 5, 60, 3)}, LoadOptions{});
   Require(data.ok(), "tiny bundle: training data");
-  TrainOptions o;
-  o.method = method;
-  o.ensemble = ensemble;
-  o.states = 2;
-  o.components = 2;
-  o.buckets = 6;
-  o.threads = 1;
-  o.fit.max_iterations = 2;
-  o.version = 1;
-  auto b = TrainBundle(*data, o);
+  auto b = natmo::testing::TrainTinyBundle(*data, method, ensemble);
   Require(b.ok(), "tiny bundle: training");
   return std::move(b).value();
 }

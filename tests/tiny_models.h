@@ -1,0 +1,24 @@
+// Bundles small enough to train in a test or a fuzzer's start-up (seconds even under
+// ASan): 2 states or components, 6 buckets, 2 iterations, one thread, deterministic.
+#pragma once
+
+#include <string>
+
+#include "core/train/trainer.h"
+
+namespace natmo::testing {
+
+inline Result<v1::ModelBundle> TrainTinyBundle(const TrainingData& data, const std::string& method, bool ensemble) {
+  TrainOptions o;
+  o.method = method;
+  o.ensemble = ensemble;
+  o.states = 2;
+  o.components = 2;
+  o.buckets = 6;
+  o.threads = 1;
+  o.fit.max_iterations = 2;
+  o.version = 1;
+  return TrainBundle(data, o);
+}
+
+}  // namespace natmo::testing
