@@ -227,7 +227,7 @@ TEST(BundleNumbersTest, FiniteButOverflowingParametersAreRefused) {
   auto train = [&](const std::string& method) {
     auto b = natmo::testing::TrainTinyBundle(*d, method, /*ensemble=*/false);
     EXPECT_TRUE(b.ok()) << b.status().ToString();
-    return *b;
+    return b.ok() ? *b : v1::ModelBundle();  // a failed fit fails the checks below, not the process
   };
   const v1::ModelBundle hmm = train("hmm"), mog = train("mog"), nb = train("nb"), slds = train("slds");
   ASSERT_TRUE(hmm.calibration().has_tempo_model() && hmm.calibration().has_coordination_model());

@@ -38,12 +38,16 @@ inline void WriteSeedsIfAsked(void (*write)(const std::string& dir)) {
   }
 }
 
-// A tiny bundle of `method` (tests/tiny_models.h) on five synthetic CMU-skeleton walks.
+// A tiny bundle of `method` (tests/tiny_models.h) on five synthetic CMU-skeleton walks,
+// written and loaded once for every bundle the process trains.
 inline v1::ModelBundle TinyBundle(const std::string& method, bool ensemble) {
-  natmo::testing::TempDir tmp;
-  auto data = LoadTrainingData({natmo::testing::WriteSyntheticClips(tmp, "s", 5, 60, 3)}, LoadOptions{});
-  Require(data.ok(), "tiny bundle: training data");
-  auto b = natmo::testing::TrainTinyBundle(*data, method, ensemble);
+  static const TrainingData data = [] {
+    natmo::testing::TempDir tmp;
+    auto d = LoadTrainingData({natmo::testing::WriteSyntheticClips(tmp, "s", 5, 60, 3)}, LoadOptions{});
+    Require(d.ok(), "tiny bundle: training data");
+    return std::move(d).value();
+  }();
+  auto b = natmo::testing::TrainTinyBundle(data, method, ensemble);
   Require(b.ok(), "tiny bundle: training");
   return std::move(b).value();
 }
