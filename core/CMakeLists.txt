@@ -13,6 +13,7 @@ add_library(natmo_runtime
   common/text_scanner.cc
   common/file_util.cc
   common/fork_join.cc
+  common/clamped_exp.cc
   motion/motion.cc
   motion/bvh.cc
   motion/asf_amc.cc

@@ -8,6 +8,7 @@
 #include <immintrin.h>
 #endif
 
+#include "core/common/clamped_exp.h"
 #include "core/common/scratch.h"
 #include "core/models/gaussian.h"
 #include "core/models/param_checks.h"
@@ -70,6 +71,29 @@ void HmmModel::BuildSparseTransition() {
     }
     sparse_start_.push_back(static_cast<int>(sparse_from_.size()));
   }
+  // SELL-8 from the CSR. Sorting the states by their number of entries halves the
+  // slots of the embedded model's 180-state member (216 -> 100, against 91 entries' worth).
+  const Eigen::Index slices = (k + 7) / 8;
+  sell_state_.resize(static_cast<size_t>(8 * slices));
+  for (size_t i = 0; i < sell_state_.size(); ++i) sell_state_[i] = static_cast<int>(i);
+  auto entries = [&](int i) { return i < k ? sparse_start_[i + 1] - sparse_start_[i] : 0; };
+  std::stable_sort(sell_state_.begin(), sell_state_.end(), [&](int a, int b) { return entries(a) > entries(b); });
+  sell_start_.assign(1, 0);
+  sell_from_.clear();
+  sell_value_.clear();
+  for (Eigen::Index s = 0; s < slices; ++s) {
+    const int* lanes = sell_state_.data() + 8 * s;
+    int width = 0;
+    for (int l = 0; l < 8; ++l) width = std::max(width, entries(lanes[l]));
+    for (int e = 0; e < width; ++e) {
+      for (int l = 0; l < 8; ++l) {
+        const bool has = e < entries(lanes[l]);
+        sell_from_.push_back(has ? sparse_from_[sparse_start_[lanes[l]] + e] : 0);
+        sell_value_.push_back(has ? sparse_value_[sparse_start_[lanes[l]] + e] : 0.0f);  // 0 * alpha_0 adds nothing
+      }
+    }
+    sell_start_.push_back(static_cast<int>(sell_from_.size()));
+  }
   // Measured (natmo_bench, A/B in turn): one stream's gathered product beats the dense
   // float GEMV only when very sparse: the embedded model's 180-state member (2.2%) gains
   // ~3% of the whole ensemble, the benchmark's one-iteration 180-state HMM (a few %)
@@ -90,11 +114,12 @@ bool UsableNormalizer(double c) { return c > 1e-30 && std::isfinite(c); }
 // against Eigen's general matrix-vector product followed by the filter's passes over
 // memory: BM_HmmForward/60/8 +4-18% (the product with its sums in registers), then
 // BM_HmmStreamingStep +10% more with the filter folded in (offline: within noise).
-double FilterOf64Rows(const float* a, const float* x, const float* b, float* out) {
+// Only the first `k` columns are summed: the padding states' x is 0.
+double FilterOf64Rows(const float* a, const float* x, Eigen::Index k, const float* b, float* out) {
   using Packet = Eigen::Array<float, 8, 1>;
   using Map = Eigen::Map<const Packet>;
   Packet a0 = Packet::Zero(), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0, a7 = a0;
-  for (Eigen::Index j = 0; j < 64; ++j) {
+  for (Eigen::Index j = 0; j < k; ++j) {
     const float s = x[j];
     const float* col = a + j * 64;
     a0 += s * Map(col);
@@ -136,12 +161,31 @@ void HmmModel::Predict(const Eigen::VectorXf& alpha_prev, Eigen::VectorXf* out) 
   }
   const Eigen::Index k = p_.num_states();
   const float g = floor_f_.dot(alpha_prev.head(k));
+#if defined(__AVX2__)
+  // Eight next states at a time, each lane summing its column's entries in CSR order.
+  // Measured (natmo_bench, in turn): the one-lane loop over the CSR was 12% of the
+  // embedded ensemble's offline time, for its one 180-state member.
+  const __m256 floor_mass = _mm256_set1_ps(g);
+  for (size_t s = 0; s + 1 < sell_start_.size(); ++s) {
+    __m256 acc = floor_mass;
+    for (int e = sell_start_[s]; e < sell_start_[s + 1]; e += 8) {
+      const __m256i from = _mm256_load_si256(reinterpret_cast<const __m256i*>(sell_from_.data() + e));
+      acc = _mm256_fmadd_ps(_mm256_load_ps(sell_value_.data() + e), _mm256_i32gather_ps(alpha_prev.data(), from, 4), acc);
+    }
+    alignas(32) float lanes[8];
+    _mm256_store_ps(lanes, acc);
+    const int* state = sell_state_.data() + 8 * s;
+    for (int l = 0; l < 8; ++l) (*out)[state[l]] = lanes[l];
+  }
+  out->tail(out->size() - k).setZero();  // padding
+#else
   out->tail(out->size() - k).setZero();  // padding
   for (Eigen::Index i = 0; i < k; ++i) {
     float acc = g;
     for (int e = sparse_start_[i]; e < sparse_start_[i + 1]; ++e) acc += sparse_value_[e] * alpha_prev[sparse_from_[e]];
     (*out)[i] = acc;
   }
+#endif
 }
 
 int64_t HmmModel::num_parameters() const {
@@ -150,10 +194,14 @@ int64_t HmmModel::num_parameters() const {
 }
 
 void HmmModel::LogEmissions(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::MatrixXd* out) const {
-  // K x T = -0.5 * inv_var (x^2)^T + (mu .* inv_var) x^T + log_norm - 0.5 sum mu^2 inv_var
-  out->noalias() = emit_quad_ * x.cwiseAbs2().transpose();
-  out->noalias() += emit_lin_ * x.transpose();
-  out->colwise() += emit_const_;
+  // K x T = [-0.5 inv_var, mu .* inv_var, log_norm - 0.5 sum mu^2 inv_var] [x^2 x 1]^T:
+  // one product, whose output is written once (three terms cost three passes over it).
+  const Eigen::Index d = dims();
+  Eigen::MatrixXd terms(x.rows(), 2 * d + 1);
+  terms.leftCols(d) = x.cwiseAbs2();
+  terms.middleCols(d, d) = x;
+  terms.col(2 * d).setOnes();
+  out->noalias() = emit_t_.transpose() * terms.transpose();
 }
 
 void HmmModel::LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* x2,
@@ -172,13 +220,12 @@ double HmmModel::ScoreStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<c
     return -std::numeric_limits<double>::infinity();
   }
   // Relative emissions in (0, 1]: float's exp (8 lanes) is as exact as the float recursion.
-  // Two statements so that Eigen vectorizes each (a mixed-type expression falls back to
-  // scalar expf), over the whole padded vector so that every lane takes the packet exp,
-  // as LogLikelihood's block pass does; the clamp keeps exp away from float's denormals
-  // (e^-80 ~ 2e-35 ~ 0).
+  // The difference in double, cast, then ClampedExp over the whole padded vector, as
+  // LogLikelihood's block pass computes them; the clamp keeps exp away from float's
+  // denormals (e^-80 ~ 2e-35 ~ 0).
   const Eigen::Index k = log_b.size();
   b->head(k) = (log_b.array() - m).cast<float>();
-  *b = b->array().max(-80.0f).exp();
+  ClampedExp(b->data(), b->data(), b->size());
   b->tail(b->size() - k).setZero();
   return FilterRelative(alpha_prev, b->data(), m, log_b, alpha, scratch);
 }
@@ -189,7 +236,7 @@ double HmmModel::FilterRelative(const Eigen::VectorXf* alpha_prev, const float* 
   const Eigen::Index k = log_b.size(), padded = initial_f_.size();
   double c = 0.0;
   if (alpha_prev && !sparse_step_ && padded == 64) {
-    c = FilterOf64Rows(transition_t_f_.data(), alpha_prev->data(), b, alpha->data());
+    c = FilterOf64Rows(transition_t_f_.data(), alpha_prev->data(), k, b, alpha->data());
   } else {
     if (alpha_prev) Predict(*alpha_prev, alpha);
     else *alpha = initial_f_;
@@ -287,7 +334,7 @@ double HmmModel::LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen
     rel_b.resize(padded, n);
     rel_b.topRows(k) = (log_b.rowwise() - max_log_b.transpose()).cast<float>();
     rel_b.bottomRows(padded - k).setZero();  // defined values for exp to read
-    rel_b = rel_b.array().max(-80.0f).exp();
+    ClampedExp(rel_b.data(), rel_b.data(), rel_b.size());
     rel_b.bottomRows(padded - k).setZero();  // the padding states: probability 0
     for (Eigen::Index i = 0; i < n; ++i) {
       const Eigen::VectorXf* prev = t0 + i == 0 ? nullptr : &alpha;
@@ -500,10 +547,10 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
   auto next = next_padded.topRows(batch);
   for (Eigen::Index r = 0; r < batch; ++r)
     if (!static_cast<const HmmStream*>(states[r])->started) next.row(r) = initial_f_.head(k).transpose();
-  // Relative emissions in (0, 1], as ScoreStep computes them (two statements so that
-  // Eigen vectorizes each; a stream whose maximum is not finite takes ScoreStep below).
+  // Relative emissions in (0, 1], as ScoreStep computes them (a stream whose maximum is
+  // not finite takes ScoreStep below).
   b = (log_b.colwise() - max_log_b).cast<float>();
-  b = b.array().max(-80.0f).exp();
+  ClampedExp(b.data(), b.data(), b.size());
   next.array() *= b.array();
   // Each stream's normalizer, then its filter back as a column of a group of 8.
   Eigen::Map<Eigen::VectorXf> sums(GrowTo(&w.sums, static_cast<size_t>(batch)), batch);

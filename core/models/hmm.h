@@ -79,6 +79,15 @@ class HmmModel final : public SequenceModel {
   // state i: sparse_from_[sparse_start_[i] .. sparse_start_[i+1]) are the j, with values.
   std::vector<int> sparse_start_, sparse_from_;
   std::vector<float> sparse_value_;
+  // The same S for one stream's step, in slices of 8 next states (SELL-8): slice s holds
+  // next states sell_state_[8s .. 8s+8) (by decreasing number of entries, so that a
+  // slice's lanes are about as long as each other) and its entries are
+  // sell_from_/sell_value_[sell_start_[s] .. sell_start_[s+1]), 8 at a time, lane l of
+  // each 8 being its state's next entry in CSR order (value 0 past the end), so that
+  // Predict gathers 8 products per instruction. States >= K are the padding.
+  std::vector<int> sell_start_, sell_state_;
+  std::vector<int, Eigen::aligned_allocator<int>> sell_from_;
+  std::vector<float, Eigen::aligned_allocator<float>> sell_value_;
   Eigen::VectorXf floor_f_;          // K: each row's floor
   bool sparse_step_ = false;         // one stream's product gathers (very sparse only)
   bool sparse_batch_ = false;        // a batch's product adds columns (sparse enough)

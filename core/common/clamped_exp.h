@@ -1,0 +1,18 @@
+// exp(max(v, -80)) over float arrays: the HMM scoring recursion's relative emissions.
+// Each element bit for bit as Eigen's packet exp gives it in `.array().max(-80.0f).exp()`
+// (its Cephes polynomial, the same operations in the same order), at about half the cost:
+// inputs are at most 0 (emissions relative to the frame's best), so after the clamp exp's
+// overflow clamps pass them through and its four-factor ldexp (for exponents down to
+// -278) reduces to one power of two, exact either way. The same holds up to 88.37, where
+// 2^128 would overflow. (Eigen's own expression gives a tail shorter than a packet to
+// libm's expf; here the tail takes the packet path too.)
+#pragma once
+
+#include <Eigen/Core>
+
+namespace natmo {
+
+// out[i] = exp(max(in[i], -80)) for i < n; `out` may be `in`. NaN stays NaN.
+void ClampedExp(const float* in, float* out, Eigen::Index n);
+
+}  // namespace natmo
