@@ -94,13 +94,18 @@ void HmmModel::BuildSparseTransition() {
     }
     sell_start_.push_back(static_cast<int>(sell_from_.size()));
   }
-  // Measured (natmo_bench, A/B in turn): one stream's gathered product beats the dense
-  // float GEMV only when very sparse: the embedded model's 180-state member (2.2%) gains
-  // ~3% of the whole ensemble, the benchmark's one-iteration 180-state HMM (a few %)
-  // loses 25% of its speed. A batch adds whole columns of streams, which pays off at
-  // the 60-state members' ~15%.
+  // Measured (natmo_bench, in turn): a gathered slot (8 products) costs ~10 cycles, a
+  // dense packet multiply-add ~0.5, so the step gathers when its slots are fewer than a
+  // twentieth of the dense product's packets: the embedded model's 180-state member (100
+  // slots against 4,140 packets; the dense product was 3x its time) and the benchmark's
+  // one-iteration 180-state HMM (198 slots: BM_HmmForward/180/34 +40%). Never at 64
+  // padded states, whose fused kernel (FilterOf64Rows) beats the gathers and the filter's
+  // separate passes even at 17 slots (the synthetic ensemble's chains:
+  // BM_HmmEnsembleOffline/0 118 k frames/s against 104 k). A batch adds whole columns of
+  // streams, which pays off at the 60-state members' ~15% density.
+  const double dense_packets = static_cast<double>(k) * static_cast<double>(slices);
+  sparse_step_ = 8 * slices != 64 && kGatherSlotCost * static_cast<double>(sell_from_.size() / 8) < dense_packets;
   const double density = static_cast<double>(sparse_from_.size()) / static_cast<double>(k * k);
-  sparse_step_ = density < kSparseStepDensity;
   sparse_batch_ = density < kSparseBatchDensity;
 }
 

@@ -64,9 +64,10 @@ class HmmModel final : public SequenceModel {
                         Eigen::VectorXd* scratch) const;
   // Log emission densities of one frame into `out` (K), the same expansion as LogEmissions.
   void LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* x2, Eigen::VectorXd* out) const;
-  // Densities of the transitions' sparse part below which it replaces the dense product
-  // (BuildSparseTransition says why these).
-  static constexpr double kSparseStepDensity = 0.03, kSparseBatchDensity = 0.3;
+  // When the transitions' sparse part replaces the dense product (BuildSparseTransition
+  // says why these): one stream's step when a gathered slot of 8 costs less than this many
+  // dense packet multiply-adds; a batch's below this density.
+  static constexpr double kGatherSlotCost = 20.0, kSparseBatchDensity = 0.3;
   void BuildSparseTransition();
   // Scoring's transition product A^T alpha, dense or as a floor plus a sparse part.
   void Predict(const Eigen::VectorXf& alpha_prev, Eigen::VectorXf* out) const;
