@@ -37,20 +37,31 @@ inline __m256 ExpOfClamped(__m256 v) {
 #endif
 }  // namespace
 
-void ClampedExp(const float* in, float* out, Eigen::Index n) {
+namespace {
+// One packet of 8: out8 = exp(max(in8, -80)).
+inline void ExpOf8(const float* in8, float* out8) {
 #if defined(__AVX2__) && defined(__FMA__)
+  _mm256_storeu_ps(out8, ExpOfClamped(_mm256_loadu_ps(in8)));
+#else
+  // Eigen's own packets (an aligned fixed-size array: no scalar head or tail).
+  Eigen::Array<float, 8, 1> p = Eigen::Map<const Eigen::Array<float, 8, 1>>(in8);
+  p = p.max(kFloor).exp();
+  Eigen::Map<Eigen::Array<float, 8, 1>> out(out8);
+  out = p;
+#endif
+}
+}  // namespace
+
+void ClampedExp(const float* in, float* out, Eigen::Index n) {
   Eigen::Index i = 0;
-  for (; i + 8 <= n; i += 8) _mm256_storeu_ps(out + i, ExpOfClamped(_mm256_loadu_ps(in + i)));
+  for (; i + 8 <= n; i += 8) ExpOf8(in + i, out + i);
   if (i < n) {  // the tail through one padded packet, so that every element takes the same path
     alignas(32) float lanes[8];
     std::fill(lanes, lanes + 8, kFloor);
     std::copy(in + i, in + n, lanes);
-    _mm256_store_ps(lanes, ExpOfClamped(_mm256_load_ps(lanes)));
+    ExpOf8(lanes, lanes);
     std::copy(lanes, lanes + (n - i), out + i);
   }
-#else
-  Eigen::Map<Eigen::ArrayXf>(out, n) = Eigen::Map<const Eigen::ArrayXf>(in, n).max(kFloor).exp();
-#endif
 }
 
 }  // namespace natmo

@@ -5,7 +5,8 @@
 // overflow clamps pass them through and its four-factor ldexp (for exponents down to
 // -278) reduces to one power of two, exact either way. The same holds up to 88.37, where
 // 2^128 would overflow. (Eigen's own expression gives a tail shorter than a packet to
-// libm's expf; here the tail takes the packet path too.)
+// libm's expf; here the tail takes the packet path too. Without AVX2 and FMA this runs
+// Eigen's packets, 8 floats at a time.)
 #pragma once
 
 #include <Eigen/Core>

@@ -166,7 +166,7 @@ void HmmModel::Predict(const Eigen::VectorXf& alpha_prev, Eigen::VectorXf* out) 
   }
   const Eigen::Index k = p_.num_states();
   const float g = floor_f_.dot(alpha_prev.head(k));
-#if defined(__AVX2__)
+#if defined(__AVX2__) && defined(__FMA__)
   // Eight next states at a time, each lane summing its column's entries in CSR order.
   // Measured (natmo_bench, in turn): the one-lane loop over the CSR was 12% of the
   // embedded ensemble's offline time, for its one 180-state member.

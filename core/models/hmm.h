@@ -90,7 +90,7 @@ class HmmModel final : public SequenceModel {
   std::vector<int, Eigen::aligned_allocator<int>> sell_from_;
   std::vector<float, Eigen::aligned_allocator<float>> sell_value_;
   Eigen::VectorXf floor_f_;          // K: each row's floor
-  bool sparse_step_ = false;         // one stream's product gathers (very sparse only)
+  bool sparse_step_ = false;         // one stream's product gathers (when that costs less)
   bool sparse_batch_ = false;        // a batch's product adds columns (sparse enough)
   Eigen::VectorXf initial_f_;
   // log N(x; mu_k, diag var_k) = emit_const_k + emit_lin_k . x + emit_quad_k . x^2

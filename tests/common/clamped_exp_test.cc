@@ -69,9 +69,7 @@ TEST(ClampedExpTest, EdgesTailsAndInPlace) {
   for (size_t n = 1; n <= 17; ++n) {
     std::vector<float> in(n);
     for (size_t i = 0; i < n; ++i) in[i] = -0.37f * static_cast<float>(i * i);
-#if defined(__AVX2__) && defined(__FMA__)
     ExpectSameBits(in);
-#endif
     std::vector<float> out(n), same = in;
     ClampedExp(in.data(), out.data(), static_cast<Eigen::Index>(n));
     ClampedExp(same.data(), same.data(), static_cast<Eigen::Index>(n));
