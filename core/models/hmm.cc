@@ -47,11 +47,13 @@ HmmModel::HmmModel(HmmParams p) : p_(std::move(p)) {
   initial_f_.head(k) = p_.initial.cast<float>();
   transition_f_ = p_.transition.cast<float>();
   BuildSparseTransition();
-  emit_quad_ = -0.5 * inv_var;
-  emit_lin_ = p_.means.cwiseProduct(inv_var);
-  emit_const_ = log_norm - 0.5 * p_.means.cwiseAbs2().cwiseProduct(inv_var).rowwise().sum();
-  emit_t_.resize(2 * dims() + 1, k);
-  emit_t_ << emit_quad_.transpose(), emit_lin_.transpose(), emit_const_.transpose();
+  // log N(x; mu_k, diag var_k) = const_k + lin_k . x + quad_k . x^2
+  const Eigen::MatrixXd quad = -0.5 * inv_var;
+  const Eigen::MatrixXd lin = p_.means.cwiseProduct(inv_var);
+  const Eigen::VectorXd constant = log_norm - 0.5 * p_.means.cwiseAbs2().cwiseProduct(inv_var).rowwise().sum();
+  emit_k_.resize(k, 2 * dims() + 1);
+  emit_k_ << quad, lin, constant;
+  emit_t_ = emit_k_.transpose();
 }
 
 void HmmModel::BuildSparseTransition() {
@@ -206,15 +208,20 @@ void HmmModel::LogEmissions(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::M
   terms.leftCols(d) = x.cwiseAbs2();
   terms.middleCols(d, d) = x;
   terms.col(2 * d).setOnes();
+  // emit_t_'s transpose, not emit_k_ (the same numbers): the product's blocks, and so its
+  // sums' order, follow the operand's storage, and the default model's calibration scores
+  // were computed this way (default_model_reproducible).
   out->noalias() = emit_t_.transpose() * terms.transpose();
 }
 
-void HmmModel::LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* x2,
+void HmmModel::LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* terms,
                                Eigen::VectorXd* out) const {
-  *x2 = x.cwiseAbs2();
-  out->noalias() = emit_quad_ * *x2;
-  out->noalias() += emit_lin_ * x;
-  *out += emit_const_;
+  // LogEmissions' one product, for one frame: [quad lin const] (K x 2d+1) [x^2 x 1].
+  const Eigen::Index d = dims();
+  terms->head(d) = x.cwiseAbs2();
+  terms->segment(d, d) = x;
+  (*terms)[2 * d] = 1.0;
+  out->noalias() = emit_k_ * *terms;
 }
 
 double HmmModel::ScoreStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
@@ -365,7 +372,7 @@ struct HmmStream final : StreamState {
   // five times the memory and pages (1,000 streams x 26 members).
   struct Buffers {
     Eigen::VectorXf next, b;
-    Eigen::VectorXd log_b, scratch, x2;
+    Eigen::VectorXd log_b, scratch, terms;
   };
   std::unique_ptr<Buffers> buffers;
   Buffers& Own(Eigen::Index padded, Eigen::Index k, Eigen::Index d) {
@@ -375,7 +382,7 @@ struct HmmStream final : StreamState {
       buffers->b = Eigen::VectorXf::Zero(padded);
       buffers->log_b.resize(k);
       buffers->scratch.resize(k);
-      buffers->x2.resize(d);
+      buffers->terms.resize(2 * d + 1);
     }
     return *buffers;
   }
@@ -391,7 +398,7 @@ std::unique_ptr<StreamState> HmmModel::NewStream() const {
 double HmmModel::Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd>& x) const {
   auto* s = static_cast<HmmStream*>(state);
   auto& w = s->Own(initial_f_.size(), p_.num_states(), dims());
-  LogEmissionsRow(x, &w.x2, &w.log_b);
+  LogEmissionsRow(x, &w.terms, &w.log_b);
   const double lc = ScoreStep(s->started ? &s->alpha : nullptr, w.log_b, &w.next, &w.b, &w.scratch);
   std::swap(s->alpha, w.next);
   s->started = true;

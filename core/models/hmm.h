@@ -62,8 +62,9 @@ class HmmModel final : public SequenceModel {
   double FilterRelative(const Eigen::VectorXf* alpha_prev, const float* b, double m,
                         const Eigen::Ref<const Eigen::VectorXd>& log_b, Eigen::VectorXf* alpha,
                         Eigen::VectorXd* scratch) const;
-  // Log emission densities of one frame into `out` (K), the same expansion as LogEmissions.
-  void LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* x2, Eigen::VectorXd* out) const;
+  // Log emission densities of one frame into `out` (K), the same expansion as LogEmissions;
+  // `terms` is a caller-owned (2d+1)-vector.
+  void LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::VectorXd* terms, Eigen::VectorXd* out) const;
   // When the transitions' sparse part replaces the dense product (BuildSparseTransition
   // says why these): one stream's step when a gathered slot of 8 costs less than this many
   // dense packet multiply-adds; a batch's below this density.
@@ -93,10 +94,9 @@ class HmmModel final : public SequenceModel {
   bool sparse_step_ = false;         // one stream's product gathers (when that costs less)
   bool sparse_batch_ = false;        // a batch's product adds columns (sparse enough)
   Eigen::VectorXf initial_f_;
-  // log N(x; mu_k, diag var_k) = emit_const_k + emit_lin_k . x + emit_quad_k . x^2
-  Eigen::MatrixXd emit_quad_, emit_lin_;
-  Eigen::VectorXd emit_const_;
-  Eigen::MatrixXd emit_t_;  // [emit_quad_ emit_lin_ emit_const_]^T (2d+1 x K): a batch's one product
+  // log N(x; mu_k, diag var_k) = [quad_k lin_k const_k] . [x^2 x 1]: the rows of emit_k_
+  // (K x 2d+1; the offline and one-frame products), emit_t_ its transpose (a batch's).
+  Eigen::MatrixXd emit_k_, emit_t_;
   Eigen::MatrixXd transition_t_;   // A^T, for column-major matrix-vector products
   Eigen::MatrixXd log_transition_;  // for the log-space fallback
   Eigen::VectorXd log_initial_;
