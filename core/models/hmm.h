@@ -95,7 +95,8 @@ class HmmModel final : public SequenceModel {
   bool sparse_batch_ = false;        // a batch's product adds columns (sparse enough)
   Eigen::VectorXf initial_f_;
   // log N(x; mu_k, diag var_k) = [quad_k lin_k const_k] . [x^2 x 1]: the rows of emit_k_
-  // (K x 2d+1; the offline and one-frame products), emit_t_ its transpose (a batch's).
+  // (K x 2d+1, one frame's product); emit_t_ is its transpose (a batch's product, and
+  // transposed back, the offline one's: LogEmissions says why not emit_k_).
   Eigen::MatrixXd emit_k_, emit_t_;
   Eigen::MatrixXd transition_t_;   // A^T, for column-major matrix-vector products
   Eigen::MatrixXd log_transition_;  // for the log-space fallback

@@ -65,6 +65,15 @@ TEST(ClampedExpTest, EdgesTailsAndInPlace) {
   ClampedExp(&v, &v, 1);
   EXPECT_GT(v, 0.0f);
   EXPECT_LT(v, 1e-34f);
+  // Above 88 (which relative emissions never are) the input is taken as 88: finite, not
+  // the garbage a power of two past float's exponent would make.
+  const std::vector<float> high = {88.0f, 88.5f, 89.0f, 1000.0f, 1e30f, inf};
+  std::vector<float> high_out(high.size());
+  ClampedExp(high.data(), high_out.data(), static_cast<Eigen::Index>(high.size()));
+  for (size_t i = 0; i < high.size(); ++i) {
+    EXPECT_EQ(std::bit_cast<uint32_t>(high_out[i]), std::bit_cast<uint32_t>(high_out[0])) << "exp(" << high[i] << ")";
+    EXPECT_NEAR(high_out[i], std::exp(88.0f), 1e-6f * std::exp(88.0f));
+  }
   // Every length's tail takes the same values as whole packets, in place as out of place.
   for (size_t n = 1; n <= 17; ++n) {
     std::vector<float> in(n);
