@@ -200,14 +200,22 @@ int64_t HmmModel::num_parameters() const {
   return (k - 1) + k * (k - 1) + 2 * k * d;
 }
 
+namespace {
+// The emission product's right operand, a row per frame of x (T x d): [x^2 x 1] (T x 2d+1).
+void FillEmissionTerms(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::Ref<Eigen::MatrixXd> terms) {
+  const Eigen::Index d = x.cols();
+  terms.leftCols(d) = x.cwiseAbs2();
+  terms.middleCols(d, d) = x;
+  terms.col(2 * d).setOnes();
+}
+}  // namespace
+
 void HmmModel::LogEmissions(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::MatrixXd* out) const {
   // K x T = [-0.5 inv_var, mu .* inv_var, log_norm - 0.5 sum mu^2 inv_var] [x^2 x 1]^T:
   // one product, whose output is written once (three terms cost three passes over it).
   const Eigen::Index d = dims();
   Eigen::MatrixXd terms(x.rows(), 2 * d + 1);
-  terms.leftCols(d) = x.cwiseAbs2();
-  terms.middleCols(d, d) = x;
-  terms.col(2 * d).setOnes();
+  FillEmissionTerms(x, terms);
   // emit_t_'s transpose, not emit_k_ (the same numbers): the product's blocks, and so its
   // sums' order, follow the operand's storage, and the default model's calibration scores
   // were computed this way (default_model_reproducible).
@@ -504,9 +512,7 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
   MatF next_padded(GrowTo(&w.next, static_cast<size_t>(rows * k)), rows, k);
   MatF b(GrowTo(&w.b, static_cast<size_t>(batch * k)), batch, k);
   // One product for the three terms: [x^2 x 1] (B x 2d+1) times [quad lin const]^T.
-  x2.leftCols(d) = x.cwiseAbs2();
-  x2.middleCols(d, d) = x;
-  x2.col(2 * d).setOnes();
+  FillEmissionTerms(x, x2);
   log_b.noalias() = x2 * emit_t_;
   max_log_b = log_b.rowwise().maxCoeff();
   // Gathering the streams' filters is where a batch waits for memory (each stream's state
