@@ -21,6 +21,9 @@ add_library(natmo_runtime
   motion/resample.cc
   motion/motion_file.cc
   motion/transition.cc
+  retarget/canonical_body.cc
+  retarget/joint_mapping.cc
+  retarget/retarget.cc
   features/features.cc
   features/groups.cc
   features/tempo.cc
@@ -55,7 +58,7 @@ add_library(natmo_offline
   train/fit_coordination.cc
   train/trainer.cc
 )
-target_link_libraries(natmo_offline PUBLIC natmo_runtime Threads::Threads)
+target_link_libraries(natmo_offline PUBLIC natmo_runtime Threads::Threads PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(natmo_offline PRIVATE NATMO_VERSION="${PROJECT_VERSION}")
 natmo_warnings(natmo_offline)
 

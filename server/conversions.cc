@@ -28,7 +28,7 @@ std::string MemberKind(const Member& m) {
 }
 }  // namespace
 
-Result<CanonicalFrame> FrameFromProto(const v1::Frame& f, const SkeletonProfile& profile, std::string_view what,
+Result<CanonicalFrame> FrameFromProto(const v1::Frame& f, const Ensemble& ensemble, std::string_view what,
                                       int64_t index) {
   const auto where = [&] { return std::string(what) + " " + std::to_string(index); };
   if (f.joints_size() != kNumCanonicalJoints)
@@ -45,9 +45,23 @@ Result<CanonicalFrame> FrameFromProto(const v1::Frame& f, const SkeletonProfile&
     NATMO_ASSIGN_OR_RETURN(Eigen::Quaterniond q, QuatFromProto(f.joints(c), [&] {
                              return where() + ", joint " + std::string(CanonicalJointName(c));
                            }));
-    cf.local[c] = profile.reference[c].conjugate() * q;
+    cf.local[c] = ensemble.canonical_body() ? q : ensemble.profile().reference[c].conjugate() * q;
   }
   return cf;
+}
+
+Status CheckFramesProfile(std::string_view profile, const Ensemble& ensemble) {
+  if (profile.empty()) return Status::Ok();
+  if (ensemble.canonical_body()) {
+    if (profile == "canonical") return Status::Ok();
+    return FailedPrecondition("frames follow profile '" + std::string(profile) + "' but model '" + ensemble.info().name +
+                              "' reads canonical-body rotations (profile 'canonical' or empty): retarget the frames "
+                              "first, or send the motion file");
+  }
+  if (profile != ensemble.profile().name)
+    return FailedPrecondition("frames follow profile '" + std::string(profile) + "' but model '" + ensemble.info().name +
+                              "' was trained on '" + ensemble.profile().name + "'");
+  return Status::Ok();
 }
 
 Result<double> RateOrDefault(double rate, double unset, std::string_view field) {
@@ -68,37 +82,32 @@ Status CheckFrameLimit(std::string_view what, int64_t frames, double rate, const
   return Status::Ok();
 }
 
-Result<std::vector<CanonicalFrame>> ClipFrames(const v1::Clip& clip, const Ensemble& ensemble, const Limits& limits,
-                                               std::vector<std::string>* warnings) {
+Result<RiggedClip> ClipFrames(const v1::Clip& clip, const Ensemble& ensemble, const Limits& limits) {
   if (clip.has_file()) {
     const auto& file = clip.file();
     const std::string name = file.name().empty() ? "<request>" : file.name();
     NATMO_ASSIGN_OR_RETURN(const double rate, RateOrDefault(file.amc_frame_rate(), 120.0, name + ": amc_frame_rate"));
     NATMO_ASSIGN_OR_RETURN(Motion m, ParseMotionText(file.format(), file.text(), file.asf_text(), rate, name));
     NATMO_RETURN_IF_ERROR(CheckFrameLimit(name + ": ", m.num_frames, m.frame_rate, limits));
-    auto match = MatchProfile(ensemble.profile(), m.skeleton);
-    if (!match.ok())
-      return FailedPrecondition(name + ": wrong skeleton for model '" + ensemble.info().name + "': " +
-                                match.status().message());
-    NATMO_ASSIGN_OR_RETURN(Motion at_rate, Resample(m, kFeatureRate));
-    *warnings = m.warnings;
-    return ToCanonicalFrames(at_rate, *match);
+    auto rigged = PrepareMotion(ensemble, m);
+    if (!rigged.ok()) return rigged.status().WithContext(name);
+    return rigged;
   }
   if (clip.has_frames()) {
     const auto& sm = clip.frames();
-    if (!sm.profile().empty() && sm.profile() != ensemble.profile().name)
-      return FailedPrecondition("frames follow profile '" + sm.profile() + "' but model '" + ensemble.info().name +
-                                "' was trained on '" + ensemble.profile().name + "'");
+    NATMO_RETURN_IF_ERROR(CheckFramesProfile(sm.profile(), ensemble));
     if (sm.frame_rate() == 0) return InvalidArgument("frames need a frame_rate");
     NATMO_RETURN_IF_ERROR(RateOrDefault(sm.frame_rate(), 0, "frame_rate").status());
     NATMO_RETURN_IF_ERROR(CheckFrameLimit("", sm.frames_size(), sm.frame_rate(), limits));
     std::vector<CanonicalFrame> in;
     in.reserve(sm.frames_size());
     for (int i = 0; i < sm.frames_size(); ++i) {
-      NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(sm.frames(i), ensemble.profile(), "frame", i));
+      NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(sm.frames(i), ensemble, "frame", i));
       in.push_back(f);
     }
-    return ResampleCanonicalFrames(in, sm.frame_rate());
+    RiggedClip out;
+    NATMO_ASSIGN_OR_RETURN(out.frames, ResampleCanonicalFrames(in, sm.frame_rate()));
+    return out;
   }
   return InvalidArgument("the clip has neither a motion file nor frames");
 }
@@ -134,8 +143,9 @@ void FillResponse(const Ensemble& e, const ClipScore& s, const v1::ScoreOptions&
     auto* ms = out->add_members();
     ms->set_name(m.name);
     ms->set_kind(MemberKind(m));
-    ms->set_active(m.active);
-    if (m.active) {
+    const bool scored = m.active && s.member_scored(i);
+    ms->set_active(scored);
+    if (scored) {
       ms->set_score(s.sequence.members[i].normalized);
       ms->set_log_likelihood_per_frame(s.sequence.members[i].per_frame);
       ms->set_flagged(s.sequence.members[i].normalized < e.info().threshold);

@@ -27,10 +27,13 @@ struct Limits {
 };
 
 // A request frame as a CanonicalFrame: 18 joints, finite, unit (normalised when within
-// 1e-3), the profile's reference rotations applied. Errors begin "<what> <index>" (built
-// only on error: a frame that passes allocates nothing here).
-Result<CanonicalFrame> FrameFromProto(const v1::Frame& f, const SkeletonProfile& profile, std::string_view what,
+// 1e-3); canonical-body rotations as sent, or (layout-1 models) with the model profile's
+// reference rotations applied. Errors begin "<what> <index>" (built only on error: a frame
+// that passes allocates nothing here).
+Result<CanonicalFrame> FrameFromProto(const v1::Frame& f, const Ensemble& ensemble, std::string_view what,
                                       int64_t index);
+// FAILED_PRECONDITION unless frames said to follow `profile` (empty: the model's) suit the model.
+Status CheckFramesProfile(std::string_view profile, const Ensemble& ensemble);
 
 // A request's optional rate: 0 (unset) is `unset`; negative, NaN, infinite or above
 // 10 kHz is INVALID_ARGUMENT naming `field` (never silently the default).
@@ -41,9 +44,9 @@ Result<double> RateOrDefault(double rate, double unset, std::string_view field);
 // bounds the work a request costs, and that is the 30 Hz frames').
 Status CheckFrameLimit(std::string_view what, int64_t frames, double rate, const Limits& limits);
 
-// Canonical frames of a clip at 30 Hz, from either source. Checks the frame limit.
-Result<std::vector<CanonicalFrame>> ClipFrames(const v1::Clip& clip, const Ensemble& ensemble, const Limits& limits,
-                                               std::vector<std::string>* warnings);
+// A clip on the canonical body at 30 Hz, from either source (a file of any format and
+// rig, or canonical frames). Checks the frame limit.
+Result<RiggedClip> ClipFrames(const v1::Clip& clip, const Ensemble& ensemble, const Limits& limits);
 
 // The whole response (members, flags, frames) for one scored clip.
 void FillResponse(const Ensemble& ensemble, const ClipScore& score, const v1::ScoreOptions& options,

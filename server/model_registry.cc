@@ -29,7 +29,8 @@ v1::ModelInfo DescribeModel(const Ensemble& e, const v1::ModelBundle& b, const s
   info.set_version(e.info().version);
   info.set_method(e.info().method);
   info.set_ensemble(e.info().ensemble);
-  info.set_profile(e.profile().name);
+  info.set_profile(e.canonical_body() ? "canonical" : e.profile().name);
+  info.set_feature_layout(e.info().feature_layout);
   info.set_threshold(e.info().threshold);
   info.set_threshold_source(e.info().threshold_source);
   for (const Member& m : e.members()) {

@@ -77,11 +77,9 @@ grpc::ServerUnaryReactor* NaturalnessService::Finish(grpc::CallbackServerContext
 Status NaturalnessService::DoScoreSequence(grpc::CallbackServerContext* ctx, const v1::ScoreSequenceRequest& req,
                                            v1::ScoreSequenceResponse* resp) {
   NATMO_ASSIGN_OR_RETURN(auto model, registry_->Get(req.model()));
-  std::vector<std::string> warnings;
-  NATMO_ASSIGN_OR_RETURN(std::vector<CanonicalFrame> frames, ClipFrames(req.clip(), *model->ensemble, limits_, &warnings));
+  NATMO_ASSIGN_OR_RETURN(RiggedClip clip, ClipFrames(req.clip(), *model->ensemble, limits_));
   NATMO_RETURN_IF_ERROR(CheckDeadline(ctx));
-  NATMO_ASSIGN_OR_RETURN(ClipScore score, ScoreCanonicalFrames(*model->ensemble, frames, CancelOf(ctx)));
-  score.warnings = warnings;
+  NATMO_ASSIGN_OR_RETURN(ClipScore score, ScoreRiggedClip(*model->ensemble, clip, CancelOf(ctx)));
   NATMO_RETURN_IF_ERROR(CheckDeadline(ctx));
   FillResponse(*model->ensemble, score, req.options(), resp);
   metrics_->FramesScored(score.sequence.frames);
@@ -103,11 +101,12 @@ Status NaturalnessService::DoScoreTransitions(grpc::CallbackServerContext* ctx, 
                              std::to_string(limits_.max_transitions));
   const Ensemble& e = *model->ensemble;
   std::vector<Motion> clips;
+  std::vector<std::array<bool, kNumCanonicalJoints>> present;
   for (int i = 0; i < req.clips_size(); ++i) {
-    std::vector<std::string> warnings;
-    auto frames = ClipFrames(req.clips(i), e, limits_, &warnings);
-    if (!frames.ok()) return frames.status().WithContext("clip " + std::to_string(i));
-    clips.push_back(CanonicalMotion(*frames));
+    auto rigged = ClipFrames(req.clips(i), e, limits_);
+    if (!rigged.ok()) return rigged.status().WithContext("clip " + std::to_string(i));
+    clips.push_back(CanonicalMotion(rigged->frames));
+    present.push_back(rigged->present);
   }
   resp->set_model_name(e.info().name);
   resp->set_model_version(e.info().version);
@@ -131,7 +130,11 @@ Status NaturalnessService::DoScoreTransitions(grpc::CallbackServerContext* ctx, 
       out->set_error(spliced.status().message());
       continue;
     }
-    auto score = ScoreCanonicalFrames(e, FromCanonicalMotion(*spliced), CancelOf(ctx));
+    RiggedClip joined;
+    joined.frames = FromCanonicalMotion(*spliced);
+    for (int c = 0; c < kNumCanonicalJoints; ++c)
+      joined.present[c] = present[t.from_clip()][c] && present[t.to_clip()][c];
+    auto score = ScoreRiggedClip(e, joined, CancelOf(ctx));
     if (!score.ok()) {
       if (score.status().code() == StatusCode::kCancelled) return score.status();
       out->set_error(score.status().message());
@@ -205,9 +208,7 @@ class LogicalStream {
   Status Start(const v1::StreamStart& st) {
     if (scorer_) return InvalidArgument("a second StreamStart in one stream");
     NATMO_ASSIGN_OR_RETURN(model_, registry_->Get(st.model()));
-    if (!st.profile().empty() && st.profile() != model_->ensemble->profile().name)
-      return FailedPrecondition("stream frames follow profile '" + st.profile() + "' but model '" +
-                                model_->ensemble->info().name + "' needs '" + model_->ensemble->profile().name + "'");
+    NATMO_RETURN_IF_ERROR(CheckFramesProfile(st.profile(), *model_->ensemble).WithContext("stream"));
     NATMO_ASSIGN_OR_RETURN(const double rate, RateOrDefault(st.frame_rate(), kFeatureRate, "StreamStart frame_rate"));
     member_frames_ = st.member_frames();
     rate_ = rate;
@@ -228,7 +229,7 @@ class LogicalStream {
           "stream frame {}: the open streams' frame histories fill the server's {} MiB (--max-stream-history-mb); "
           "end long streams (each keeps its frames until its summary) and start new ones",
           frames_in_ - 1, budget_->limit() >> 20));
-    NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(frame, model_->ensemble->profile(), "stream frame", frames_in_ - 1));
+    NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(frame, *model_->ensemble, "stream frame", frames_in_ - 1));
     const Status pushed = scorer_->Push(f, ready, batch);
     const auto grown = static_cast<int64_t>(scorer_->history_bytes()) - charged_;
     if (grown != 0) {  // a new chunk: every 256 frames, not every frame

@@ -1,6 +1,7 @@
 // Synthetic motion the tests write themselves: a CMU-named skeleton (so the cmu-bvh
-// profile binds it) doing a periodic "walk" whose joints swing sinusoidally with
-// per-clip phase, amplitude and tempo, plus small noise. Deterministic for a seed.
+// profile binds it, and automatic mapping maps it by name) doing a periodic "walk" whose
+// joints swing sinusoidally with per-clip phase, amplitude and tempo, plus small noise.
+// Deterministic for a seed.
 #pragma once
 
 #include <cmath>
@@ -10,31 +11,52 @@
 #include "core/motion/bvh.h"
 #include "core/motion/motion.h"
 #include "core/motion/profile.h"
+#include "core/retarget/retarget.h"
 #include "tests/test_util.h"
 
 namespace natmo::testing {
 
-// Root + 18 joints named as CMU names them, each a child of the root. `root` "hip" binds
-// the cmu-bvh profile, "root" the cmu-asf one.
+// Root + 18 joints named as CMU names them, in the paper's hierarchy (spine up to the head,
+// arms off the thorax, legs off the root) and an exact T-pose on the canonical axes (X left,
+// Y up, Z forward): its canonical-body rotations are its joints' own. Legs 15 units long,
+// so the units read from the body are the CMU ASF's (0.0564 m). `root` "hip" binds the
+// cmu-bvh profile, "root" the cmu-asf one.
 inline Skeleton CmuBvhSkeleton(const std::string& root = "hip") {
   Skeleton sk;
   sk.source_format = SourceFormat::kBvh;
-  std::vector<std::string> names = {root};
-  for (int c = 0; c < kNumCanonicalJoints; ++c) names.emplace_back(CanonicalJointName(c));
-  for (auto& n : names) {
-    if (n == "lmetatarsal") n = "lfoot";
-    if (n == "rmetatarsal") n = "rfoot";
-  }
-  for (size_t i = 0; i < names.size(); ++i) {
+  const auto add = [&](std::string name, int parent, Eigen::Vector3d offset) {
     Joint j;
-    j.name = names[i];
-    j.parent = i == 0 ? -1 : 0;
-    j.offset = Eigen::Vector3d(0, i == 0 ? 0 : 1, 0);
-    if (i == 0)
+    j.name = std::move(name);
+    j.parent = parent;
+    j.offset = offset;
+    if (parent < 0)
       for (Axis a : {Axis::kX, Axis::kY, Axis::kZ}) j.channels.push_back({Channel::Kind::kTranslation, a});
     for (Axis a : {Axis::kZ, Axis::kX, Axis::kY}) j.channels.push_back({Channel::Kind::kRotation, a});
-    if (i > 0) j.end_offset = Eigen::Vector3d(0, 1, 0);
     sk.joints.push_back(j);
+    return static_cast<int>(sk.joints.size()) - 1;
+  };
+  using V = Eigen::Vector3d;
+  const int r = add(root, -1, V::Zero());
+  int j = add("lowerback", r, V(0, 0.5, 0));
+  j = add("upperback", j, V(0, 2, 0));
+  const int thorax = add("thorax", j, V(0, 2, 0));
+  j = add("lowerneck", thorax, V(0, 2, 0));
+  j = add("upperneck", j, V(0, 1, 0));
+  j = add("head", j, V(0, 1, 0));
+  sk.joints[j].end_offset = V(0, 2, 0);
+  for (const double side : {1.0, -1.0}) {
+    const std::string s = side > 0 ? "l" : "r";
+    j = add(s + "humerus", thorax, V(side * 1.5, 1.5, 0));
+    j = add(s + "radius", j, V(side * 5, 0, 0));
+    j = add(s + "wrist", j, V(side * 4.5, 0, 0));
+    sk.joints[j].end_offset = V(side * 1.5, 0, 0);
+  }
+  for (const double side : {1.0, -1.0}) {
+    const std::string s = side > 0 ? "l" : "r";
+    j = add(s + "femur", r, V(side * 1.5, -0.5, 0));
+    j = add(s + "tibia", j, V(0, -7.5, 0));
+    j = add(s + "foot", j, V(0, -7.5, 0));
+    sk.joints[j].end_offset = V(0, 0, 2.5);
   }
   return sk;
 }
@@ -76,6 +98,14 @@ inline Motion SyntheticWalk(uint64_t seed, int frames, double rate = 30.0) {
     m.translation(f, 0) = pos;
   }
   return m;
+}
+
+// A test clip on the canonical body (automatic mapping; the clip must map).
+inline std::vector<CanonicalFrame> CanonicalFramesOf(const Motion& m) {
+  auto rig = Retargeter::Create(m.skeleton, {}, &m);
+  if (!rig.ok()) return {};
+  auto frames = rig->Frames(m);
+  return frames.ok() ? std::move(frames).value() : std::vector<CanonicalFrame>{};
 }
 
 // Writes `clips` synthetic BVH files into dir/name_i.bvh and returns the directory.

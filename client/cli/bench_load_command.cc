@@ -405,10 +405,9 @@ int RunBenchLoad(const BenchLoadOptions& o) {
   }
   auto info = clients[0]->GetModel(o.remote.spec());
   if (!info.ok()) return fail(info.status());
-  auto profile = FindProfile(info->profile());
-  if (!profile.ok()) return fail(profile.status());
-  auto frames = client::FramesFromMotion(*at_rate, *profile);
-  if (!frames.ok()) return fail(frames.status());
+  auto converted = client::FramesForModel(*at_rate, *info);
+  if (!converted.ok()) return fail(converted.status());
+  const std::vector<v1::Frame>* frames = &converted->frames;
   auto clip = client::ClipFromFile(o.file, o.motion.asf_path, o.motion.amc_frame_rate);
   if (!clip.ok()) return fail(clip.status());
   std::vector<std::unique_ptr<v1::Naturalness::Stub>> stubs;
@@ -417,7 +416,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
   v1::StreamStart start;
   start.mutable_model()->set_name(info->name());
   start.mutable_model()->set_version(info->version());
-  start.set_profile(profile->name);
+  start.set_profile(converted->profile_name);
   start.set_frame_rate(o.rate);
   const double period = 1.0 / o.rate;
   const size_t ticks = static_cast<size_t>((o.warmup_seconds + o.seconds) * o.rate);

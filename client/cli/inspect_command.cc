@@ -1,9 +1,11 @@
-// natmo inspect FILE...: what natmo sees in a motion file (skeleton, profile, frames,
-// rate, duration, hemisphere pieces, feature sizes per group).
+// natmo inspect FILE...: what natmo sees in a motion file (skeleton, the joint mapping onto
+// the canonical body and why, what was ignored, rest pose and units, frames, rate,
+// duration, hemisphere pieces, feature sizes per group).
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include <iostream>
+#include <optional>
 #include <nlohmann/json.hpp>
 
 #include "client/cli/commands.h"
@@ -13,6 +15,7 @@
 #include "core/motion/motion_file.h"
 #include "core/motion/profile.h"
 #include "core/motion/resample.h"
+#include "core/retarget/retarget.h"
 
 namespace natmo::cli {
 namespace {
@@ -26,24 +29,45 @@ struct InspectOptions {
 
 Result<nlohmann::json> Inspect(const std::string& path, const InspectOptions& o) {
   NATMO_ASSIGN_OR_RETURN(Motion motion, LoadMotionFile(path, o.motion));
-  ProfileMatch match;
-  if (o.profile.empty()) {
-    NATMO_ASSIGN_OR_RETURN(match, MatchAnyProfile(motion.skeleton));
-  } else {
-    NATMO_ASSIGN_OR_RETURN(SkeletonProfile p, FindProfile(o.profile));
-    NATMO_ASSIGN_OR_RETURN(match, MatchProfile(p, motion.skeleton));
+  std::optional<SkeletonProfile> profile;
+  if (!o.profile.empty()) {
+    NATMO_ASSIGN_OR_RETURN(profile, FindProfile(o.profile));
   }
-  NATMO_ASSIGN_OR_RETURN(FeatureSequence fs, ExtractFeaturesAtModelRate(motion, match));
+  RetargetOptions ro;
+  ro.profile = profile ? &*profile : nullptr;
+  auto rig = Retargeter::Create(motion.skeleton, ro, &motion);
+  if (!rig.ok()) return rig.status().WithContext(path);
+  std::vector<std::string> warnings = motion.warnings;
+  NATMO_ASSIGN_OR_RETURN(FeatureSequence fs, ExtractFeaturesAtModelRate(motion, *rig, &warnings));
+  const Skeleton& sk = motion.skeleton;
+  const JointMapping& map = rig->mapping();
+  const auto joint_name = [&](int j) { return j >= 0 ? nlohmann::json(sk.joints[j].name) : nlohmann::json(nullptr); };
   nlohmann::json j;
   j["file"] = path;
-  j["format"] = motion.skeleton.source_format == SourceFormat::kBvh ? "bvh" : "asf/amc";
-  j["skeleton"] = {{"name", motion.skeleton.name}, {"joints", motion.skeleton.num_joints()}};
-  j["profile"] = match.profile_name;
-  j["meters_per_unit"] = match.meters_per_unit;
+  j["format"] = SourceFormatName(sk.source_format);
+  j["skeleton"] = {{"name", sk.name}, {"joints", sk.num_joints()}};
+  j["convention"] = map.convention;
+  j["profile"] = map.profile;
+  j["root"] = {{"joint", joint_name(map.root.joint)}, {"rule", MappingRuleName(map.root.rule)}, {"why", map.root.why}};
+  nlohmann::json mapping = nlohmann::json::array();
+  for (int c = 0; c < kNumCanonicalJoints; ++c) {
+    const JointAssignment& a = map.joints[c];
+    mapping.push_back({{"canonical", CanonicalJointName(c)},
+                       {"joint", joint_name(a.joint)},
+                       {"rule", MappingRuleName(a.rule)},
+                       {"why", a.why}});
+  }
+  j["mapping"] = mapping;
+  nlohmann::json ignored = nlohmann::json::array();
+  for (int k : map.ignored) ignored.push_back(sk.joints[k].name);
+  j["ignored_joints"] = ignored;
   nlohmann::json absent = nlohmann::json::array();
   for (int c = 0; c < kNumCanonicalJoints; ++c)
-    if (!match.present(c)) absent.push_back(CanonicalJointName(c));
+    if (!rig->present()[c]) absent.push_back(CanonicalJointName(c));
   j["absent_canonical_joints"] = absent;
+  j["rest_pose"] = {{"source", RestSourceName(rig->rest_source())}, {"detail", rig->rest_detail()}};
+  j["meters_per_unit"] = rig->meters_per_unit();
+  j["units"] = rig->units_source();
   j["frames"] = motion.num_frames;
   j["frame_rate"] = motion.frame_rate;
   j["duration_s"] = motion.duration_seconds();
@@ -52,7 +76,7 @@ Result<nlohmann::json> Inspect(const std::string& path, const InspectOptions& o)
   nlohmann::json pieces = nlohmann::json::array();
   for (const auto& p : fs.pieces) pieces.push_back({{"start", p.start_frame}, {"frames", p.data.rows()}});
   j["pieces"] = pieces;
-  j["warnings"] = motion.warnings;
+  j["warnings"] = warnings;
   j["feature_dims"] = kFeatureDims;
   nlohmann::json groups = nlohmann::json::array();
   for (const auto& g : FeatureGroups())
@@ -60,18 +84,31 @@ Result<nlohmann::json> Inspect(const std::string& path, const InspectOptions& o)
                       {"name", g.name},
                       {"kind", GroupKindName(g.kind)},
                       {"dims", g.columns.size()},
-                      {"active", GroupIsActive(g, match)}});
+                      {"active", GroupIsActive(g, rig->present())}});
   j["groups"] = groups;
   return j;
 }
 
 void PrintText(const nlohmann::json& j) {
+  const auto str = [](const nlohmann::json& v) { return v.is_null() ? std::string("-") : v.get<std::string>(); };
   fmt::print("{}\n", j["file"].get<std::string>());
-  fmt::print("  format      {}\n  skeleton    '{}' ({} joints), profile {}\n", j["format"].get<std::string>(),
+  fmt::print("  format      {}\n  skeleton    '{}' ({} joints){}{}\n", j["format"].get<std::string>(),
              j["skeleton"]["name"].get<std::string>(), j["skeleton"]["joints"].get<int>(),
-             j["profile"].get<std::string>());
-  if (!j["absent_canonical_joints"].empty())
-    fmt::print("  absent      {}\n", j["absent_canonical_joints"].dump());
+             j["convention"].get<std::string>().empty() ? "" : ", names like " + j["convention"].get<std::string>(),
+             j["profile"].get<std::string>().empty() ? "" : ", profile " + j["profile"].get<std::string>());
+  fmt::print("  root        {:<22} {:<9} {}\n", str(j["root"]["joint"]), j["root"]["rule"].get<std::string>(),
+             j["root"]["why"].get<std::string>());
+  for (const auto& m : j["mapping"])
+    fmt::print("  {:<11} {:<22} {:<9} {}\n", m["canonical"].get<std::string>(), str(m["joint"]), m["rule"].get<std::string>(),
+               m["why"].get<std::string>());
+  if (!j["ignored_joints"].empty()) {
+    std::string list;
+    for (const auto& n : j["ignored_joints"]) list += (list.empty() ? "" : ", ") + n.get<std::string>();
+    fmt::print("  ignored     {} joint(s): {}\n", j["ignored_joints"].size(), list);
+  }
+  if (!j["absent_canonical_joints"].empty()) fmt::print("  absent      {}\n", j["absent_canonical_joints"].dump());
+  fmt::print("  rest pose   {}: {}\n", j["rest_pose"]["source"].get<std::string>(), j["rest_pose"]["detail"].get<std::string>());
+  fmt::print("  units       {:.6g} m per unit ({})\n", j["meters_per_unit"].get<double>(), j["units"].get<std::string>());
   fmt::print("  frames      {} at {:.4g} Hz ({:.2f} s); {} feature frames at {:.4g} Hz\n", j["frames"].get<int>(),
              j["frame_rate"].get<double>(), j["duration_s"].get<double>(), j["feature_frames"].get<int>(),
              j["feature_rate"].get<double>());
@@ -91,10 +128,10 @@ void PrintText(const nlohmann::json& j) {
 
 void AddInspectCommand(CLI::App& app, int* exit_code) {
   auto opts = std::make_shared<InspectOptions>();
-  CLI::App* cmd = app.add_subcommand("inspect", "Show skeleton, profile, frames, rate, pieces and feature groups");
+  CLI::App* cmd = app.add_subcommand("inspect", "Show the skeleton, its mapping onto the canonical body (joint, rule, why), ignored joints, rest pose, units, frames, pieces and feature groups");
   cmd->add_option("files", opts->files, "Motion files (.bvh, .amc)")->required();
   AddMotionFileOptions(cmd, &opts->motion);
-  cmd->add_option("--profile", opts->profile, "Skeleton profile name or file (default: detect)");
+  cmd->add_option("--profile", opts->profile, "Skeleton profile name or file: overrides automatic joint mapping");
   cmd->add_flag("--json", opts->json, "Print JSON (one array of objects)");
   cmd->callback([opts, exit_code] {
     nlohmann::json all = nlohmann::json::array();

@@ -5,6 +5,8 @@
 #include "core/common/file_util.h"
 #include "core/common/text_scanner.h"
 #include "core/features/features.h"
+#include "core/ensemble/clip_scoring.h"
+#include "core/retarget/retarget.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 
 namespace natmo::client {
@@ -58,31 +60,61 @@ Result<v1::Clip> ClipFromFile(const std::string& path, const std::string& asf_pa
   return clip;
 }
 
+namespace {
+void PutQuaternion(const Eigen::Quaterniond& q, v1::Quaternion* out) {
+  out->set_w(q.w());
+  out->set_x(q.x());
+  out->set_y(q.y());
+  out->set_z(q.z());
+}
+void PutRoot(const CanonicalFrame& cf, v1::Frame* fr) {
+  fr->mutable_root_position()->set_x(cf.root_position.x());
+  fr->mutable_root_position()->set_y(cf.root_position.y());
+  fr->mutable_root_position()->set_z(cf.root_position.z());
+  PutQuaternion(cf.root_rotation, fr->mutable_root_rotation());
+}
+}  // namespace
+
 Result<std::vector<v1::Frame>> FramesFromMotion(const Motion& motion, const SkeletonProfile& profile) {
   NATMO_ASSIGN_OR_RETURN(ProfileMatch match, MatchProfile(profile, motion.skeleton));
+  const Retargeter rig = Retargeter::Legacy(match);
   std::vector<v1::Frame> out(motion.num_frames);
   for (int f = 0; f < motion.num_frames; ++f) {
     // Root world pose via the canonical reduction; joints as the skeleton stores them.
-    const CanonicalFrame cf = ToCanonicalFrame(motion, f, match);
-    v1::Frame& fr = out[f];
-    fr.mutable_root_position()->set_x(cf.root_position.x());
-    fr.mutable_root_position()->set_y(cf.root_position.y());
-    fr.mutable_root_position()->set_z(cf.root_position.z());
-    auto* rr = fr.mutable_root_rotation();
-    rr->set_w(cf.root_rotation.w());
-    rr->set_x(cf.root_rotation.x());
-    rr->set_y(cf.root_rotation.y());
-    rr->set_z(cf.root_rotation.z());
-    for (int c = 0; c < kNumCanonicalJoints; ++c) {
-      const Eigen::Quaterniond q =
-          match.joints[c] >= 0 ? motion.rotation(f, match.joints[c]) : profile.reference[c];
-      auto* j = fr.add_joints();
-      j->set_w(q.w());
-      j->set_x(q.x());
-      j->set_y(q.y());
-      j->set_z(q.z());
-    }
+    PutRoot(rig.Frame(motion, f), &out[f]);
+    for (int c = 0; c < kNumCanonicalJoints; ++c)
+      PutQuaternion(match.joints[c] >= 0 ? motion.rotation(f, match.joints[c]) : profile.reference[c], out[f].add_joints());
   }
+  return out;
+}
+
+std::vector<v1::Frame> FramesToProto(const std::vector<CanonicalFrame>& frames) {
+  std::vector<v1::Frame> out(frames.size());
+  for (size_t f = 0; f < frames.size(); ++f) {
+    PutRoot(frames[f], &out[f]);
+    for (const auto& q : frames[f].local) PutQuaternion(q, out[f].add_joints());
+  }
+  return out;
+}
+
+Result<Retargeter> RigForModel(const Motion& motion, const v1::ModelInfo& model, const SkeletonProfile* profile) {
+  return BindRigForModel(model.name(), model.feature_layout() >= 2 ? 2 : 1, model.profile(), motion, profile);
+}
+
+Result<ModelFrames> FramesForModel(const Motion& motion, const v1::ModelInfo& model, const SkeletonProfile* profile) {
+  ModelFrames out;
+  if (model.feature_layout() >= 2) {  // 0: a server from before the canonical body, layout 1
+    NATMO_ASSIGN_OR_RETURN(Retargeter rig, RigForModel(motion, model, profile));
+    NATMO_ASSIGN_OR_RETURN(std::vector<CanonicalFrame> frames, rig.Frames(motion, &out.warnings));
+    if (!rig.all_present())
+      out.warnings.push_back("the rig lacks some canonical joints; as frames they are sent as identity rotations");
+    out.frames = FramesToProto(frames);
+    out.profile_name = "canonical";
+    return out;
+  }
+  NATMO_ASSIGN_OR_RETURN(SkeletonProfile p, FindProfile(model.profile()));
+  NATMO_ASSIGN_OR_RETURN(out.frames, FramesFromMotion(motion, p));
+  out.profile_name = p.name;
   return out;
 }
 

@@ -16,6 +16,8 @@
 #include "core/common/status.h"
 #include "core/motion/motion.h"
 #include "core/motion/profile.h"
+#include "core/retarget/canonical_body.h"
+#include "core/retarget/retarget.h"
 #include "natmo/v1/naturalness.grpc.pb.h"
 
 namespace natmo::client {
@@ -39,10 +41,28 @@ Status FromGrpcStatus(const grpc::Status& s);
 // A motion file as a request clip: .bvh text, or .amc with its .asf (beside it unless given).
 Result<v1::Clip> ClipFromFile(const std::string& path, const std::string& asf_path = "", double amc_rate = 120.0);
 
-// Request frames for `motion` under `profile` (for StructuredMotion clips and streams):
-// each canonical joint's local rotation as the skeleton stores it, the root's world pose
-// in meters. NOT_FOUND when the skeleton does not fit the profile.
+// Request frames for `motion` under a layout-1 `profile`: each canonical joint's local
+// rotation as the skeleton stores it, the root's world pose in meters. NOT_FOUND when the
+// skeleton does not fit the profile.
 Result<std::vector<v1::Frame>> FramesFromMotion(const Motion& motion, const SkeletonProfile& profile);
+// Canonical frames as request frames.
+std::vector<v1::Frame> FramesToProto(const std::vector<CanonicalFrame>& frames);
+
+// How `model` reads `motion`'s rig: the canonical body (layout 2; mapped automatically or by
+// `profile`), or the model's profile (layout 1; FAILED_PRECONDITION when it does not fit).
+Result<Retargeter> RigForModel(const Motion& motion, const v1::ModelInfo& model, const SkeletonProfile* profile = nullptr);
+
+// `motion` as request frames the way `model` reads them (StructuredMotion clips, streams):
+// retargeted onto the canonical body for layout-2 models (the rig mapped automatically, or
+// by `profile`), under the model's profile for layout-1 ones. `profile_name` is what the
+// frames follow, for StreamStart and StructuredMotion.
+struct ModelFrames {
+  std::vector<v1::Frame> frames;
+  std::string profile_name;
+  std::vector<std::string> warnings;
+};
+Result<ModelFrames> FramesForModel(const Motion& motion, const v1::ModelInfo& model,
+                                   const SkeletonProfile* profile = nullptr);
 
 class StreamSession;
 class StreamManySession;

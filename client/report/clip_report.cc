@@ -10,6 +10,7 @@
 
 #include "core/common/embedded.h"
 #include "core/common/file_util.h"
+#include "core/ensemble/clip_scoring.h"
 #include "core/features/features.h"
 #include "core/motion/profile.h"
 #include "core/motion/resample.h"
@@ -131,13 +132,16 @@ struct Playback {
   std::vector<float> xyz;         // frames x points x 3, meters
 };
 
-Result<Playback> BuildPlayback(const Motion& at_rate, int frames, const ProfileMatch& match, const v1::ModelInfo& model) {
+Result<Playback> BuildPlayback(const Motion& at_rate, int frames, const Retargeter& rig, const v1::ModelInfo& model) {
   const Skeleton& sk = at_rate.skeleton;
   const int nj = sk.num_joints();
+  const JointMapping& map = rig.mapping();
+  const int root = map.root.joint;
   std::vector<int> member(nj, -1);
+  // Each rig joint painted by the member of the canonical joint it plays (not one it shares).
   for (int c = 0; c < kNumCanonicalJoints; ++c)
-    if (match.present(c)) member[match.joints[c]] = MemberIndex(model, CanonicalJointName(c));
-  if (match.root >= 0) member[match.root] = MemberIndex(model, "root");
+    if (map.present(c) && map.joints[c].rule != MappingRule::kShared) member[map.source(c)] = MemberIndex(model, CanonicalJointName(c));
+  if (root >= 0) member[root] = MemberIndex(model, "root");
 
   Playback pb;
   // A segment end that is a child's origin (every inner ASF bone) reuses that point.
@@ -156,7 +160,7 @@ Result<Playback> BuildPlayback(const Motion& at_rate, int frames, const ProfileM
   // Joints above the profile's root (e.g. Bandai-Namco's joint_Root on the floor, parent
   // of the moving Hips) are not part of the body: hidden, with no bone into the root.
   std::vector<bool> hidden(nj, false);
-  for (int a = match.root >= 0 ? sk.joints[match.root].parent : -1; a >= 0; a = sk.joints[a].parent) hidden[a] = true;
+  for (int a = root >= 0 ? sk.joints[root].parent : -1; a >= 0; a = sk.joints[a].parent) hidden[a] = true;
   for (int j = 0; j < nj; ++j) {
     pb.joints.push_back({{"name", sk.joints[j].name}, {"parent", sk.joints[j].parent}, {"member", member[j]},
                          {"hidden", static_cast<bool>(hidden[j])}});
@@ -166,8 +170,8 @@ Result<Playback> BuildPlayback(const Motion& at_rate, int frames, const ProfileM
     if (p >= 0 && !hidden[p] && end_point[p] < 0) pb.segments.push_back({p, j, member[p]});
     if (end_point[j] >= 0) pb.segments.push_back({j, end_point[j], member[j]});
   }
-  pb.root_point = match.root >= 0 ? match.root : 0;
-  const double scale = match.meters_per_unit > 0 ? match.meters_per_unit : 1.0;
+  pb.root_point = root >= 0 ? root : 0;
+  const double scale = rig.meters_per_unit() > 0 ? rig.meters_per_unit() : 1.0;
   pb.xyz.resize(static_cast<size_t>(frames) * pb.points * 3);
   std::vector<Eigen::Vector3d> origins;
   std::vector<Eigen::Quaterniond> rotations;
@@ -250,14 +254,11 @@ Result<std::string> RenderClipPage(const ClipPage& page) {
     if (f.member_scores_size() != num_members)
       return InvalidArgument(page.title + ": frame " + std::to_string(f.frame()) + " lacks per-member scores");
 
-  NATMO_ASSIGN_OR_RETURN(SkeletonProfile profile, FindProfile(model.profile()));
-  auto match = MatchProfile(profile, page.motion->skeleton);
-  if (!match.ok())
-    return FailedPrecondition(page.title + ": skeleton does not fit profile '" + model.profile() +
-                              "': " + match.status().message());
+  auto rig = BindRigForModel(model.name(), model.feature_layout() >= 2 ? 2 : 1, model.profile(), *page.motion);
+  if (!rig.ok()) return rig.status().WithContext(page.title);
   NATMO_ASSIGN_OR_RETURN(Motion at_rate, Resample(*page.motion, kFeatureRate));
   const int frames = std::min(at_rate.num_frames, r.frames_size());
-  NATMO_ASSIGN_OR_RETURN(Playback pb, BuildPlayback(at_rate, frames, *match, model));
+  NATMO_ASSIGN_OR_RETURN(Playback pb, BuildPlayback(at_rate, frames, *rig, model));
 
   json data;
   data["title"] = page.title;

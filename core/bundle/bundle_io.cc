@@ -246,9 +246,15 @@ Result<v1::ModelBundle> ReadBundleFile(const std::string& path) {
 
 Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, const std::string& source) {
   NATMO_ASSIGN_OR_RETURN(SkeletonProfile profile, ParseProfile(b.profile_json(), source + " (profile)"));
-  if (b.feature_dims() != kFeatureDims || b.feature_layout_version() != 1)
+  if (b.feature_layout_version() > kFeatureLayoutCanonicalBody)
+    return Unimplemented(source + ": model uses feature layout " + std::to_string(b.feature_layout_version()) +
+                         ", newer than this natmo computes (up to " + std::to_string(kFeatureLayoutCanonicalBody) +
+                         "); upgrade natmo");
+  if (b.feature_dims() != kFeatureDims || b.feature_layout_version() < kFeatureLayoutProfile)
     return FailedPrecondition(source + ": model uses feature layout " + std::to_string(b.feature_layout_version()) +
-                              " with " + std::to_string(b.feature_dims()) + " dims; natmo computes layout 1 (151)");
+                              " with " + std::to_string(b.feature_dims()) + " dims; natmo computes layouts 1 and 2 (151)");
+  if (b.feature_layout_version() == kFeatureLayoutProfile && !profile.complete())
+    return DataLoss(source + ": a layout-1 model's profile must name every canonical joint");
   if (std::abs(b.frame_rate() - kFeatureRate) > 1e-9)
     return FailedPrecondition(source + ": model rate " + std::to_string(b.frame_rate()) + " Hz is not natmo's 30 Hz");
   if (b.members_size() == 0) return DataLoss(source + ": bundle has no members");
@@ -292,7 +298,8 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
     }
     members.push_back(std::move(m));
   }
-  EnsembleInfo info{b.name(), b.version(), b.method(), b.ensemble(), b.threshold(), b.threshold_source(), {}};
+  EnsembleInfo info{b.name(), b.version(), b.method(), b.ensemble(), b.threshold(), b.threshold_source(), {},
+                    static_cast<int>(b.feature_layout_version())};
   if (b.has_calibration()) {
     const auto& c = b.calibration();
     if (!(c.window_stddev() > 0) || !(c.tempo_stddev() > 0) || !std::isfinite(c.window_mean()) || !std::isfinite(c.tempo_mean()))

@@ -137,14 +137,87 @@ Result<ClipScore> ScoreCanonicalFramesFromFeatures(const Ensemble& ensemble, con
   return Summarize(ensemble, std::move(s), fs.splits, stats.Get());
 }
 
-Result<ClipScore> ScoreMotion(const Ensemble& ensemble, const Motion& motion, const CancelFn& cancel) {
-  auto match = MatchProfile(ensemble.profile(), motion.skeleton);
+namespace {
+Result<Retargeter> BindLegacy(std::string_view model_name, const SkeletonProfile& model_profile, const Motion& motion) {
+  auto match = MatchProfile(model_profile, motion.skeleton);
   if (!match.ok())
-    return FailedPrecondition("wrong skeleton for model '" + ensemble.info().name + "': " + match.status().message());
-  NATMO_ASSIGN_OR_RETURN(Motion at_rate, Resample(motion, kFeatureRate));
-  NATMO_ASSIGN_OR_RETURN(ClipScore out, ScoreCanonicalFrames(ensemble, ToCanonicalFrames(at_rate, *match), cancel));
+    return FailedPrecondition("wrong skeleton for model '" + std::string(model_name) +
+                              "' (feature layout 1, bound to profile '" + model_profile.name +
+                              "'): " + match.status().message());
+  return Retargeter::Legacy(*match);
+}
+}  // namespace
+
+Result<Retargeter> BindRigForModel(std::string_view model_name, int feature_layout, const std::string& model_profile,
+                                   const Motion& motion, const SkeletonProfile* profile) {
+  if (feature_layout == kFeatureLayoutProfile) {
+    NATMO_ASSIGN_OR_RETURN(SkeletonProfile p, FindProfile(model_profile));
+    return BindLegacy(model_name, p, motion);
+  }
+  RetargetOptions o;
+  o.profile = profile;
+  auto rig = Retargeter::Create(motion.skeleton, o, &motion);
+  if (!rig.ok())
+    return FailedPrecondition("wrong skeleton for model '" + std::string(model_name) +
+                              "': it does not map onto the canonical body: " + rig.status().message());
+  return rig;
+}
+
+Result<Retargeter> BindRig(const Ensemble& ensemble, const Motion& motion, const SkeletonProfile* profile) {
+  // A layout-1 file binds with the profile it carries, not the built-in of that name.
+  if (!ensemble.canonical_body()) return BindLegacy(ensemble.info().name, ensemble.profile(), motion);
+  return BindRigForModel(ensemble.info().name, ensemble.info().feature_layout, ensemble.profile().name, motion, profile);
+}
+
+Result<RiggedClip> PrepareMotion(const Ensemble& ensemble, const Motion& motion, const SkeletonProfile* profile) {
+  NATMO_ASSIGN_OR_RETURN(Retargeter rig, BindRig(ensemble, motion, profile));
+  RiggedClip out;
+  out.present = rig.present();
   out.warnings = motion.warnings;
+  NATMO_ASSIGN_OR_RETURN(Motion at_rate, Resample(motion, kFeatureRate));
+  NATMO_ASSIGN_OR_RETURN(out.frames, rig.Frames(at_rate, &out.warnings));
+  if (rig.rest_source() == RestSource::kEstimated) out.warnings.push_back("rest pose " + rig.rest_detail());
   return out;
+}
+
+std::unique_ptr<Ensemble> ForAbsentJoints(const Ensemble& ensemble, const std::array<bool, kNumCanonicalJoints>& present,
+                                          std::vector<std::string>* warnings) {
+  if (std::all_of(present.begin(), present.end(), [](bool b) { return b; })) return nullptr;
+  std::string absent, off;
+  for (int c = 0; c < kNumCanonicalJoints; ++c)
+    if (!present[c]) absent += (absent.empty() ? "" : ", ") + std::string(CanonicalJointName(c));
+  std::vector<Member> members = ensemble.members();
+  for (Member& m : members) {
+    const bool reads_absent = m.group_id < 0 ? true : !GroupIsActive(FeatureGroups()[m.group_id], present);
+    if (!m.active || !reads_absent) continue;
+    m.active = false;
+    off += (off.empty() ? "" : ", ") + m.name;
+  }
+  EnsembleInfo info = ensemble.info();
+  info.calibration.tempo = TempoModel();
+  info.calibration.coordination = CoordinationModel();
+  info.calibration.smoothness = false;
+  if (warnings)
+    warnings->push_back("the rig has no " + absent + ": members off (" + (off.empty() ? "none" : off) +
+                        "), and the tempo, smoothness and coordination statistics, which read every joint");
+  return std::make_unique<Ensemble>(std::move(info), ensemble.profile(), std::move(members));
+}
+
+Result<ClipScore> ScoreRiggedClip(const Ensemble& ensemble, const RiggedClip& clip, const CancelFn& cancel) {
+  std::vector<std::string> warnings = clip.warnings;
+  const std::unique_ptr<Ensemble> masked = ForAbsentJoints(ensemble, clip.present, &warnings);
+  if (masked && masked->active_by_cost().empty())
+    return FailedPrecondition("model '" + ensemble.info().name + "' has no member that reads only joints this rig has (" +
+                              warnings.back() + ")");
+  NATMO_ASSIGN_OR_RETURN(ClipScore out, ScoreCanonicalFrames(masked ? *masked : ensemble, clip.frames, cancel));
+  out.warnings = std::move(warnings);
+  return out;
+}
+
+Result<ClipScore> ScoreMotion(const Ensemble& ensemble, const Motion& motion, const CancelFn& cancel,
+                              const SkeletonProfile* profile) {
+  NATMO_ASSIGN_OR_RETURN(RiggedClip clip, PrepareMotion(ensemble, motion, profile));
+  return ScoreRiggedClip(ensemble, clip, cancel);
 }
 
 // ---------------------------------------------------------------------------------

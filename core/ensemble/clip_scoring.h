@@ -43,6 +43,9 @@ struct ClipScore {
   std::vector<int> splits;
   std::vector<std::string> warnings;
   bool natural(const Ensemble& e) const { return score >= e.info().threshold; }
+  // False for members that were off for this clip: inactive in the model, or reading a
+  // joint the clip's rig lacks (their normalized score is +inf).
+  bool member_scored(size_t i) const { return std::isfinite(sequence.members[i].normalized); }
 };
 
 // The clip's window score leaves out each piece's start-up windows: those ending before
@@ -83,10 +86,39 @@ class WindowScoreMinimum {
 // Optional cooperative cancellation: checked between members and pieces.
 using CancelFn = std::function<bool()>;
 
-// Binds the ensemble's profile to the clip's skeleton (FAILED_PRECONDITION naming the
-// missing joints otherwise), resamples to 30 Hz, extracts features and scores.
-Result<ClipScore> ScoreMotion(const Ensemble& ensemble, const Motion& motion, const CancelFn& cancel = {});
-// The same from canonical frames at 30 Hz.
+// How a clip's rig reaches `ensemble`'s features: retargeted onto the canonical body
+// (layout-2 models: any humanoid rig, mapped automatically or by `profile`), or bound by
+// the profile a layout-1 model file carries (FAILED_PRECONDITION naming what the skeleton
+// lacks). `motion` is the clip itself, for rigs whose rolls are estimated from it.
+Result<Retargeter> BindRig(const Ensemble& ensemble, const Motion& motion, const SkeletonProfile* profile = nullptr);
+// The same from a model's description (a ModelInfo's name, feature_layout and, for layout
+// 1, its profile looked up by name): what clients and report pages use.
+Result<Retargeter> BindRigForModel(std::string_view model_name, int feature_layout, const std::string& model_profile,
+                                   const Motion& motion, const SkeletonProfile* profile = nullptr);
+
+// A clip on the canonical body, ready to score: 30 Hz frames and which joints its rig has.
+struct RiggedClip {
+  std::vector<CanonicalFrame> frames;
+  std::array<bool, kNumCanonicalJoints> present;
+  std::vector<std::string> warnings;
+  RiggedClip() { present.fill(true); }
+};
+// Binds, checks non-finite values (Retargeter::Frames), resamples to 30 Hz.
+Result<RiggedClip> PrepareMotion(const Ensemble& ensemble, const Motion& motion, const SkeletonProfile* profile = nullptr);
+
+// `ensemble` as a rig that lacks some canonical joints is scored by: the members reading an
+// absent joint off, and the clip statistics that read every joint (tempo, smoothness,
+// coordination) off, each named in `warnings`. Null when every joint is present. The copy
+// shares the members' models; its cost is their PCA matrices.
+std::unique_ptr<Ensemble> ForAbsentJoints(const Ensemble& ensemble, const std::array<bool, kNumCanonicalJoints>& present,
+                                          std::vector<std::string>* warnings);
+
+// PrepareMotion, then ScoreRiggedClip.
+Result<ClipScore> ScoreMotion(const Ensemble& ensemble, const Motion& motion, const CancelFn& cancel = {},
+                              const SkeletonProfile* profile = nullptr);
+// Scores a rigged clip (ForAbsentJoints where joints are absent); its warnings come along.
+Result<ClipScore> ScoreRiggedClip(const Ensemble& ensemble, const RiggedClip& clip, const CancelFn& cancel = {});
+// The same from canonical frames at 30 Hz with every joint present.
 Result<ClipScore> ScoreCanonicalFrames(const Ensemble& ensemble, const std::vector<CanonicalFrame>& frames,
                                        const CancelFn& cancel = {});
 // The same from already extracted features (training, evaluation).

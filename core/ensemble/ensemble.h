@@ -62,13 +62,19 @@ struct EnsembleInfo {
   double threshold = 0.0;
   std::string threshold_source;
   Calibration calibration;
+  // kFeatureLayoutCanonicalBody: any humanoid rig; kFeatureLayoutProfile: only skeletons
+  // that fit profile() (model files before the canonical body).
+  int feature_layout = kFeatureLayoutCanonicalBody;
 };
 
 class Ensemble {
  public:
   Ensemble(EnsembleInfo info, SkeletonProfile profile, std::vector<Member> members);
   const EnsembleInfo& info() const { return info_; }
+  // Layout 1: the profile clips are bound with. Layout 2: the profile training used, if any
+  // (a provenance record; clips of any rig are mapped automatically).
   const SkeletonProfile& profile() const { return profile_; }
+  bool canonical_body() const { return info_.feature_layout == kFeatureLayoutCanonicalBody; }
   const std::vector<Member>& members() const { return members_; }
   // Indices of the active members, costliest first (by parameter count, which grows with
   // states and dimensions as a step's cost does): the order to hand them to threads in.

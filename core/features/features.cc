@@ -32,26 +32,6 @@ Eigen::Quaterniond Delta(const Eigen::Quaterniond* prev, const Eigen::Quaternion
 
 }  // namespace
 
-CanonicalFrame ToCanonicalFrame(const Motion& motion, int frame, const ProfileMatch& match) {
-  CanonicalFrame cf;
-  for (int c = 0; c < kNumCanonicalJoints; ++c)
-    cf.local[c] = match.joints[c] >= 0 ? (match.reference[c].conjugate() * motion.rotation(frame, match.joints[c]))
-                                       : Eigen::Quaterniond::Identity();
-  // World pose of the root: walk its ancestor chain (usually just itself).
-  const Skeleton& sk = motion.skeleton;
-  std::vector<int> chain;
-  for (int j = match.root; j >= 0; j = sk.joints[j].parent) chain.push_back(j);
-  Eigen::Quaterniond r = Eigen::Quaterniond::Identity();
-  Eigen::Vector3d p = Eigen::Vector3d::Zero();
-  for (auto it = chain.rbegin(); it != chain.rend(); ++it) {
-    p = p + r * motion.translation(frame, *it);
-    r = r * motion.rotation(frame, *it);
-  }
-  cf.root_rotation = r.normalized();
-  cf.root_position = p * match.meters_per_unit;
-  return cf;
-}
-
 void ComputeFeatureRow(const CanonicalFrame* prev, const CanonicalFrame& cur, const CanonicalFrame* next,
                        double frame_rate, FeatureRow* out) {
   for (int c = 0; c < kNumCanonicalJoints; ++c) {
@@ -99,12 +79,6 @@ Result<std::vector<CanonicalFrame>> ResampleCanonicalFrames(const std::vector<Ca
   return out;
 }
 
-std::vector<CanonicalFrame> ToCanonicalFrames(const Motion& motion, const ProfileMatch& match) {
-  std::vector<CanonicalFrame> frames(motion.num_frames);
-  for (int f = 0; f < motion.num_frames; ++f) frames[f] = ToCanonicalFrame(motion, f, match);
-  return frames;
-}
-
 Result<FeatureSequence> ExtractFeaturesFromFrames(const std::vector<CanonicalFrame>& frames, double frame_rate) {
   FeatureSequence seq;
   seq.frame_rate = frame_rate;
@@ -135,13 +109,15 @@ Result<FeatureSequence> ExtractFeaturesFromFrames(const std::vector<CanonicalFra
   return seq;
 }
 
-Result<FeatureSequence> ExtractFeatures(const Motion& motion, const ProfileMatch& match) {
-  return ExtractFeaturesFromFrames(ToCanonicalFrames(motion, match), motion.frame_rate);
+Result<FeatureSequence> ExtractFeatures(const Motion& motion, const Retargeter& rig, std::vector<std::string>* warnings) {
+  NATMO_ASSIGN_OR_RETURN(std::vector<CanonicalFrame> frames, rig.Frames(motion, warnings));
+  return ExtractFeaturesFromFrames(frames, motion.frame_rate);
 }
 
-Result<FeatureSequence> ExtractFeaturesAtModelRate(const Motion& motion, const ProfileMatch& match) {
+Result<FeatureSequence> ExtractFeaturesAtModelRate(const Motion& motion, const Retargeter& rig,
+                                                   std::vector<std::string>* warnings) {
   NATMO_ASSIGN_OR_RETURN(Motion at_rate, Resample(motion, kFeatureRate));
-  return ExtractFeatures(at_rate, match);
+  return ExtractFeatures(at_rate, rig, warnings);
 }
 
 }  // namespace natmo

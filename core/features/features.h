@@ -21,7 +21,8 @@
 
 #include "core/common/status.h"
 #include "core/motion/motion.h"
-#include "core/motion/profile.h"
+#include "core/retarget/canonical_body.h"
+#include "core/retarget/retarget.h"
 
 namespace natmo {
 
@@ -32,19 +33,14 @@ constexpr int kRootLinearOffset = 144;
 constexpr int kRootAngularOffset = 147;
 // The rate the paper's features are defined at; models are trained at it.
 constexpr double kFeatureRate = 30.0;
+// What a model file's features are rotations of (ModelBundle.feature_layout_version; never
+// renumber). Layout 1: each of a profile's 18 joints' own local rotation, measured from the
+// profile's reference rotations (models before the canonical body). Layout 2: the local
+// rotations of the canonical body (core/retarget/canonical_body.h), from any rig.
+constexpr int kFeatureLayoutProfile = 1;
+constexpr int kFeatureLayoutCanonicalBody = 2;
 
 using FeatureRow = Eigen::Matrix<double, 1, kFeatureDims>;
-
-// One frame reduced to what the features need: canonical local rotations (identity for
-// joints the skeleton lacks) and the root's world pose in meters.
-struct CanonicalFrame {
-  std::array<Eigen::Quaterniond, kNumCanonicalJoints> local;
-  Eigen::Quaterniond root_rotation = Eigen::Quaterniond::Identity();
-  Eigen::Vector3d root_position = Eigen::Vector3d::Zero();  // meters
-};
-
-// Reduces one frame of `motion` (any rate) with the profile binding.
-CanonicalFrame ToCanonicalFrame(const Motion& motion, int frame, const ProfileMatch& match);
 
 // The feature row of frame `cur` given its neighbours; a missing neighbour (clip edge)
 // makes the difference one-sided over one frame, squared to span two frames like the
@@ -87,14 +83,13 @@ CanonicalFrame InterpolateCanonicalFrame(const CanonicalFrame& a, const Canonica
 // and its RESOURCE_EXHAUSTED past kMaxResampledFrames).
 Result<std::vector<CanonicalFrame>> ResampleCanonicalFrames(const std::vector<CanonicalFrame>& frames, double rate);
 
-// Every frame of `motion` reduced with the binding.
-std::vector<CanonicalFrame> ToCanonicalFrames(const Motion& motion, const ProfileMatch& match);
-
-// Features of a whole clip at its own rate (callers resample to kFeatureRate first).
-// Rejects non-finite results with the frame that produced them.
-Result<FeatureSequence> ExtractFeatures(const Motion& motion, const ProfileMatch& match);
+// Features of a whole clip on the canonical body at its own rate (callers resample to
+// kFeatureRate first). Rejects non-finite results with the frame that produced them.
+Result<FeatureSequence> ExtractFeatures(const Motion& motion, const Retargeter& rig,
+                                        std::vector<std::string>* warnings = nullptr);
 
 // Loads nothing and decides nothing: resamples to kFeatureRate when needed, then extracts.
-Result<FeatureSequence> ExtractFeaturesAtModelRate(const Motion& motion, const ProfileMatch& match);
+Result<FeatureSequence> ExtractFeaturesAtModelRate(const Motion& motion, const Retargeter& rig,
+                                                   std::vector<std::string>* warnings = nullptr);
 
 }  // namespace natmo

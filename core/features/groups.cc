@@ -79,11 +79,10 @@ Eigen::MatrixXd SelectColumns(const Eigen::MatrixXd& features, const std::vector
   return out;
 }
 
-bool GroupIsActive(const FeatureGroup& group, const ProfileMatch& match) {
-  if (group.has_root) return true;
+bool GroupIsActive(const FeatureGroup& group, const std::array<bool, kNumCanonicalJoints>& present) {
   for (int c : group.joints)
-    if (match.present(c)) return true;
-  return false;
+    if (!present[c]) return false;
+  return true;
 }
 
 }  // namespace natmo

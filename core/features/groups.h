@@ -8,7 +8,9 @@
 #include <string>
 #include <vector>
 
-#include "core/motion/profile.h"
+#include <array>
+
+#include "core/retarget/canonical_body.h"
 
 namespace natmo {
 
@@ -32,8 +34,8 @@ int FindGroup(std::string_view name);
 // rows x group.columns.size() slice of a T x 151 feature matrix.
 Eigen::MatrixXd SelectColumns(const Eigen::MatrixXd& features, const std::vector<int>& columns);
 
-// A group whose every joint is absent from the skeleton carries no information (its
-// features are constant): its ensemble member is disabled.
-bool GroupIsActive(const FeatureGroup& group, const ProfileMatch& match);
+// A group that reads a joint the rig lacks (its identity rotation is no motion of the
+// body) has its ensemble member off for that rig; the root group is always on.
+bool GroupIsActive(const FeatureGroup& group, const std::array<bool, kNumCanonicalJoints>& present);
 
 }  // namespace natmo

@@ -5,6 +5,15 @@
 
 namespace natmo {
 
+std::string_view SourceFormatName(SourceFormat format) {
+  switch (format) {
+    case SourceFormat::kBvh: return "bvh";
+    case SourceFormat::kAsfAmc: return "asf/amc";
+    case SourceFormat::kUnknown: break;
+  }
+  return "unknown";
+}
+
 int Skeleton::FindJoint(std::string_view joint_name) const {
   for (size_t i = 0; i < joints.size(); ++i)
     if (joints[i].name == joint_name) return static_cast<int>(i);

@@ -22,6 +22,8 @@
 namespace natmo {
 
 enum class SourceFormat { kUnknown, kBvh, kAsfAmc };
+// "bvh", "asf/amc", ... for messages and `natmo inspect`.
+std::string_view SourceFormatName(SourceFormat format);
 
 // One degree of freedom as listed in the source file.
 struct Channel {
@@ -78,6 +80,16 @@ struct Motion {
   std::vector<int> frame_lines;
   // What a reader tolerated and repaired (e.g. a truncated final frame), for the user to see.
   std::vector<std::string> warnings;
+  // Values a reader found non-finite (NaN, infinity: keyframe tools write them when they
+  // SLERP two identical keys), read as 0 and recorded where they stood. Whether one
+  // matters depends on the joint: the retargeting stage refuses those that reach a
+  // canonical joint and warns about the rest (core/retarget/retarget.h).
+  struct NonFiniteValue {
+    int frame = 0;
+    int joint = 0;
+    int line = 0;  // 1-based source line, 0 if unknown
+  };
+  std::vector<NonFiniteValue> nonfinite;
 
   const Eigen::Quaterniond& rotation(int frame, int joint) const {
     return rotations[static_cast<size_t>(frame) * skeleton.joints.size() + joint];

@@ -1,6 +1,11 @@
-// Skeleton profiles: a small JSON file maps a skeleton's joint names onto the paper's
-// 18 canonical joints and the root. Profiles ship embedded (profiles/*.json) and can be
-// loaded from files. A canonical joint may be absent (null) for skeletons that lack it.
+// Skeleton profiles: a small JSON file that says, for one rig, what automatic mapping
+// (core/retarget/joint_mapping.h) cannot: which joint plays a canonical role (a list of
+// candidate names; null: the rig has none; unlisted: automatic), the length of a file unit,
+// and the rig's T-pose where its zero pose is not one (`rest_rotations`: local rotations
+// by joint name). Profiles ship embedded (profiles/*.json) and load from files.
+//
+// Model files of feature layout 1 (before the canonical body) also bind clips through the
+// profile stored in them: its names and `reference_rotations` (ProfileMatch below).
 #pragma once
 
 #include <array>
@@ -11,35 +16,29 @@
 
 #include "core/common/status.h"
 #include "core/motion/motion.h"
+#include "core/retarget/canonical_body.h"
 
 namespace natmo {
-
-// The paper's 18 joints (§3.1), in natmo's fixed feature order. Never reorder: model
-// files index features by this order.
-enum CanonicalJoint : int {
-  kLowerBack, kUpperBack, kThorax, kLowerNeck, kUpperNeck, kHead,
-  kLHumerus, kLRadius, kLWrist, kRHumerus, kRRadius, kRWrist,
-  kLFemur, kLTibia, kLMetatarsal, kRFemur, kRTibia, kRMetatarsal,
-};
-constexpr int kNumCanonicalJoints = 18;
-std::string_view CanonicalJointName(int joint);
-// -1 if `name` is not a canonical joint name.
-int CanonicalJointFromName(std::string_view name);
 
 struct SkeletonProfile {
   std::string name;
   std::string description;
   double meters_per_unit = 0.0;  // 0: take the skeleton's own (ASF units)
-  std::vector<std::string> root_names;
-  // Candidate source-joint names per canonical joint; empty = absent in this skeleton family.
-  std::array<std::vector<std::string>, kNumCanonicalJoints> joint_names;
-  // Rotation each canonical joint is measured from (identity unless the profile says):
-  // features use reference^-1 * local, keeping rotations near identity, on one half-sphere.
+  std::vector<std::string> root_names;  // empty: automatic
+  // Candidate joint names per canonical joint: nullopt = automatic, empty = the rig has none.
+  std::array<std::optional<std::vector<std::string>>, kNumCanonicalJoints> joint_names;
+  // Layout-1 models only: the rotation each canonical joint was measured from
+  // (reference^-1 * local).
   std::array<Eigen::Quaterniond, kNumCanonicalJoints> reference;
+  // The rig's T-pose: local rotations by joint name, for rigs whose zero pose is not one.
+  std::vector<std::pair<std::string, Eigen::Quaterniond>> rest_rotations;
+  // True when the profile lists every canonical joint (or null): a layout-1 binding.
+  bool complete() const;
   std::string json;  // the profile's own text, stored in model files
 };
 
-// A profile bound to one skeleton: which skeleton joint plays each canonical role.
+// A layout-1 binding: which skeleton joint plays each canonical role, by the profile's
+// names alone; features read each joint's own local rotation (reference^-1 * local).
 struct ProfileMatch {
   std::string profile_name;
   int root = -1;
@@ -55,9 +54,13 @@ const std::vector<SkeletonProfile>& BuiltinProfiles();
 // A built-in profile by name, or a profile file by path.
 Result<SkeletonProfile> FindProfile(const std::string& name_or_path);
 
-// Binds `profile` to `skeleton`; NOT_FOUND listing every joint it lacks.
+// Binds a complete `profile` to `skeleton` (layout-1 models, test-set recipes); NOT_FOUND
+// listing every joint it lacks.
 Result<ProfileMatch> MatchProfile(const SkeletonProfile& profile, const Skeleton& skeleton);
 // The first built-in profile that fits; error names the closest profile and its missing joints.
 Result<ProfileMatch> MatchAnyProfile(const Skeleton& skeleton);
+// The built-in profile that carries rest rotations for this skeleton (every joint it names
+// exists), or null: rigs whose zero pose is not a T-pose and whose T-pose natmo ships.
+const SkeletonProfile* BuiltinRestProfile(const Skeleton& skeleton);
 
 }  // namespace natmo

@@ -14,6 +14,8 @@ Motion SampleAt(const Motion& motion, int n, double out_rate, IndexFn src_index)
   out.skeleton = motion.skeleton;
   out.frame_rate = out_rate;
   out.num_frames = n;
+  out.warnings = motion.warnings;
+  out.nonfinite = motion.nonfinite;  // frames and lines of the source, where the reader found them
   const int nj = motion.skeleton.num_joints();
   out.rotations.resize(static_cast<size_t>(n) * nj);
   out.translations.resize(static_cast<size_t>(n) * nj);

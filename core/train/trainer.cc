@@ -7,9 +7,12 @@
 #include <chrono>
 #include <ctime>
 #include <filesystem>
+#include <map>
 #include <mutex>
 #include <set>
 #include <thread>
+
+#include <nlohmann/json.hpp>
 
 #include "core/bundle/bundle_io.h"
 #include "core/common/file_util.h"
@@ -100,6 +103,8 @@ Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, con
     NATMO_ASSIGN_OR_RETURN(SkeletonProfile p, FindProfile(options.profile));
     profile = p;
   }
+  std::vector<std::array<bool, kNumCanonicalJoints>> present(files.size());
+  std::vector<std::string> conventions(files.size());
   std::mutex mu;
   std::atomic<int> done{0};
   const auto start = std::chrono::steady_clock::now();
@@ -116,24 +121,18 @@ Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, con
       loaded[i] = motion.status();
       return Status::Ok();
     }
-    ProfileMatch match;
-    {
-      std::lock_guard<std::mutex> lock(mu);
-      if (!profile) {
-        auto m = MatchAnyProfile(motion->skeleton);
-        if (!m.ok()) {
-          loaded[i] = m.status().WithContext(path);
-          return Status::Ok();
-        }
-        profile = *FindProfile(m->profile_name);
-      }
-    }
-    auto m = MatchProfile(*profile, motion->skeleton);
-    if (!m.ok()) {
-      loaded[i] = m.status().WithContext(path);
+    RetargetOptions ro;
+    ro.profile = profile ? &*profile : nullptr;
+    auto rig = Retargeter::Create(motion->skeleton, ro, &*motion);
+    if (!rig.ok()) {
+      loaded[i] = rig.status().WithContext(path);
       return Status::Ok();
     }
-    auto feats = ExtractFeaturesAtModelRate(*motion, *m);
+    present[i] = rig->present();
+    conventions[i] = rig->mapping().profile.empty() ? rig->mapping().convention : rig->mapping().profile;
+    std::vector<std::string> warnings;
+    auto feats = ExtractFeaturesAtModelRate(*motion, *rig, &warnings);
+    for (const auto& w : warnings) spdlog::warn("{}: {}", path, w);
     if (!feats.ok()) {
       loaded[i] = feats.status().WithContext(path);
       return Status::Ok();
@@ -147,18 +146,19 @@ Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, con
     }
     return Status::Ok();
   };
-  // The first file fixes the profile before threads race for it.
-  NATMO_RETURN_IF_ERROR(load_one(0));
-  NATMO_RETURN_IF_ERROR(ParallelFor(static_cast<int>(files.size()) - 1, options.threads,
-                                    [&](int i) { return load_one(i + 1); }));
+  NATMO_RETURN_IF_ERROR(ParallelFor(static_cast<int>(files.size()), options.threads, load_one));
   std::string all_digests;
   std::vector<TrainingClip> usable;
+  data.present.fill(true);
+  std::map<std::string, int> convention_count;
   for (size_t i = 0; i < files.size(); ++i) {
     if (!loaded[i].ok()) {
       if (!options.skip_bad_files) return loaded[i].status();
       spdlog::warn("skipping {}: {}", files[i], loaded[i].status().ToString());
       continue;
     }
+    for (int c = 0; c < kNumCanonicalJoints; ++c) data.present[c] = data.present[c] && present[i][c];
+    ++convention_count[conventions[i].empty() ? "mixed" : conventions[i]];
     all_digests += digests[i];
     usable.push_back(std::move(loaded[i]).value());
   }
@@ -183,7 +183,18 @@ Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, con
     data.pieces += static_cast<int>(usable[i].features.pieces.size());
     data.clips.push_back(std::move(usable[i]));
   }
-  data.profile = *profile;
+  if (profile) {
+    data.profile = *profile;
+  } else {
+    // A record of the rigs, not a binding: the most common convention ("a+b" for two).
+    std::vector<std::pair<int, std::string>> by_count;
+    for (const auto& [name, n] : convention_count) by_count.emplace_back(-n, name);
+    std::sort(by_count.begin(), by_count.end());
+    data.profile.name = by_count.size() == 1 ? by_count[0].second : by_count[0].second + "+" + by_count[1].second;
+    data.profile.json = nlohmann::json{{"name", data.profile.name},
+                                       {"description", "rigs of the training data, retargeted onto the canonical body"}}
+                            .dump();
+  }
   data.digest = Sha256Hex(all_digests);
   return data;
 }
@@ -216,9 +227,7 @@ std::string MemberName(int id) { return id >= 0 ? FeatureGroups()[id].name : "al
 
 bool MemberActive(const TrainingData& data, int id) {
   if (id < 0) return true;
-  ProfileMatch m;
-  for (int c = 0; c < kNumCanonicalJoints; ++c) m.joints[c] = data.profile.joint_names[c].empty() ? -1 : c;
-  return GroupIsActive(FeatureGroups()[id], m);
+  return GroupIsActive(FeatureGroups()[id], data.present);
 }
 
 // A cheap cost estimate (relative units) for ordering work and the ETA.
@@ -348,7 +357,7 @@ v1::ModelBundle BundleSkeleton(const TrainingData& data, const TrainOptions& o) 
   b.set_profile_json(data.profile.json);
   b.set_frame_rate(kFeatureRate);
   b.set_feature_dims(kFeatureDims);
-  b.set_feature_layout_version(1);
+  b.set_feature_layout_version(kFeatureLayoutCanonicalBody);
   auto* p = b.mutable_provenance();
   p->set_data_digest(data.digest);
   p->set_frames(data.frames);
@@ -443,7 +452,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
                          FitTempoModel(clips, kTempoClusters, bundle->provenance().seed() * 7919 + 17));
   std::vector<int> joints;
   for (int c = 0; c < kNumCanonicalJoints; ++c)
-    if (!data.profile.joint_names[c].empty()) joints.push_back(c);
+    if (data.present[c]) joints.push_back(c);
   CoordinationModel coordination;
   if (auto fitted = FitCoordinationModel(clips, tempo_model, joints, kCoordinationWindowFrames); fitted.ok()) {
     coordination = std::move(fitted).value();

@@ -21,7 +21,12 @@ struct TrainingClip {
 };
 
 struct TrainingData {
+  // The --profile given (its name and text go into the bundle), else a record naming the
+  // rigs' convention ("cmu-asf", "bandai-namco", ...): clips of any rig are retargeted onto
+  // the canonical body either way.
   SkeletonProfile profile;
+  // Canonical joints every clip's rig has: members reading another are not trained.
+  std::array<bool, kNumCanonicalJoints> present{};
   std::vector<TrainingClip> clips;  // the models are fitted to these
   // Natural clips held out of fitting: the normalization, the calibration of natmo's
   // extra scores and the threshold come from them, so that a natural clip the models
@@ -38,7 +43,7 @@ struct TrainingData {
 };
 
 struct LoadOptions {
-  std::string profile;  // name or file; empty = detect from the first file
+  std::string profile;  // name or file: overrides automatic joint mapping; empty = automatic
   MotionFileOptions motion;
   int threads = 2;
   // Files that fail to parse are an error (default) or skipped with a warning.
@@ -50,7 +55,8 @@ struct LoadOptions {
 };
 constexpr int kMinClipsToHoldOut = 100;  // so that at least 20 are held out
 
-// Reads every .bvh/.amc under `roots` (recursive, sorted) with one profile.
+// Reads every motion file under `roots` (recursive, sorted), each retargeted onto the
+// canonical body.
 Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, const LoadOptions& options);
 
 struct TrainOptions {

@@ -20,6 +20,7 @@
 #include "core/features/features.h"
 #include "core/features/groups.h"
 #include "core/motion/bvh.h"
+#include "core/motion/motion_file.h"
 #include "core/train/fit.h"
 #include "core/train/trainer.h"
 #include "tests/fixtures.h"
@@ -129,11 +130,30 @@ BENCHMARK(BM_SldsViterbi)->Args({5, 8})->Args({50, 20})->Unit(benchmark::kMillis
 
 void BM_FeatureExtraction(benchmark::State& state) {
   const Motion m = natmo::testing::SyntheticWalk(1, 3000);
-  auto match = MatchAnyProfile(m.skeleton);
-  for (auto _ : state) benchmark::DoNotOptimize(ExtractFeatures(m, *match));
+  const Retargeter rig = *Retargeter::Create(m.skeleton);
+  for (auto _ : state) benchmark::DoNotOptimize(ExtractFeatures(m, rig));
   state.SetItemsProcessed(state.iterations() * m.num_frames);
 }
 BENCHMARK(BM_FeatureExtraction)->Unit(benchmark::kMillisecond);
+
+// The retargeting stage alone: a rig's frames onto the canonical body (FK of the joints it
+// reads, 18 segment frames). Arg 0: the tests' 19-joint rig; 1: a real CMU ASF clip (31
+// joints; skipped without ../shared/data).
+void BM_RetargetFrames(benchmark::State& state) {
+  Motion m = natmo::testing::SyntheticWalk(1, 3000);
+  if (state.range(0) == 1) {
+    auto real = LoadMotionFile(std::string(NATMO_SHARED_DATA_DIR) + "/cmu/09/09_06-run.amc");
+    if (!real.ok()) {
+      state.SkipWithError("../shared/data is absent");
+      return;
+    }
+    m = std::move(real).value();
+  }
+  const Retargeter rig = *Retargeter::Create(m.skeleton, {}, &m);
+  for (auto _ : state) benchmark::DoNotOptimize(rig.Frames(m));
+  state.SetItemsProcessed(state.iterations() * m.num_frames);
+}
+BENCHMARK(BM_RetargetFrames)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 void BM_ParseBvh(benchmark::State& state) {
   const std::string text = WriteBvh(natmo::testing::SyntheticWalk(2, 3000));
@@ -182,7 +202,7 @@ template <class Score>
 void OfflineClip(benchmark::State& state, Score score) {
   const std::shared_ptr<const Ensemble> ensemble = BenchEnsemble(state.range(0));
   const Motion m = natmo::testing::SyntheticWalk(99, 3000);
-  auto fs = ExtractFeatures(m, *MatchAnyProfile(m.skeleton));
+  auto fs = ExtractFeatures(m, *Retargeter::Create(m.skeleton));
   for (auto _ : state) benchmark::DoNotOptimize(score(*ensemble, *fs));
   state.SetItemsProcessed(state.iterations() * m.num_frames);
 }
@@ -204,8 +224,7 @@ BENCHMARK(BM_HmmEnsembleOfflineVerdict)->Arg(0)->Arg(1)->Unit(benchmark::kMillis
 void BM_HmmEnsembleStreaming(benchmark::State& state) {
   const std::shared_ptr<const Ensemble> ensemble = PaperSizeHmmEnsemble();
   const Motion m = natmo::testing::SyntheticWalk(99, 3000);
-  auto match = MatchAnyProfile(m.skeleton);
-  const std::vector<CanonicalFrame> frames = ToCanonicalFrames(m, *match);
+  const std::vector<CanonicalFrame> frames = natmo::testing::CanonicalFramesOf(m);
   std::vector<StreamScorer::FrameResult> ready;
   for (auto _ : state) {
     StreamScorer scorer(ensemble, m.frame_rate);
@@ -232,8 +251,7 @@ void BM_HmmEnsembleManyStreams(benchmark::State& state) {
   const int streams = static_cast<int>(state.range(0));
   const int batch_size = static_cast<int>(state.range(1));
   const Motion m = natmo::testing::SyntheticWalk(99, 300);
-  auto match = MatchAnyProfile(m.skeleton);
-  const std::vector<CanonicalFrame> frames = ToCanonicalFrames(m, *match);
+  const std::vector<CanonicalFrame> frames = natmo::testing::CanonicalFramesOf(m);
   std::vector<std::vector<StreamScorer::FrameResult>> ready(streams);
   for (auto _ : state) {
     std::vector<std::unique_ptr<StreamScorer>> scorers;

@@ -2,6 +2,7 @@
 // (foreign, newer format, truncated, corrupt, inconsistent) is a clear error. The golden
 // file of each supported format version is loaded and must still score as recorded.
 #include "core/bundle/bundle_io.h"
+#include "core/ensemble/clip_scoring.h"
 
 #include <gtest/gtest.h>
 
@@ -63,7 +64,7 @@ TEST_F(BundleTest, SaveLoadGivesBitIdenticalScores) {
     EXPECT_EQ(a->frame_log_likelihood, b->frame_log_likelihood);
   }
   EXPECT_EQ((*after)->info().version, 3);
-  EXPECT_EQ((*after)->profile().name, "cmu-bvh");
+  EXPECT_EQ((*after)->profile().name, "cmu-asf");  // the training rigs' naming convention
   // No temporary files are left beside it.
   int files = 0;
   for (const auto& e : std::filesystem::directory_iterator(dir_->path())) files += e.is_regular_file();
@@ -179,9 +180,32 @@ TEST_F(BundleTest, TempoAndCoordinationModelsRoundTripAndInconsistentOnesAreData
   expect_data_loss(bad_smoothness, "smoothness calibration");
 }
 
-// tests/golden/bundle-v1.natmo was written by natmo 0.1 (format 1) with
-// NATMO_WRITE_GOLDEN=1; its score of a fixed synthetic clip is recorded beside it.
+// tests/golden/bundle-v1.natmo was written by natmo 0.1 (format 1, feature layout 1: the
+// cmu-bvh profile's joints); its score of a fixed synthetic clip is recorded beside it.
 TEST(GoldenBundleTest, FormatV1StillLoadsAndScoresAsRecorded) {
+  const std::string dir = std::string(NATMO_SOURCE_DIR) + "/tests/golden";
+  const Motion clip = natmo::testing::SyntheticWalk(2024, 120);
+  auto e = LoadEnsembleFile(dir + "/bundle-v1.natmo");
+  ASSERT_TRUE(e.ok()) << e.status().ToString();
+  EXPECT_EQ((*e)->info().name, "golden-v1");
+  EXPECT_FALSE((*e)->canonical_body());
+  auto rig = BindRig(**e, clip);
+  ASSERT_TRUE(rig.ok()) << rig.status().ToString();
+  EXPECT_EQ(rig->rest_source(), RestSource::kLegacy);
+  auto s = ScoreFeatures(**e, *ExtractFeaturesAtModelRate(clip, *rig));
+  ASSERT_TRUE(s.ok());
+  std::ifstream in(dir + "/bundle-v1.score");
+  double expected = 0;
+  in >> expected;
+  // 1e-6: the recorded score predates float scoring (hmm.h states its ~1e-6 precision);
+  // a format or feature regression moves the score by far more.
+  EXPECT_NEAR(s->score, expected, 1e-6 * std::max(1.0, std::abs(expected)));
+}
+
+// tests/golden/bundle-v1-canonical.natmo: format 1, feature layout 2 (the canonical body),
+// written with NATMO_WRITE_GOLDEN=1 when the layout was introduced; it must keep loading
+// and scoring the same clip as recorded, through the retargeting stage.
+TEST(GoldenBundleTest, CanonicalBodyLayoutStillLoadsAndScoresAsRecorded) {
   const std::string dir = std::string(NATMO_SOURCE_DIR) + "/tests/golden";
   const Motion clip = natmo::testing::SyntheticWalk(2024, 120);
   if (std::getenv("NATMO_WRITE_GOLDEN")) {
@@ -194,24 +218,22 @@ TEST(GoldenBundleTest, FormatV1StillLoadsAndScoresAsRecorded) {
     o.states = 3;
     o.fit.max_iterations = 3;
     o.version = 1;
-    o.name = "golden-v1";
+    o.name = "golden-v1-canonical";
     auto b = TrainBundle(*d, o);
     ASSERT_TRUE(b.ok());
-    ASSERT_TRUE(WriteBundleFile(*b, dir + "/bundle-v1.natmo").ok());
-    auto e = BuildEnsemble(*b, "golden");
-    auto s = ScoreFeatures(**e, *ExtractFeaturesAtModelRate(clip, *MatchAnyProfile(clip.skeleton)));
-    std::ofstream(dir + "/bundle-v1.score") << fmt::format("{:.17g}\n", s->score);
+    ASSERT_TRUE(WriteBundleFile(*b, dir + "/bundle-v1-canonical.natmo").ok());
+    auto written = BuildEnsemble(*b, "golden");
+    auto s = ScoreMotion(**written, clip);
+    std::ofstream(dir + "/bundle-v1-canonical.score") << fmt::format("{:.17g}\n", s->score);
   }
-  auto e = LoadEnsembleFile(dir + "/bundle-v1.natmo");
+  auto e = LoadEnsembleFile(dir + "/bundle-v1-canonical.natmo");
   ASSERT_TRUE(e.ok()) << e.status().ToString();
-  EXPECT_EQ((*e)->info().name, "golden-v1");
-  auto s = ScoreFeatures(**e, *ExtractFeaturesAtModelRate(clip, *MatchAnyProfile(clip.skeleton)));
-  ASSERT_TRUE(s.ok());
-  std::ifstream in(dir + "/bundle-v1.score");
+  EXPECT_TRUE((*e)->canonical_body());
+  auto s = ScoreMotion(**e, clip);
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  std::ifstream in(dir + "/bundle-v1-canonical.score");
   double expected = 0;
   in >> expected;
-  // 1e-6: the recorded score predates float scoring (hmm.h states its ~1e-6 precision);
-  // a format or feature regression moves the score by far more.
   EXPECT_NEAR(s->score, expected, 1e-6 * std::max(1.0, std::abs(expected)));
 }
 

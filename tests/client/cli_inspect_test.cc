@@ -29,7 +29,17 @@ TEST(CliInspectTest, JsonDescribesTheClip) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   auto j = nlohmann::json::parse(r.output);
   ASSERT_EQ(j.size(), 1u);
-  EXPECT_EQ(j[0]["profile"], "cmu-bvh");
+  EXPECT_EQ(j[0]["convention"], "cmu-asf");
+  EXPECT_EQ(j[0]["root"]["joint"], "hip");
+  // Which joint became which canonical joint, and by which rule.
+  ASSERT_EQ(j[0]["mapping"].size(), 18u);
+  EXPECT_EQ(j[0]["mapping"][kLFemur]["canonical"], "lfemur");
+  EXPECT_EQ(j[0]["mapping"][kLFemur]["joint"], "lfemur");
+  EXPECT_EQ(j[0]["mapping"][kLFemur]["rule"], "name");
+  EXPECT_EQ(j[0]["mapping"][kLMetatarsal]["joint"], "lfoot");
+  EXPECT_TRUE(j[0]["ignored_joints"].empty());
+  EXPECT_EQ(j[0]["rest_pose"]["source"], "zero pose");
+  EXPECT_NEAR(j[0]["meters_per_unit"].get<double>(), 0.0254 / 0.45, 1e-12);
   EXPECT_EQ(j[0]["frames"], 61);
   EXPECT_EQ(j[0]["frame_rate"], 60.0);
   EXPECT_EQ(j[0]["feature_frames"], 31);
@@ -44,7 +54,8 @@ TEST(CliInspectTest, TextOutputAndHelp) {
   const std::string f = dir.Write("clip.bvh", CmuLikeBvh(10));
   auto r = RunCommand(Binary("client/natmo") + " inspect " + f);
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_NE(r.output.find("profile cmu-bvh"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("lmetatarsal lfoot"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("rest pose   zero pose"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("full_body=72"), std::string::npos) << r.output;
   auto h = RunCommand(Binary("client/natmo") + " inspect --help");
   EXPECT_EQ(h.exit_code, 0);

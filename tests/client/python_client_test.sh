@@ -27,7 +27,7 @@ OUT=$(PYTHONPATH="$BUILD/python" /usr/bin/python3 "$SRC/client/python/score_exam
 RC=$?
 set -e
 echo "$OUT"
-grep -q "model cmu-hmm-ensemble v1 (hmm, profile cmu-asf) default" <<<"$OUT"
+grep -q "model cmu-hmm-ensemble v1 (hmm, profile canonical) default" <<<"$OUT"
 grep -q "FAILED_PRECONDITION: .*wrong skeleton" <<<"$OUT"
 [ "$RC" -eq 2 ]
 echo "python client: ok"

@@ -43,8 +43,7 @@ std::vector<Stream> Streams() {
   const double rates[] = {30.0, 120.0, 60.0};
   for (int s = 0; s < 3; ++s) {
     const Motion m = natmo::testing::SyntheticWalk(40 + s, 90 + 25 * s, rates[s]);
-    auto match = MatchAnyProfile(m.skeleton);
-    out.push_back({rates[s], ToCanonicalFrames(m, *match)});
+    out.push_back({rates[s], natmo::testing::CanonicalFramesOf(m)});
   }
   // Stream 0 turns a joint through 180 degrees: its features cross the hemisphere, and
   // every member's filter restarts there.

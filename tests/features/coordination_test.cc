@@ -17,7 +17,7 @@ namespace natmo {
 namespace {
 
 FeatureSequence Features(const Motion& m) {
-  auto f = ExtractFeaturesAtModelRate(m, *MatchAnyProfile(m.skeleton));
+  auto f = ExtractFeaturesAtModelRate(m, *Retargeter::Create(m.skeleton));
   EXPECT_TRUE(f.ok()) << f.status().ToString();
   return std::move(f).value();
 }

@@ -16,12 +16,10 @@ Skeleton CmuNamedSkeleton() {
   return sk;
 }
 
-ProfileMatch Bind(const Skeleton& sk) {
-  auto p = FindProfile("cmu-asf");
-  EXPECT_TRUE(p.ok());
-  auto m = MatchProfile(*p, sk);
-  EXPECT_TRUE(m.ok()) << m.status().ToString();
-  return *m;
+Retargeter Bind(const Skeleton& sk) {
+  auto rig = Retargeter::Create(sk);
+  EXPECT_TRUE(rig.ok()) << rig.status().ToString();
+  return *rig;
 }
 
 Eigen::Quaterniond RowQuat(const Eigen::MatrixXd& d, int row, int col) {
@@ -126,17 +124,87 @@ TEST(FeaturesTest, HemisphereCrossingSplitsTheSequence) {
       EXPECT_NEAR(p.data(r, kVelocityOffset + 4 * kHead), std::cos(10.0 * M_PI / 180), 1e-12);
 }
 
-TEST(FeaturesTest, AbsentJointsAreIdentityAndTheirGroupsInactive) {
-  const Skeleton sk = CmuNamedSkeleton();
-  ProfileMatch match = Bind(sk);
-  match.joints[kThorax] = -1;
+TEST(FeaturesTest, AMissingThoraxSharesTheUpperBacksRotation) {
+  // The same spine with no thorax joint: upperback's rotation spans both segments and is
+  // shared in equal halves, and the thorax member stays on.
+  Skeleton sk = CmuNamedSkeleton();
+  const int thorax = sk.FindJoint("thorax"), upperback = sk.FindJoint("upperback");
+  std::vector<Joint> joints;
+  for (int j = 0; j < sk.num_joints(); ++j) {
+    if (j == thorax) continue;
+    Joint jt = sk.joints[j];
+    if (jt.parent == thorax) jt.parent = upperback, jt.offset += sk.joints[thorax].offset;
+    if (jt.parent > thorax) --jt.parent;
+    joints.push_back(jt);
+  }
+  sk.joints = joints;
   Motion m = MakeRestMotion(sk, 30.0, 2);
-  m.rotation(0, sk.FindJoint("thorax")) = Eigen::Quaterniond(Eigen::AngleAxisd(1.0, Eigen::Vector3d::UnitX()));
-  auto fs = ExtractFeatures(m, match);
+  const Eigen::Quaterniond bend(Eigen::AngleAxisd(0.6, Eigen::Vector3d::UnitX()));
+  m.rotation(0, sk.FindJoint("upperback")) = m.rotation(1, sk.FindJoint("upperback")) = bend;
+  const Retargeter rig = Bind(sk);
+  EXPECT_EQ(rig.mapping().joints[kThorax].rule, MappingRule::kShared);
+  EXPECT_TRUE(rig.all_present());
+  auto fs = ExtractFeatures(m, rig);
+  ASSERT_TRUE(fs.ok()) << fs.status().ToString();
+  const Eigen::Quaterniond half(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitX()));
+  for (int c : {kUpperBack, kThorax}) {
+    const Eigen::Quaterniond got = RowQuat(fs->pieces[0].data, 0, kRotationOffset + 4 * c);
+    EXPECT_LT(got.angularDistance(half), 1e-9) << CanonicalJointName(c);
+  }
+  EXPECT_TRUE(GroupIsActive(FeatureGroups()[kThorax], rig.present()));
+}
+
+TEST(FeaturesTest, AbsentWristsAreIdentityAndTheMembersReadingThemOff) {
+  Skeleton sk = CmuNamedSkeleton();
+  for (const char* w : {"lwrist", "rwrist"}) {
+    const int j = sk.FindJoint(w);
+    sk.joints[j - 1].end_offset = sk.joints[j].offset;
+    sk.joints.erase(sk.joints.begin() + j);
+    for (auto& jt : sk.joints)
+      if (jt.parent > j) --jt.parent;
+  }
+  Motion m = MakeRestMotion(sk, 30.0, 2);
+  const Retargeter rig = Bind(sk);
+  EXPECT_FALSE(rig.present()[kLWrist]);
+  EXPECT_EQ(rig.mapping().joints[kLWrist].rule, MappingRule::kAbsent);
+  auto fs = ExtractFeatures(m, rig);
   ASSERT_TRUE(fs.ok());
-  EXPECT_DOUBLE_EQ(fs->pieces[0].data(0, kRotationOffset + 4 * kThorax), 1.0);
-  EXPECT_FALSE(GroupIsActive(FeatureGroups()[kThorax], match));
-  EXPECT_TRUE(GroupIsActive(FeatureGroups()[FindGroup("torso_root")], match));
+  EXPECT_DOUBLE_EQ(fs->pieces[0].data(0, kRotationOffset + 4 * kLWrist), 1.0);
+  EXPECT_FALSE(GroupIsActive(FeatureGroups()[kLWrist], rig.present()));
+  EXPECT_FALSE(GroupIsActive(FeatureGroups()[FindGroup("left_arm")], rig.present()));
+  EXPECT_FALSE(GroupIsActive(FeatureGroups()[FindGroup("full_body")], rig.present()));
+  EXPECT_TRUE(GroupIsActive(FeatureGroups()[FindGroup("left_leg")], rig.present()));
+  EXPECT_TRUE(GroupIsActive(FeatureGroups()[FindGroup("root")], rig.present()));
+}
+
+TEST(FeaturesTest, AnExactTPoseRigsCanonicalFeaturesAreItsJointsOwnRotations) {
+  // The tests' rig stands in the canonical T-pose on the canonical axes, so retargeting
+  // leaves each joint's local rotation as it is, but for the hinges' rule: an elbow's or
+  // knee's twist about its own bone moves into the wrist or foot below it. The layout-1
+  // binding (each joint's own rotation, by the cmu-bvh profile's names) is an independent
+  // path to the numbers.
+  const Motion m = natmo::testing::SyntheticWalk(31, 90);
+  const Retargeter rig = Bind(m.skeleton);
+  EXPECT_EQ(rig.rest_source(), RestSource::kZeroPose);
+  EXPECT_NEAR(rig.meters_per_unit(), 0.0254 / 0.45, 1e-12);
+  auto legacy = MatchProfile(*FindProfile("cmu-bvh"), m.skeleton);
+  ASSERT_TRUE(legacy.ok());
+  const Retargeter own = Retargeter::Legacy(*legacy);
+  for (int f = 0; f < m.num_frames; ++f) {
+    const CanonicalFrame a = rig.Frame(m, f), b = own.Frame(m, f);
+    EXPECT_LT(a.root_rotation.angularDistance(b.root_rotation), 1e-12);
+    EXPECT_LT((a.root_position - b.root_position).norm(), 1e-12);
+    for (int c = 0; c < kNumCanonicalJoints; ++c) {
+      if (IsHinge(c) || IsHinge(c - 1)) continue;
+      EXPECT_LT(a.local[c].angularDistance(b.local[c]), 1e-12) << CanonicalJointName(c) << " frame " << f;
+    }
+    for (int c : {kLRadius, kRRadius, kLTibia, kRTibia}) {
+      const Eigen::Vector3d bone = TPoseDirection(c);
+      EXPECT_NEAR(ToUpperHemisphere(a.local[c]).vec().dot(bone), 0.0, 1e-12) << "the hinge keeps no twist";
+      EXPECT_LT((a.local[c] * a.local[c + 1]).angularDistance(b.local[c] * b.local[c + 1]), 1e-12)
+          << "hinge and child together are unchanged";
+    }
+  }
 }
 
 TEST(FeaturesTest, ResamplesToTheModelRate) {

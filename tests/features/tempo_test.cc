@@ -109,7 +109,7 @@ TEST(TempoTest, RoughnessIsAFrequencyAndInterpolatedSlowMotionLacksTheCapturesTo
 }
 
 FeatureSequence Features(const Motion& m) {
-  auto f = ExtractFeaturesAtModelRate(m, *MatchAnyProfile(m.skeleton));
+  auto f = ExtractFeaturesAtModelRate(m, *Retargeter::Create(m.skeleton));
   EXPECT_TRUE(f.ok()) << f.status().ToString();
   return std::move(f).value();
 }

@@ -71,7 +71,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   auto offline = natmo::ScoreMotion(**ensemble, Clip());
   if (offline.ok()) Require(!std::isnan(offline->score), "an accepted model scored NaN offline");
 
-  auto match = natmo::MatchProfile((*ensemble)->profile(), Clip().skeleton);
-  if (match.ok()) (void)natmo::fuzz::StreamInBatches(*ensemble, natmo::ToCanonicalFrames(Clip(), *match), Clip().frame_rate);
+  auto rig = natmo::BindRig(**ensemble, Clip());
+  if (rig.ok()) {
+    auto frames = rig->Frames(Clip());
+    if (frames.ok()) (void)natmo::fuzz::StreamInBatches(*ensemble, *frames, Clip().frame_rate);
+  }
   return 0;
 }

@@ -40,12 +40,12 @@ void WriteSeeds(const std::string& dir) {
   file.mutable_options()->set_member_frames(true);
   std::ofstream(dir + "/bvh.pb", std::ios::binary) << file.SerializeAsString();
 
-  auto frames = natmo::client::FramesFromMotion(walk, Model()->profile());
-  Require(frames.ok(), "seed frames");
+  const auto frames = natmo::testing::CanonicalFramesOf(walk);
+  Require(!frames.empty(), "seed frames");
   natmo::v1::ScoreSequenceRequest structured;
   auto* sm = structured.mutable_clip()->mutable_frames();
   sm->set_frame_rate(walk.frame_rate);
-  for (const auto& f : *frames) *sm->add_frames() = f;
+  for (const auto& f : natmo::client::FramesToProto(frames)) *sm->add_frames() = f;
   std::ofstream(dir + "/frames.pb", std::ios::binary) << structured.SerializeAsString();
   std::fprintf(stderr, "fuzz_request: wrote %s/bvh.pb and %s/frames.pb\n", dir.c_str(), dir.c_str());
 }
@@ -68,18 +68,17 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const natmo::Ensemble& model = *Model();
   natmo::server::Limits limits;
   limits.max_frames = 2000;
-  std::vector<std::string> warnings;
-  auto frames = natmo::server::ClipFrames(request.clip(), model, limits, &warnings);
-  if (!frames.ok()) return 0;
-  Require(frames->size() <= static_cast<size_t>(limits.max_frames), "more 30 Hz frames than the limit lets through");
+  auto clip = natmo::server::ClipFrames(request.clip(), model, limits);
+  if (!clip.ok()) return 0;
+  Require(clip->frames.size() <= static_cast<size_t>(limits.max_frames), "more 30 Hz frames than the limit lets through");
 
-  auto score = natmo::ScoreCanonicalFrames(model, *frames);
+  auto score = natmo::ScoreRiggedClip(model, *clip);
   if (score.ok()) {
     Require(!std::isnan(score->score), "a request scored NaN");
     natmo::v1::ScoreSequenceResponse response;
     natmo::server::FillResponse(model, *score, request.options(), &response);
   }
   // The same frames streamed, as StreamScoreMany steps them.
-  (void)natmo::fuzz::StreamInBatches(Model(), *frames, natmo::kFeatureRate);
+  (void)natmo::fuzz::StreamInBatches(Model(), clip->frames, natmo::kFeatureRate);
   return 0;
 }

@@ -53,8 +53,9 @@ TEST(ProfileTest, MatchesCmuNamesAndReportsMissingJoints) {
 TEST(ProfileTest, BandaiProfileHasAbsentJointsAndReferences) {
   auto p = FindProfile("bandai-namco");
   ASSERT_TRUE(p.ok());
-  EXPECT_TRUE(p->joint_names[kThorax].empty());
-  EXPECT_TRUE(p->joint_names[kUpperNeck].empty());
+  ASSERT_TRUE(p->joint_names[kThorax].has_value());  // null: the rig has none
+  EXPECT_TRUE(p->joint_names[kThorax]->empty());
+  EXPECT_TRUE(p->joint_names[kUpperNeck]->empty());
   EXPECT_GT(std::abs(p->reference[kLFemur].w() - 1.0), 0.5);  // femurs sit near 180 degrees
   EXPECT_DOUBLE_EQ(p->meters_per_unit, 0.01);
 }
@@ -62,8 +63,18 @@ TEST(ProfileTest, BandaiProfileHasAbsentJointsAndReferences) {
 TEST(ProfileTest, ProfileFileErrorsAreClear) {
   EXPECT_NE(ParseProfile("{", "p.json").status().message().find("p.json: profile is not a JSON object"),
             std::string::npos);
-  const std::string missing_joint = R"({"name":"x","root":["r"],"joints":{"head":["h"]}})";
-  EXPECT_NE(ParseProfile(missing_joint, "p.json").status().message().find("joint 'lowerback' is not mapped"),
+  // A user's profile may name some joints and leave the rest to automatic mapping; only a
+  // complete one binds a layout-1 model.
+  const std::string partial = R"({"name":"x","root":["r"],"joints":{"head":["h"],"lwrist":null}})";
+  auto p = ParseProfile(partial, "p.json");
+  ASSERT_TRUE(p.ok()) << p.status().ToString();
+  EXPECT_FALSE(p->joint_names[kLowerBack].has_value());
+  ASSERT_TRUE(p->joint_names[kHead].has_value());
+  EXPECT_EQ(p->joint_names[kHead]->front(), "h");
+  EXPECT_TRUE(p->joint_names[kLWrist]->empty());
+  EXPECT_FALSE(p->complete());
+  EXPECT_NE(ParseProfile(R"({"name":"x","rest_rotations":{"Hips":[0,0,0]}})", "p.json").status().message().find(
+                "p.json: rest rotation of 'Hips' must be [w, x, y, z]"),
             std::string::npos);
   const std::string unknown = R"({"name":"x","root":["r"],"joints":{"elbow":["h"]}})";
   EXPECT_NE(ParseProfile(unknown, "p.json").status().message().find("'elbow' is not one of the 18"),

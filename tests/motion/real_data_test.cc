@@ -29,9 +29,10 @@ int BvhHeaderFrames(const std::string& path) {
 }
 
 void ExpectFiniteFeatures(const Motion& m, const std::string& path) {
-  auto match = MatchAnyProfile(m.skeleton);
-  ASSERT_TRUE(match.ok()) << path << ": " << match.status().ToString();
-  auto fs = ExtractFeaturesAtModelRate(m, *match);
+  auto rig = Retargeter::Create(m.skeleton, {}, &m);
+  ASSERT_TRUE(rig.ok()) << path << ": " << rig.status().ToString();
+  EXPECT_TRUE(rig->all_present()) << path;
+  auto fs = ExtractFeaturesAtModelRate(m, *rig);
   ASSERT_TRUE(fs.ok()) << path << ": " << fs.status().ToString();
   int rows = 0;
   for (const auto& p : fs->pieces) {

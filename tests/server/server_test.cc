@@ -58,16 +58,22 @@ class ServerTest : public ::testing::Test {
     EXPECT_TRUE(WriteBundleFile(b, p).ok());
     return dir.File("models");
   }
-  // The fixture clips as request frames (cmu-bvh), and their frame rate.
+  // A clip as request frames: retargeted onto the canonical body, as the client library
+  // sends a file's frames to a layout-2 model.
+  static Result<std::vector<v1::Frame>> RequestFrames(const Motion& m) {
+    const auto frames = natmo::testing::CanonicalFramesOf(m);
+    if (frames.empty()) return InvalidArgument("the test clip does not retarget");
+    return client::FramesToProto(frames);
+  }
+  // The fixture clips as request frames, and their frame rate.
   static std::vector<std::vector<v1::Frame>> ClipInputs(double* rate) {
-    auto profile = FindProfile("cmu-bvh");
     std::vector<std::vector<v1::Frame>> inputs;
     for (const auto& path : clips_) {
       auto motion = LoadMotionFile(path);
       EXPECT_TRUE(motion.ok()) << motion.status().ToString();
       if (!motion.ok()) return {};
       *rate = motion->frame_rate;
-      inputs.push_back(*client::FramesFromMotion(*motion, *profile));
+      inputs.push_back(*RequestFrames(*motion));
     }
     return inputs;
   }
@@ -105,15 +111,20 @@ TEST_F(ServerTest, ScoreSequenceMatchesOfflineAndReportsMembersAndFrames) {
   EXPECT_EQ(r->frames_size(), r->frames_scored());
   EXPECT_EQ(r->frames(0).member_scores_size(), 26);
   EXPECT_EQ(r->natural(), r->score() >= r->threshold());
-  // Structured frames give the same score as the file.
-  auto profile = FindProfile("cmu-bvh");
+  // Structured frames, retargeted by the client as the model reads them, give the same
+  // score as the file.
+  auto info = c->GetModel({});
+  ASSERT_TRUE(info.ok());
+  EXPECT_EQ(info->feature_layout(), 2);
+  EXPECT_EQ(info->profile(), "canonical");
   auto motion = LoadMotionFile(clips_[0]);
   v1::ScoreSequenceRequest req;
   auto* sm = req.mutable_clip()->mutable_frames();
   sm->set_frame_rate(motion->frame_rate);
-  auto request_frames = client::FramesFromMotion(*motion, *profile);
+  auto request_frames = client::FramesForModel(*motion, *info);
   ASSERT_TRUE(request_frames.ok());
-  for (const auto& fr : *request_frames) *sm->add_frames() = fr;
+  sm->set_profile(request_frames->profile_name);
+  for (const auto& fr : request_frames->frames) *sm->add_frames() = fr;
   auto r2 = c->Score(req);
   ASSERT_TRUE(r2.ok()) << r2.status().ToString();
   EXPECT_NEAR(r2->score(), r->score(), 1e-9);
@@ -175,7 +186,7 @@ TEST_F(ServerTest, ErrorsAreClearAndTheServerKeepsServing) {
     v1::ScoreSequenceRequest few;
     auto* sm = few.mutable_clip()->mutable_frames();
     sm->set_frame_rate(0.1);
-    auto request_frames = client::FramesFromMotion(slow, *FindProfile("cmu-bvh"));
+    auto request_frames = RequestFrames(slow);
     ASSERT_TRUE(request_frames.ok()) << request_frames.status().ToString();
     for (const auto& fr : *request_frames) *sm->add_frames() = fr;
     expect(few, StatusCode::kResourceExhausted, "20 frames at 0.1 Hz are 5701 frames at 30 Hz");
@@ -227,7 +238,6 @@ TEST_F(ServerTest, StreamingAnswersEveryFrameAndAgreesWithUnaryFor64ConcurrentSt
   ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic"});
   ASSERT_GT(server.port(), 0) << server.log();
   auto c = Connect(server);
-  auto profile = FindProfile("cmu-bvh");
   std::vector<double> offline;
   for (const auto& p : clips_) offline.push_back(c->ScoreFile(p)->score());
   std::atomic<int> failures{0};
@@ -240,7 +250,7 @@ TEST_F(ServerTest, StreamingAnswersEveryFrameAndAgreesWithUnaryFor64ConcurrentSt
       start.set_frame_rate(motion->frame_rate);
       auto session = c->OpenStream(start);
       if (!session.ok()) return (void)++failures;
-      auto frames_to_send = client::FramesFromMotion(*motion, *profile);
+      auto frames_to_send = RequestFrames(*motion);
       if (!frames_to_send.ok()) return (void)++failures;
       for (const auto& fr : *frames_to_send)
         if (!(*session)->Send(fr)) return (void)++failures;
@@ -305,7 +315,7 @@ TEST_F(ServerTest, StreamHistoriesShareOneBudget) {
   ASSERT_GT(server.port(), 0) << server.log();
   auto c = Connect(server);
   const Motion long_walk = natmo::testing::SyntheticWalk(5, 4000);  // at 30 Hz
-  auto frames = client::FramesFromMotion(long_walk, *FindProfile("cmu-bvh"));
+  auto frames = RequestFrames(long_walk);
   ASSERT_TRUE(frames.ok()) << frames.status().ToString();
   // Sends the first n frames in one stream; its answers and its final status.
   auto run = [&](size_t n) -> std::pair<int, Status> {
@@ -901,12 +911,11 @@ TEST_F(ServerTest, SigtermDrainsInFlightStreamsAndExitsCleanly) {
   ASSERT_GT(server.port(), 0);
   auto c = Connect(server);
   auto motion = LoadMotionFile(clips_[0]);
-  auto profile = FindProfile("cmu-bvh");
   v1::StreamStart start;
   start.set_frame_rate(30);
   auto session = c->OpenStream(start);
   ASSERT_TRUE(session.ok());
-  const auto all = *client::FramesFromMotion(*motion, *profile);
+  const auto all = *RequestFrames(*motion);
   auto frame = [&](int f) { return all[f]; };
   for (int f = 0; f < 10; ++f) ASSERT_TRUE((*session)->Send(frame(f)));
   server.Signal(SIGTERM);

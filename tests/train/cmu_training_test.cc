@@ -6,6 +6,7 @@
 #include <filesystem>
 
 #include "core/bundle/bundle_io.h"
+#include "core/ensemble/clip_scoring.h"
 #include "core/ensemble/ensemble.h"
 #include "core/features/groups.h"
 #include "core/motion/motion_file.h"
@@ -38,8 +39,9 @@ TEST(CmuTrainingTest, HeldOutTakeIsNaturalAndACorruptedArmIsFlagged) {
 
   auto held = LoadMotionFile(natmo::testing::SharedData("cmu/07/07_12-walk.amc"));
   ASSERT_TRUE(held.ok());
-  auto match = MatchAnyProfile(held->skeleton);
-  auto natural = ScoreFeatures(**ens, *ExtractFeaturesAtModelRate(*held, *match));
+  auto rig = BindRig(**ens, *held);
+  ASSERT_TRUE(rig.ok()) << rig.status().ToString();
+  auto natural = ScoreFeatures(**ens, *ExtractFeaturesAtModelRate(*held, *rig));
   ASSERT_TRUE(natural.ok());
 
   // Corrupt the right arm: the humerus swings wildly at 3 Hz.
@@ -48,7 +50,7 @@ TEST(CmuTrainingTest, HeldOutTakeIsNaturalAndACorruptedArmIsFlagged) {
   for (int f = 0; f < bad.num_frames; ++f)
     bad.rotation(f, rhumerus) = bad.rotation(f, rhumerus) *
                                 Eigen::Quaterniond(Eigen::AngleAxisd(1.2 * std::sin(f * 2 * M_PI * 3 / 120.0), Eigen::Vector3d::UnitZ()));
-  auto corrupted = ScoreFeatures(**ens, *ExtractFeaturesAtModelRate(bad, *match));
+  auto corrupted = ScoreFeatures(**ens, *ExtractFeaturesAtModelRate(bad, *rig));
   ASSERT_TRUE(corrupted.ok());
   EXPECT_LT(corrupted->score, natural->score - 3.0) << "natural " << natural->score;
   EXPECT_LT(corrupted->score, bundle->threshold());

@@ -47,7 +47,8 @@ class TrainerTest : public ::testing::Test {
 
 TEST_F(TrainerTest, LoadsClipsWithTheirProfileAndDigest) {
   EXPECT_EQ(data_.clips.size(), 6u);
-  EXPECT_EQ(data_.profile.name, "cmu-bvh");
+  EXPECT_EQ(data_.profile.name, "cmu-asf");  // the names' convention, a record only
+  for (bool p : data_.present) EXPECT_TRUE(p);
   EXPECT_EQ(data_.frames, 6 * 90 + 7 * (0 + 1 + 2 + 3 + 4 + 5));
   EXPECT_EQ(data_.digest.size(), 64u);
   // Same files, same digest; a changed file, a different one.
