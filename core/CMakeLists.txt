@@ -47,6 +47,7 @@ target_link_libraries(natmo_runtime PUBLIC Eigen3::Eigen fmt::fmt spdlog::spdlog
 natmo_warnings(natmo_runtime)
 
 add_library(natmo_offline
+  eval/foreign_rig.cc
   eval/roc.cc
   eval/testset.cc
   train/fit_common.cc

@@ -279,6 +279,13 @@ std::vector<Channel> BvhChannels(const Skeleton& sk, int j) {
   return out;
 }
 
+// Depth-first order: the order the hierarchy is written in, and so the order a frame's
+// values must follow (a skeleton's own order need only put parents first).
+void DepthFirst(const Skeleton& sk, int j, std::vector<int>* order) {
+  order->push_back(j);
+  for (int c : sk.Children(j)) DepthFirst(sk, c, order);
+}
+
 void WriteJoint(const Skeleton& sk, int j, int depth, std::string* out) {
   const std::string indent(2 * depth, ' ');
   const Joint& joint = sk.joints[j];
@@ -312,11 +319,13 @@ std::string WriteBvh(const Motion& motion) {
   out += fmt::format("MOTION\nFrames: {}\nFrame Time: {:.10g}\n", motion.num_frames, 1.0 / motion.frame_rate);
   std::vector<std::vector<Channel>> channels(sk.num_joints());
   for (int j = 0; j < sk.num_joints(); ++j) channels[j] = BvhChannels(sk, j);
+  std::vector<int> order;
+  DepthFirst(sk, 0, &order);
   std::vector<Axis> axes;
   double angles[3];
   for (int f = 0; f < motion.num_frames; ++f) {
     bool first = true;
-    for (int j = 0; j < sk.num_joints(); ++j) {
+    for (int j : order) {
       axes.clear();
       for (const Channel& ch : channels[j])
         if (ch.kind == Channel::Kind::kRotation) axes.push_back(ch.axis);

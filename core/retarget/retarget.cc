@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+
 #include <algorithm>
 #include <cmath>
 #include <map>
@@ -243,6 +244,9 @@ Result<Retargeter> Retargeter::Create(const Skeleton& sk, const RetargetOptions&
       rt.offset_[c] = Quat::Identity();
       if (!direct[c]) continue;
       // The segment's rest frame: its bone, with the part of its roll axis across the bone.
+      // (For the spine and neck too: frames "upright by definition" would carry each CMU
+      // subject's calibrated spine curve into the rotations, and the full-body member then
+      // scored its own training clips at -3.7.)
       const Vec3 r = (body * rest_dir[c]).normalized(), d = TPoseDirection(c);
       Vec3 ref = TwistReference(c);
       if ((ref - ref.dot(r) * r).norm() < 0.3) ref = c >= kLHumerus && c <= kRWrist ? Vec3::UnitY() : Vec3::UnitZ();

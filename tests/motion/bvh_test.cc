@@ -135,6 +135,40 @@ TEST(BvhTest, RoundTripPreservesEveryValue) {
   EXPECT_EQ(WriteBvh(*again), written);
 }
 
+TEST(BvhTest, WriterFollowsTheHierarchyNotTheJointOrder) {
+  // A skeleton whose joints are not in depth-first order (a root with two chains, listed
+  // breadth first): the file lists the hierarchy depth first, and each frame's values must
+  // follow that order, not the record's.
+  Skeleton sk;
+  sk.source_format = SourceFormat::kBvh;
+  const auto add = [&](const char* name, int parent, Eigen::Vector3d offset) {
+    Joint j;
+    j.name = name;
+    j.parent = parent;
+    j.offset = offset;
+    for (Axis a : {Axis::kZ, Axis::kX, Axis::kY}) j.channels.push_back({Channel::Kind::kRotation, a});
+    if (parent < 0) j.channels.insert(j.channels.begin(), {{Channel::Kind::kTranslation, Axis::kX},
+                                                           {Channel::Kind::kTranslation, Axis::kY},
+                                                           {Channel::Kind::kTranslation, Axis::kZ}});
+    j.end_offset = Eigen::Vector3d(0, 1, 0);
+    sk.joints.push_back(j);
+  };
+  add("root", -1, Eigen::Vector3d::Zero());
+  add("a1", 0, Eigen::Vector3d(1, 0, 0));
+  add("b1", 0, Eigen::Vector3d(-1, 0, 0));
+  add("a2", 1, Eigen::Vector3d(0, 1, 0));
+  add("b2", 2, Eigen::Vector3d(0, 1, 0));
+  Motion m = MakeRestMotion(sk, 30, 2);
+  for (int j = 0; j < 5; ++j)
+    m.rotation(1, j) = Eigen::Quaterniond(Eigen::AngleAxisd(0.1 * (j + 1), Eigen::Vector3d(1, 2, 3).normalized()));
+  auto again = ParseBvh(WriteBvh(m), "order.bvh");
+  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  for (int j = 0; j < 5; ++j) {
+    const int k = again->skeleton.FindJoint(sk.joints[j].name);
+    EXPECT_LT(again->rotation(1, k).angularDistance(m.rotation(1, j)), 1e-9) << sk.joints[j].name;
+  }
+}
+
 struct BadCase {
   const char* name;
   std::string text;
