@@ -14,5 +14,6 @@ void AddInspectCommand(CLI::App& app, int* exit_code);
 void AddRemoteCommands(CLI::App& app, int* exit_code);
 void AddReportCommand(CLI::App& app, int* exit_code);
 void AddBenchLoadCommand(CLI::App& app, int* exit_code);
+void AddRigProfileCommand(CLI::App& app, int* exit_code);
 
 }  // namespace natmo::cli

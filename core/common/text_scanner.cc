@@ -44,6 +44,17 @@ bool ParseDouble(std::string_view token, double* out) {
   return ec == std::errc() && ptr == last && std::isfinite(*out);
 }
 
+bool IsNonFiniteNumber(std::string_view token) {
+  std::string t = ToLower(token);
+  if (!t.empty() && (t[0] == '+' || t[0] == '-')) t.erase(0, 1);
+  static const char* const kSpellings[] = {"nan", "inf", "infinity", "nan(ind)", "nan(snan)", "1.#qnan", "1.#ind",
+                                           "1.#inf", "1.#snan", "#nan", "#inf"};
+  for (const char* k : kSpellings)
+    if (t == k) return true;
+  // "nan(0x7ff8...)" and other payloads.
+  return t.rfind("nan(", 0) == 0 && t.back() == ')';
+}
+
 bool ParseInt(std::string_view token, long long* out) {
   if (token.empty()) return false;
   auto [ptr, ec] = std::from_chars(token.data(), token.data() + token.size(), *out);

@@ -40,6 +40,10 @@ class TextScanner {
 
 // Strict number parsing: the whole token must be a finite number.
 bool ParseDouble(std::string_view token, double* out);
+// True for the spellings tools write for NaN and infinity ("nan", "-nan", "inf",
+// "-Infinity", MSVC's "1.#QNAN", "-1.#IND", "1.#INF", "nan(ind)"), case-insensitive. Frame
+// readers record such values (Motion::nonfinite) instead of refusing the file.
+bool IsNonFiniteNumber(std::string_view token);
 bool ParseInt(std::string_view token, long long* out);
 // Splits on ASCII whitespace.
 std::vector<std::string_view> SplitWhitespace(std::string_view s);

@@ -409,9 +409,13 @@ Result<Motion> ParseAmc(std::string_view text, const std::string& source, const 
     Eigen::Vector3d tr = joint.offset;
     for (size_t c = 0; c < joint.channels.size(); ++c) {
       double v;
-      if (!ParseDouble(t[c + 1], &v))
-        return sc.Error("bone '" + joint.name + "' value " + std::to_string(c + 1) + ": '" + std::string(t[c + 1]) +
-                        "' is not a finite number");
+      if (!ParseDouble(t[c + 1], &v)) {
+        if (!IsNonFiniteNumber(t[c + 1]))
+          return sc.Error("bone '" + joint.name + "' value " + std::to_string(c + 1) + ": '" + std::string(t[c + 1]) +
+                          "' is not a number");
+        v = 0.0;  // recorded: refused later only where it reaches the canonical body
+        m.nonfinite.push_back({m.num_frames - 1, j, sc.line_number()});
+      }
       if (joint.channels[c].kind == Channel::Kind::kTranslation) tr[static_cast<int>(joint.channels[c].axis)] = v;
       else angles.push_back(degrees ? v * angle_scale_deg : v);
     }

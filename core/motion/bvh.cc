@@ -224,6 +224,8 @@ Result<Motion> ParseBvh(std::string_view text, const std::string& source) {
   motion.translations.reserve(static_cast<size_t>(frames) * nj);
   motion.frame_lines.reserve(static_cast<size_t>(frames));
   std::vector<double> values(num_channels);
+  std::vector<int> channel_joint;  // which joint each value belongs to
+  for (int j = 0; j < nj; ++j) channel_joint.insert(channel_joint.end(), sk.joints[j].channels.size(), j);
   std::vector<Axis> axes;
   std::vector<double> angles;
   long long frame = 0;
@@ -236,9 +238,14 @@ Result<Motion> ParseBvh(std::string_view text, const std::string& source) {
       return scanner.Error("frame " + std::to_string(frame) + " has " + std::to_string(toks.size()) +
                            " values; the hierarchy declares " + std::to_string(num_channels) + " channels");
     for (size_t i = 0; i < num_channels; ++i) {
-      if (!ParseDouble(toks[i], &values[i]))
+      if (ParseDouble(toks[i], &values[i])) continue;
+      if (!IsNonFiniteNumber(toks[i]))
         return scanner.Error("frame " + std::to_string(frame) + ", value " + std::to_string(i + 1) + ": '" +
-                             std::string(toks[i]) + "' is not a finite number");
+                             std::string(toks[i]) + "' is not a number");
+      // NaN or infinity: read as 0 and recorded; whether it matters is the joint's affair
+      // (core/retarget/retarget.h refuses it where it reaches the canonical body).
+      values[i] = 0.0;
+      motion.nonfinite.push_back({static_cast<int>(frame), channel_joint[i], scanner.line_number()});
     }
     size_t c = 0;
     for (const Joint& j : sk.joints) {

@@ -331,14 +331,19 @@ class Mapper {
       Assign(&m->root, best, MappingRule::kName, fmt::format("name '{}'", Name(best)));
       return Status::Ok();
     }
-    // The deepest joint under which three substantial chains begin.
-    for (int j = n_ - 1; j >= 0; --j)
-      if (CountLimbBranches(j) >= 3 && (best < 0 || IsAncestor(best, j))) best = j;
+    // The highest joint under which three substantial chains begin (the chest has three
+    // too, the neck and the arms, but below the pelvis).
+    int best_depth = 1 << 30;
+    for (int j = 0; j < n_; ++j) {
+      int depth = 0;
+      for (int a = sk_.joints[j].parent; a >= 0; a = sk_.joints[a].parent) ++depth;
+      if (depth < best_depth && CountLimbBranches(j) >= 3) best = j, best_depth = depth;
+    }
     if (best < 0)
       return NotFound("not a humanoid skeleton: no joint has the three chains of a pelvis below it (two legs and "
                       "a spine), by name (Hips, pelvis, root, ...) or by topology");
     Assign(&m->root, best, MappingRule::kTopology,
-           fmt::format("'{}': the deepest joint with three chains below it", Name(best)));
+           fmt::format("'{}': the highest joint with three chains below it", Name(best)));
     return Status::Ok();
   }
   // Substantial chains that start at or below j's children, counting a child that splits
@@ -707,11 +712,8 @@ class Mapper {
   // thorax. On the neck, a lone neck joint is lowerneck and upperneck; a rig with no neck
   // joint at all has its head joint at the neck's base, and the head's rotation is shared
   // by lowerneck, upperneck and head. A spine with no joint at all stays absent (a rigid
-  // torso has no rotation to share).
+  // torso has no rotation to share). A profile's null says the same as a missing joint.
   void ShareAxialRuns(JointMapping* m) const {
-    const auto declared_absent = [&](int c) {  // by the profile: stays absent
-      return m->joints[c].rule == MappingRule::kAbsent && !m->joints[c].why.empty();
-    };
     const auto share = [&](int c, int with) {
       Assign(&m->joints[c], m->joints[with].joint, MappingRule::kShared,
              fmt::format("shares '{}' with {}", Name(m->joints[with].joint), CanonicalJointName(with)));
@@ -719,14 +721,13 @@ class Mapper {
     int below = -1;
     for (int c : {kLowerBack, kUpperBack, kThorax}) {
       if (m->present(c)) below = c;
-      else if (below >= 0 && !declared_absent(c)) share(c, below);
+      else if (below >= 0) share(c, below);
     }
     if (!m->present(kLowerNeck) && !m->present(kUpperNeck)) {
-      for (int c : {kLowerNeck, kUpperNeck})
-        if (!declared_absent(c)) share(c, kHead);
-    } else if (!m->present(kUpperNeck) && !declared_absent(kUpperNeck)) {
+      for (int c : {kLowerNeck, kUpperNeck}) share(c, kHead);
+    } else if (!m->present(kUpperNeck)) {
       share(kUpperNeck, kLowerNeck);
-    } else if (!m->present(kLowerNeck) && !declared_absent(kLowerNeck)) {
+    } else if (!m->present(kLowerNeck)) {
       share(kLowerNeck, kUpperNeck);
     }
   }

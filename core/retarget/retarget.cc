@@ -121,6 +121,37 @@ bool Retargeter::all_present() const {
 }
 
 Result<Retargeter> Retargeter::Create(const Skeleton& sk, const RetargetOptions& options, const Motion* motion) {
+  std::vector<const Motion*> clips;
+  if (motion && motion->num_frames > 0) clips.push_back(motion);
+  return CreateFromClips(sk, options, clips);
+}
+
+namespace {
+// Evenly spaced (clip, frame) pairs over all clips' frames, at most `most`.
+std::vector<std::pair<const Motion*, int>> SpreadFrames(const std::vector<const Motion*>& clips, int most) {
+  long long total = 0;
+  for (const Motion* m : clips) total += m->num_frames;
+  std::vector<std::pair<const Motion*, int>> out;
+  if (total == 0) return out;
+  const long long n = std::min<long long>(total, most);
+  for (long long i = 0; i < n; ++i) {
+    long long at = i * total / n;
+    for (const Motion* m : clips) {
+      if (at < m->num_frames) {
+        out.emplace_back(m, static_cast<int>(at));
+        break;
+      }
+      at -= m->num_frames;
+    }
+  }
+  return out;
+}
+}  // namespace
+
+Result<Retargeter> Retargeter::CreateFromClips(const Skeleton& sk, const RetargetOptions& options,
+                                               const std::vector<const Motion*>& clips) {
+  const Motion* motion = clips.empty() ? nullptr : clips.front();
+  const auto frames = SpreadFrames(clips, options.sample_frames);
   Retargeter rt;
   const SkeletonProfile* profile = options.profile ? options.profile : BuiltinRestProfile(sk);
   const RestPose rest = ComputeRest(sk, profile);
@@ -228,10 +259,8 @@ Result<Retargeter> Retargeter::Create(const Skeleton& sk, const RetargetOptions&
   const bool has_profile_rest = profile && !profile->rest_rotations.empty();
   // Up to 1,500 frames of the clip, evenly spaced, as the FK slots' world rotations.
   const auto sample_clip = [&] {
-    std::vector<std::vector<Quat>> samples(std::min(motion->num_frames, 1500));
-    for (size_t i = 0; i < samples.size(); ++i)
-      rt.WorldRotations(*motion, static_cast<int>(static_cast<long long>(i) * motion->num_frames / samples.size()),
-                        &samples[i], nullptr);
+    std::vector<std::vector<Quat>> samples(frames.size());
+    for (size_t i = 0; i < samples.size(); ++i) rt.WorldRotations(*frames[i].first, frames[i].second, &samples[i], nullptr);
     return samples;
   };
   if (off.empty()) {
@@ -255,7 +284,7 @@ Result<Retargeter> Retargeter::Create(const Skeleton& sk, const RetargetOptions&
     }
     // The hinges are the body's, not the rest pose's: a clip tells where they are (a
     // profile's T-pose is taken as it stands).
-    if (motion && motion->num_frames >= 2 && !has_profile_rest) {
+    if (frames.size() >= 2 && !has_profile_rest) {
       const std::string notes = rt.RefineRolls(sample_clip(), /*untwist=*/false);
       if (!notes.empty()) rt.rest_detail_ += "; " + notes;
     }
@@ -264,7 +293,7 @@ Result<Retargeter> Retargeter::Create(const Skeleton& sk, const RetargetOptions&
   if (has_profile_rest)
     return FailedPrecondition(fmt::format("the rest rotations of profile '{}' do not give a T- or A-pose: {}",
                                           profile->name, off));
-  if (!motion || motion->num_frames < 2)
+  if (frames.size() < 2)
     return FailedPrecondition(fmt::format(
         "the rig's zero pose is not a T- or A-pose ({}), so natmo needs the clip's motion to find each segment's roll; "
         "score it as a file, or give a profile with rest_rotations",
@@ -279,11 +308,10 @@ Result<Retargeter> Retargeter::Create(const Skeleton& sk, const RetargetOptions&
   const Vec3 lat_root = rest.world[root].conjugate() * lateral;
   Vec3 up_root = Vec3::Zero();
   {
-    const int n = std::min(motion->num_frames, 400);
     std::vector<Vec3> place;
     std::vector<Quat> world;
-    for (int i = 0; i < n; ++i) {
-      ForwardKinematics(*motion, static_cast<int>(static_cast<long long>(i) * motion->num_frames / n), &place, &world);
+    for (const auto& [clip, f] : SpreadFrames(clips, 400)) {
+      ForwardKinematics(*clip, f, &place, &world);
       const auto mid = [&](int a, int b, int fallback) {
         return m.present(a) && m.present(b) ? Vec3(0.5 * (place[m.source(a)] + place[m.source(b)])) : place[fallback];
       };
@@ -308,7 +336,7 @@ Result<Retargeter> Retargeter::Create(const Skeleton& sk, const RetargetOptions&
   axes.col(2) = axes.col(0).cross(axes.col(1));
   rt.body_ = Quat(SnapToAxes(axes)).normalized().conjugate();
   rt.rest_detail_ = fmt::format(
-      "estimated from {} frames of the clip, because the zero pose is not a T- or A-pose ({}); bones from the rig's "
+      "estimated from {} frames of the clip(s), because the zero pose is not a T- or A-pose ({}); bones from the rig's "
       "offsets, rolls from the motion ({}): give a profile with rest_rotations for scores that do not depend on the clip",
       samples.size(), off, notes);
   return rt;
@@ -369,6 +397,27 @@ std::string Retargeter::RefineRolls(const std::vector<std::vector<Quat>>& sample
   std::string out;
   for (const auto& n : notes) out += (out.empty() ? "" : "; ") + n;
   return out;
+}
+
+std::vector<Quat> Retargeter::TPose(const Skeleton& sk, const std::vector<const Motion*>& clips) const {
+  const int n = sk.num_joints();
+  // Which canonical segment frame each rig joint carries (a shared run: its first joint's).
+  std::vector<int> carries(n, -1);
+  for (int c = 0; c < kNumCanonicalJoints; ++c)
+    if (share_count_[c] > 0) carries[mapping_.source(c)] = c;
+  std::vector<std::vector<Quat>> locals(n);
+  for (const auto& [clip, f] : SpreadFrames(clips, 2000))
+    for (int j = 0; j < n; ++j) locals[j].push_back(clip->rotation(f, j));
+  std::vector<Quat> world(n), local(n);
+  for (int j = 0; j < n; ++j) {
+    const Quat parent = sk.joints[j].parent < 0 ? Quat::Identity() : world[sk.joints[j].parent];
+    if (j == mapping_.root.joint) world[j] = body_.conjugate() * root_offset_.conjugate();
+    else if (carries[j] >= 0) world[j] = body_.conjugate() * offset_[carries[j]].conjugate();
+    else world[j] = parent * (locals[j].empty() ? Quat::Identity() : MeanRotation(locals[j]));
+    world[j].normalize();
+    local[j] = (parent.conjugate() * world[j]).normalized();
+  }
+  return local;
 }
 
 void Retargeter::Plan(const Skeleton& sk) {

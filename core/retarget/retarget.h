@@ -38,6 +38,8 @@ struct RetargetOptions {
   // A user's profile: joint names, units, rest rotations. Without one, a built-in profile
   // that carries rest rotations for the skeleton (Bandai-Namco), else automatic mapping.
   const SkeletonProfile* profile = nullptr;
+  // Frames read from the clips to estimate rolls (evenly spaced over all of them).
+  int sample_frames = 1500;
 };
 
 enum class RestSource {
@@ -56,6 +58,14 @@ class Retargeter {
   // O(frames * joints) when estimating.
   static Result<Retargeter> Create(const Skeleton& skeleton, const RetargetOptions& options = {},
                                    const Motion* motion = nullptr);
+  // The same from many clips of one rig (`natmo rig-profile`): rolls from all of them.
+  static Result<Retargeter> CreateFromClips(const Skeleton& skeleton, const RetargetOptions& options,
+                                            const std::vector<const Motion*>& clips);
+  // The rig's T-pose as local rotations of every joint: the pose in which every canonical
+  // segment is in its T-pose frame; joints that play no canonical role keep their mean
+  // rotation over `clips` (a clavicle, a toe). What `natmo rig-profile` writes into a
+  // profile's rest_rotations, so that later clips of the rig bind without estimating.
+  std::vector<Eigen::Quaterniond> TPose(const Skeleton& skeleton, const std::vector<const Motion*>& clips) const;
   // A layout-1 binding (model files before the canonical body): each canonical joint is one
   // skeleton joint's own local rotation, measured from the profile's reference.
   static Retargeter Legacy(const ProfileMatch& match);

@@ -203,7 +203,7 @@ TEST(AsfAmcTest, BadInputIsAClearErrorWithLine) {
   const std::vector<BadCase> cases = {
       {"unknown bone in amc", a, Replace(m, "lower 5 10 -15", "elbow 5 10 -15"), "tiny.amc:11: unknown bone 'elbow'"},
       {"wrong value count", a, Replace(m, "upper -30", "upper -30 4"), "tiny.amc:10: bone 'upper' has 2 values; its ASF dofs are 1"},
-      {"nan in amc", a, Replace(m, "upper -30", "upper nan"), "tiny.amc:10: bone 'upper' value 1: 'nan' is not a finite number"},
+      {"word in amc", a, Replace(m, "upper -30", "upper x"), "tiny.amc:10: bone 'upper' value 1: 'x' is not a number"},
       {"missing bone", a, Replace(m, "upper 90\n", ""), "tiny.amc:4: frame 1: bone 'upper' is missing"},
       {"frame gap", a, Replace(m, "\n2\n", "\n3\n"), "frame number 3 follows 1"},
       {"truncated asf", a.substr(0, a.find("  end\n  begin\n     id 2")), "", "truncated"},

@@ -187,9 +187,7 @@ TEST(BvhTest, BadInputIsAClearErrorWithLine) {
       {"truncated hierarchy", good.substr(0, good.find("JOINT Leg")), "truncated"},
       {"truncated frames", good.substr(0, good.rfind("1.5 2 3")), "small.bvh:33: truncated: the header declares 2 frames, the data holds 1"},
       {"wrong channel count", Replace(good, " 0 0 0 45\n", " 0 0 0\n"), "small.bvh:33: frame 0 has 15 values; the hierarchy declares 16"},
-      {"non-number", Replace(good, "1.5 2 3", "1.5 abc 3"), "small.bvh:34: frame 1, value 2: 'abc' is not a finite number"},
-      {"nan", Replace(good, "1.5 2 3", "1.5 nan 3"), "'nan' is not a finite number"},
-      {"inf", Replace(good, "1.5 2 3", "1.5 2 -inf"), "'-inf' is not a finite number"},
+      {"non-number", Replace(good, "1.5 2 3", "1.5 abc 3"), "small.bvh:34: frame 1, value 2: 'abc' is not a number"},
       {"too many frames", Replace(good, "Frames: 2", "Frames: 1"), "small.bvh:34: more frame data than the 1 frames"},
       {"bad channel", Replace(good, "Zrotation Xrotation Yrotation\n  JOINT", "Zrotation Xrotation Wrotation\n  JOINT"), "small.bvh:5:"},
       {"bad offset", Replace(good, "OFFSET 0 10 0", "OFFSET 0 ten 0"), "small.bvh:8: OFFSET value 'ten'"},
@@ -206,6 +204,20 @@ TEST(BvhTest, BadInputIsAClearErrorWithLine) {
     EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument) << c.name;
     EXPECT_NE(r.status().message().find(c.expect), std::string::npos)
         << c.name << ": got '" << r.status().message() << "'";
+  }
+}
+
+TEST(BvhTest, NonFiniteValuesAreReadAsZeroAndRecorded) {
+  // NaN and infinity, as tools spell them: the file reads, each value recorded with its
+  // frame, joint and line (the retargeting stage decides whether it matters).
+  for (const char* spelling : {"nan", "-nan", "inf", "-Infinity", "1.#QNAN", "-1.#IND", "nan(ind)"}) {
+    auto m = ParseBvh(Replace(kSmallBvh, "1.5 2 3", std::string("1.5 ") + spelling + " 3"), "small.bvh");
+    ASSERT_TRUE(m.ok()) << spelling << ": " << m.status().ToString();
+    ASSERT_EQ(m->nonfinite.size(), 1u) << spelling;
+    EXPECT_EQ(m->nonfinite[0].frame, 1);
+    EXPECT_EQ(m->nonfinite[0].joint, 0);
+    EXPECT_EQ(m->nonfinite[0].line, 34);
+    EXPECT_TRUE(m->Validate().ok());
   }
 }
 

@@ -152,7 +152,8 @@ TEST_F(ServerTest, ErrorsAreClearAndTheServerKeepsServing) {
   const size_t last_line = nan.rfind('\n', nan.size() - 2) + 1;
   nan.replace(last_line, nan.find(' ', last_line) - last_line, "nan");
   bad.mutable_clip()->mutable_file()->set_text(nan);
-  expect(bad, StatusCode::kInvalidArgument, "'nan' is not a finite number");
+  // NaN in the root's position: it reaches the canonical body, so it is refused, by frame and line.
+  expect(bad, StatusCode::kInvalidArgument, "a value is not finite, and the joint moves the canonical body");
   // Wrong skeleton.
   Skeleton other;
   Joint j;
