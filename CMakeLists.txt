@@ -49,6 +49,12 @@ find_package(ZLIB REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(GRPCPP REQUIRED IMPORTED_TARGET grpc++)
 find_program(GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
+# Motion-file readers (core/motion): FBX and Collada, glTF, AMASS .npz archives. libzip by
+# pkg-config: Debian's CMake package names its command-line tools, which libzip-dev does
+# not install.
+find_package(assimp 5 REQUIRED)
+find_path(TINYGLTF_INCLUDE_DIR tiny_gltf.h REQUIRED)  # libtinygltf-dev: its header only (core/motion/tinygltf_impl.cc)
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 
 if(NATMO_ARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   add_compile_options(-march=${NATMO_ARCH})

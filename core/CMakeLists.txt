@@ -20,6 +20,13 @@ add_library(natmo_runtime
   motion/profile.cc
   motion/resample.cc
   motion/motion_file.cc
+  motion/reader.cc
+  motion/scene_motion.cc
+  motion/gltf_reader.cc
+  motion/tinygltf_impl.cc
+  motion/assimp_reader.cc
+  motion/npy.cc
+  motion/npz_reader.cc
   motion/transition.cc
   retarget/canonical_body.cc
   retarget/joint_mapping.cc
@@ -43,7 +50,7 @@ add_library(natmo_runtime
 )
 target_include_directories(natmo_runtime PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(natmo_runtime PUBLIC Eigen3::Eigen fmt::fmt spdlog::spdlog natmo_bundle_proto Threads::Threads
-  PRIVATE nlohmann_json::nlohmann_json OpenSSL::Crypto)
+  PRIVATE nlohmann_json::nlohmann_json OpenSSL::Crypto assimp::assimp PkgConfig::LIBZIP)
 natmo_warnings(natmo_runtime)
 
 add_library(natmo_offline
@@ -62,6 +69,9 @@ add_library(natmo_offline
 target_link_libraries(natmo_offline PUBLIC natmo_runtime Threads::Threads PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(natmo_offline PRIVATE NATMO_VERSION="${PROJECT_VERSION}")
 natmo_warnings(natmo_offline)
+
+# tinygltf's implementation is third-party code: its warnings are not natmo's.
+set_source_files_properties(motion/tinygltf_impl.cc PROPERTIES COMPILE_OPTIONS "-w")
 
 # Never a unity build (CMakeLists.txt): compiled together, the numeric sources inline
 # into each other differently and training's last bits (and the default model's bytes) move.

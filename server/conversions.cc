@@ -86,8 +86,12 @@ Result<RiggedClip> ClipFrames(const v1::Clip& clip, const Ensemble& ensemble, co
   if (clip.has_file()) {
     const auto& file = clip.file();
     const std::string name = file.name().empty() ? "<request>" : file.name();
-    NATMO_ASSIGN_OR_RETURN(const double rate, RateOrDefault(file.amc_frame_rate(), 120.0, name + ": amc_frame_rate"));
-    NATMO_ASSIGN_OR_RETURN(Motion m, ParseMotionText(file.format(), file.text(), file.asf_text(), rate, name));
+    ReadOptions ro;
+    NATMO_ASSIGN_OR_RETURN(ro.amc_frame_rate, RateOrDefault(file.amc_frame_rate(), 120.0, name + ": amc_frame_rate"));
+    ro.asf_text = file.asf_data().empty() ? file.asf_text() : file.asf_data();
+    ro.animation = file.animation();
+    NATMO_ASSIGN_OR_RETURN(Motion m, ParseMotionBytes(file.format(), file.data().empty() ? file.text() : file.data(), ro,
+                                                      name));
     NATMO_RETURN_IF_ERROR(CheckFrameLimit(name + ": ", m.num_frames, m.frame_rate, limits));
     auto rigged = PrepareMotion(ensemble, m);
     if (!rigged.ok()) return rigged.status().WithContext(name);

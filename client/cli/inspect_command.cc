@@ -25,6 +25,7 @@ struct InspectOptions {
   MotionFileOptions motion;
   std::string profile;
   bool json = false;
+  bool tree = false;
 };
 
 Result<nlohmann::json> Inspect(const std::string& path, const InspectOptions& o) {
@@ -46,6 +47,10 @@ Result<nlohmann::json> Inspect(const std::string& path, const InspectOptions& o)
   j["file"] = path;
   j["format"] = SourceFormatName(sk.source_format);
   j["skeleton"] = {{"name", sk.name}, {"joints", sk.num_joints()}};
+  nlohmann::json hierarchy = nlohmann::json::array();
+  for (const auto& joint : sk.joints)
+    hierarchy.push_back({{"name", joint.name}, {"parent", joint.parent >= 0 ? nlohmann::json(sk.joints[joint.parent].name) : nlohmann::json(nullptr)}});
+  j["hierarchy"] = hierarchy;
   j["convention"] = map.convention;
   j["profile"] = map.profile;
   j["root"] = {{"joint", joint_name(map.root.joint)}, {"rule", MappingRuleName(map.root.rule)}, {"why", map.root.why}};
@@ -89,13 +94,25 @@ Result<nlohmann::json> Inspect(const std::string& path, const InspectOptions& o)
   return j;
 }
 
-void PrintText(const nlohmann::json& j) {
+void PrintTree(const nlohmann::json& hierarchy, const nlohmann::json& parent, int depth) {
+  for (const auto& joint : hierarchy)
+    if (joint["parent"] == parent) {
+      fmt::print("    {}{}\n", std::string(2 * depth, ' '), joint["name"].get<std::string>());
+      PrintTree(hierarchy, joint["name"], depth + 1);
+    }
+}
+
+void PrintText(const nlohmann::json& j, bool tree) {
   const auto str = [](const nlohmann::json& v) { return v.is_null() ? std::string("-") : v.get<std::string>(); };
   fmt::print("{}\n", j["file"].get<std::string>());
   fmt::print("  format      {}\n  skeleton    '{}' ({} joints){}{}\n", j["format"].get<std::string>(),
              j["skeleton"]["name"].get<std::string>(), j["skeleton"]["joints"].get<int>(),
              j["convention"].get<std::string>().empty() ? "" : ", names like " + j["convention"].get<std::string>(),
              j["profile"].get<std::string>().empty() ? "" : ", profile " + j["profile"].get<std::string>());
+  if (tree) {
+    fmt::print("  hierarchy\n");
+    PrintTree(j["hierarchy"], nullptr, 0);
+  }
   fmt::print("  root        {:<22} {:<9} {}\n", str(j["root"]["joint"]), j["root"]["rule"].get<std::string>(),
              j["root"]["why"].get<std::string>());
   for (const auto& m : j["mapping"])
@@ -133,6 +150,7 @@ void AddInspectCommand(CLI::App& app, int* exit_code) {
   AddMotionFileOptions(cmd, &opts->motion);
   cmd->add_option("--profile", opts->profile, "Skeleton profile name or file: overrides automatic joint mapping");
   cmd->add_flag("--json", opts->json, "Print JSON (one array of objects)");
+  cmd->add_flag("--tree", opts->tree, "Show the skeleton's hierarchy too");
   cmd->callback([opts, exit_code] {
     nlohmann::json all = nlohmann::json::array();
     for (const auto& f : opts->files) {
@@ -144,7 +162,7 @@ void AddInspectCommand(CLI::App& app, int* exit_code) {
         continue;
       }
       if (opts->json) all.push_back(*r);
-      else PrintText(*r);
+      else PrintText(*r, opts->tree);
     }
     if (opts->json) std::cout << all.dump(2) << "\n";
   });

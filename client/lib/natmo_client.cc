@@ -4,6 +4,7 @@
 
 #include "core/common/file_util.h"
 #include "core/common/text_scanner.h"
+#include "core/motion/reader.h"
 #include "core/features/features.h"
 #include "core/ensemble/clip_scoring.h"
 #include "core/retarget/retarget.h"
@@ -33,14 +34,16 @@ Status FromGrpcStatus(const grpc::Status& s) {
 Result<v1::Clip> ClipFromFile(const std::string& path, const std::string& asf_path, double amc_rate) {
   v1::Clip clip;
   auto* f = clip.mutable_file();
-  const std::string ext = ToLower(fs::path(path).extension().string());
-  NATMO_ASSIGN_OR_RETURN(std::string text, ReadFile(path, size_t{1} << 30));
-  f->set_text(std::move(text));
+  const MotionReader* reader = ReaderForPath(path);
+  if (!reader)
+    return InvalidArgument(path + ": unknown motion file type '" + fs::path(path).extension().string() +
+                           "' (natmo reads " + ReaderExtensions() + ")");
+  // Bytes, not text: a file need not be UTF-8 (a Latin-1 BVH, a binary FBX).
+  NATMO_ASSIGN_OR_RETURN(std::string bytes, ReadFile(path, size_t{1} << 30));
+  f->set_data(std::move(bytes));
   f->set_name(path);
-  if (ext == ".bvh") {
-    f->set_format("bvh");
-  } else if (ext == ".amc") {
-    f->set_format("amc");
+  f->set_format(std::string(reader->format()));
+  if (reader->format() == "amc") {
     f->set_amc_frame_rate(amc_rate);
     std::string asf = asf_path;
     if (asf.empty()) {
@@ -52,10 +55,8 @@ Result<v1::Clip> ClipFromFile(const std::string& path, const std::string& asf_pa
         }
       if (asf.empty()) return NotFound(path + ": no .asf skeleton beside it (give one with --asf)");
     }
-    NATMO_ASSIGN_OR_RETURN(std::string asf_text, ReadFile(asf, size_t{1} << 26));
-    f->set_asf_text(std::move(asf_text));
-  } else {
-    return InvalidArgument(path + ": unknown motion file type '" + ext + "' (.bvh or .amc)");
+    NATMO_ASSIGN_OR_RETURN(std::string asf_bytes, ReadFile(asf, size_t{1} << 26));
+    f->set_asf_data(std::move(asf_bytes));
   }
   return clip;
 }

@@ -7,6 +7,7 @@
 #include <unordered_map>
 
 #include "core/common/text_scanner.h"
+#include "core/motion/readers.h"
 
 namespace natmo {
 namespace {
@@ -522,6 +523,27 @@ Result<std::string> WriteAmc(const Motion& m) {
     }
   }
   return out;
+}
+
+}  // namespace natmo
+
+namespace natmo {
+namespace {
+class Amc final : public MotionReader {
+ public:
+  std::string_view format() const override { return "amc"; }
+  std::vector<std::string_view> extensions() const override { return {".amc"}; }
+  Result<Motion> Read(std::string_view bytes, const ReadOptions& o, const std::string& source) const override {
+    if (o.asf_text.empty()) return InvalidArgument(source + ": AMC motion needs its ASF skeleton");
+    NATMO_ASSIGN_OR_RETURN(Skeleton sk, ParseAsf(o.asf_text, source + " (asf)"));
+    return ParseAmc(bytes, source, sk, o.amc_frame_rate);
+  }
+};
+}  // namespace
+
+const MotionReader& AmcReader() {
+  static const Amc reader;
+  return reader;
 }
 
 }  // namespace natmo

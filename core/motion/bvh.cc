@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "core/common/text_scanner.h"
+#include "core/motion/readers.h"
 
 namespace natmo {
 namespace {
@@ -350,6 +351,25 @@ std::string WriteBvh(const Motion& motion) {
     out += "\n";
   }
   return out;
+}
+
+}  // namespace natmo
+
+namespace natmo {
+namespace {
+class Bvh final : public MotionReader {
+ public:
+  std::string_view format() const override { return "bvh"; }
+  std::vector<std::string_view> extensions() const override { return {".bvh"}; }
+  Result<Motion> Read(std::string_view bytes, const ReadOptions&, const std::string& source) const override {
+    return ParseBvh(bytes, source);
+  }
+};
+}  // namespace
+
+const MotionReader& BvhReader() {
+  static const Bvh reader;
+  return reader;
 }
 
 }  // namespace natmo

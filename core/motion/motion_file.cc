@@ -7,6 +7,7 @@
 #include "core/common/text_scanner.h"
 #include "core/motion/asf_amc.h"
 #include "core/motion/bvh.h"
+#include "core/motion/reader.h"
 
 namespace fs = std::filesystem;
 
@@ -33,40 +34,41 @@ Result<std::string> FindAsfBeside(const std::string& amc_path) {
 
 }  // namespace
 
-bool IsMotionFile(const std::string& path) {
-  const std::string ext = Extension(path);
-  return ext == ".bvh" || ext == ".amc";
-}
+bool IsMotionFile(const std::string& path) { return ReaderForPath(path) != nullptr; }
 
-Result<Motion> ParseMotionText(const std::string& format, std::string_view text, std::string_view asf_text,
-                               double amc_frame_rate, const std::string& source) {
-  const std::string f = ToLower(format);
-  if (f == "bvh") return ParseBvh(text, source);
-  if (f == "amc") {
-    if (asf_text.empty()) return InvalidArgument(source + ": AMC motion needs its ASF skeleton text");
-    NATMO_ASSIGN_OR_RETURN(Skeleton sk, ParseAsf(asf_text, source + " (asf)"));
-    return ParseAmc(text, source, sk, amc_frame_rate);
-  }
-  return InvalidArgument(source + ": unknown motion format '" + format + "' (bvh or amc)");
+Result<Motion> ParseMotionBytes(std::string_view format, std::string_view bytes, const ReadOptions& options,
+                                const std::string& source) {
+  const MotionReader* reader = format.empty() ? ReaderForPath(source) : ReaderForFormat(format);
+  if (!reader)
+    return InvalidArgument(source + ": " +
+                           (format.empty() ? "no format given and the name has no extension natmo reads"
+                                           : "unknown motion format '" + std::string(format) + "'") +
+                           " (formats: " + ReaderFormats() + ")");
+  return reader->Read(bytes, options, source);
 }
 
 Result<Motion> LoadMotionFile(const std::string& path, const MotionFileOptions& options) {
-  const std::string ext = Extension(path);
-  if (ext == ".bvh") {
-    NATMO_ASSIGN_OR_RETURN(std::string text, ReadFile(path, options.max_bytes));
-    return ParseBvh(text, path);
-  }
-  if (ext == ".amc") {
+  const MotionReader* reader = ReaderForPath(path);
+  if (!reader)
+    return InvalidArgument(path + ": unknown motion file type '" + Extension(path) + "' (natmo reads " +
+                           ReaderExtensions() + ")");
+  ReadOptions ro;
+  ro.amc_frame_rate = options.amc_frame_rate;
+  ro.animation = options.animation;
+  ro.sample_rate = options.sample_rate;
+  std::string asf_text;
+  if (reader->format() == "amc") {
     std::string asf = options.asf_path;
     if (asf.empty()) {
       NATMO_ASSIGN_OR_RETURN(asf, FindAsfBeside(path));
     }
-    NATMO_ASSIGN_OR_RETURN(std::string asf_text, ReadFile(asf, options.max_bytes));
-    NATMO_ASSIGN_OR_RETURN(Skeleton sk, ParseAsf(asf_text, asf));
-    NATMO_ASSIGN_OR_RETURN(std::string text, ReadFile(path, options.max_bytes));
-    return ParseAmc(text, path, sk, options.amc_frame_rate);
+    NATMO_ASSIGN_OR_RETURN(asf_text, ReadFile(asf, options.max_bytes));
+    // An ASF's errors name the ASF file.
+    NATMO_RETURN_IF_ERROR(ParseAsf(asf_text, asf).status());
+    ro.asf_text = asf_text;
   }
-  return InvalidArgument(path + ": unknown motion file type '" + ext + "' (natmo reads .bvh and .amc)");
+  NATMO_ASSIGN_OR_RETURN(std::string bytes, ReadFile(path, options.max_bytes));
+  return reader->Read(bytes, ro, path);
 }
 
 Result<std::vector<std::string>> FindMotionFiles(const std::vector<std::string>& paths) {

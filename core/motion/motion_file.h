@@ -1,10 +1,12 @@
-// Loading a motion file by its extension: .bvh, or .amc with its .asf.
+// Loading a motion file by its extension, through its format's reader (core/motion/reader.h):
+// .bvh, .amc with its .asf, .fbx, .gltf / .glb, .dae, .npz (AMASS).
 #pragma once
 
 #include <string>
 
 #include "core/common/status.h"
 #include "core/motion/motion.h"
+#include "core/motion/reader.h"
 
 namespace natmo {
 
@@ -13,16 +15,22 @@ struct MotionFileOptions {
   std::string asf_path;
   // For .amc, which carries no rate: the capture rate (the CMU database is 120 Hz).
   double amc_frame_rate = 120.0;
+  // For files with several animations (FBX, glTF, Collada): a name or index; empty = the first.
+  std::string animation;
+  // For keyframed files: frames per second to sample at (0: the file's; ReadOptions).
+  double sample_rate = 0.0;
   size_t max_bytes = size_t{1} << 30;
 };
 
 Result<Motion> LoadMotionFile(const std::string& path, const MotionFileOptions& options = {});
 
-// The same from bytes in memory (e.g. a request): format "bvh" or "amc" (then asf_text is needed).
-Result<Motion> ParseMotionText(const std::string& format, std::string_view text, std::string_view asf_text,
-                               double amc_frame_rate, const std::string& source);
+// The same from bytes in memory (a request): `format` names the reader ("bvh", "fbx",
+// ...), empty = by `source`'s extension; AMC needs options.asf_text. INVALID_ARGUMENT
+// naming `source` for an unknown format.
+Result<Motion> ParseMotionBytes(std::string_view format, std::string_view bytes, const ReadOptions& options,
+                                const std::string& source);
 
-// True for extensions LoadMotionFile reads (.bvh, .amc; case-insensitive).
+// True for extensions LoadMotionFile reads (every reader's; case-insensitive).
 bool IsMotionFile(const std::string& path);
 
 // Every motion file under `dirs` (recursive), sorted; files are returned as given.

@@ -57,6 +57,12 @@ Eigen::Vector3d HingeAxis(int joint);
 inline bool IsHinge(int joint) {
   return joint == kLRadius || joint == kRRadius || joint == kLTibia || joint == kRTibia;
 }
+// True for the feet: their roll about their own bone (inversion, eversion) is dropped.
+// CMU's skeletons give the ankle two degrees of freedom (`dof rx rz`) and no such roll, so a
+// model trained on them finds every 3-DOF ankle unlikely: on Bandai-Namco, Meredith (PyMO)
+// and ProAnimationBank walks the foot members scored -6 to -11 with it, -1 to -4 without.
+// The cost: an ankle rolled over by a glitch is not seen.
+inline bool DropsRoll(int joint) { return joint == kLMetatarsal || joint == kRMetatarsal; }
 
 // The chain of joints from the root up the spine to the head, in order.
 constexpr std::array<int, 6> kAxialChain = {kLowerBack, kUpperBack, kThorax, kLowerNeck, kUpperNeck, kHead};

@@ -457,7 +457,9 @@ void Retargeter::Plan(const Skeleton& sk) {
   }
   // The hinges' twist moves into a child that is there to take it.
   move_twist_.fill(false);
-  for (int c : {kLRadius, kRRadius, kLTibia, kRTibia}) move_twist_[c] = mapping_.present(c) && mapping_.present(c + 1);
+  // Feet drop theirs (DropsRoll).
+  for (int c = 0; c < kNumCanonicalJoints; ++c)
+    move_twist_[c] = mapping_.present(c) && ((IsHinge(c) && mapping_.present(c + 1)) || DropsRoll(c));
 }
 
 Retargeter Retargeter::Legacy(const ProfileMatch& match) {
@@ -532,8 +534,8 @@ void Retargeter::Compose(const std::vector<Quat>& w, CanonicalFrame* cf, std::ar
     Quat rel = (parent.conjugate() * full).normalized();
     if (k == 1) {
       if (move_twist_[c]) {
-        // Swing-twist about the hinge's own bone: the twist goes on to the child, whose
-        // frame is taken relative to this one's swing alone.
+        // Swing-twist about the segment's own bone: a hinge's twist goes on to the child,
+        // whose frame is taken relative to this one's swing alone; a foot's is dropped.
         const Vec3 d = TPoseDirection(c);
         const Quat h = ToUpperHemisphere(rel);
         Quat twist(h.w(), 0, 0, 0);

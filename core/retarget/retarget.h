@@ -120,7 +120,8 @@ class Retargeter {
   // How many canonical joints (this one and those after it on the axial chain) read one rig
   // joint and share its rotation; 0 for the others of such a run and for absent joints.
   std::array<int, kNumCanonicalJoints> share_count_{};
-  // Hinges whose twist moves into their child (the child is present).
+  // Segments that keep only their swing: hinges whose twist moves into their (present)
+  // child, and the feet, whose roll is dropped.
   std::array<bool, kNumCanonicalJoints> move_twist_{};
   // FK plan: the joints frames need, parents first, with their parent's slot (-1: none).
   std::vector<int> fk_joints_, fk_parent_slot_;

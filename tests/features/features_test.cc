@@ -201,8 +201,15 @@ TEST(FeaturesTest, AnExactTPoseRigsCanonicalFeaturesAreItsJointsOwnRotations) {
     for (int c : {kLRadius, kRRadius, kLTibia, kRTibia}) {
       const Eigen::Vector3d bone = TPoseDirection(c);
       EXPECT_NEAR(ToUpperHemisphere(a.local[c]).vec().dot(bone), 0.0, 1e-12) << "the hinge keeps no twist";
-      EXPECT_LT((a.local[c] * a.local[c + 1]).angularDistance(b.local[c] * b.local[c + 1]), 1e-12)
-          << "hinge and child together are unchanged";
+    }
+    // The forearm's twist is the wrist's now: forearm and wrist together are unchanged.
+    for (int c : {kLRadius, kRRadius})
+      EXPECT_LT((a.local[c] * a.local[c + 1]).angularDistance(b.local[c] * b.local[c + 1]), 1e-12);
+    // A foot keeps no roll about its own bone; shin and foot together point the foot as before.
+    for (int c : {kLTibia, kRTibia}) {
+      const Eigen::Vector3d foot = TPoseDirection(c + 1);
+      EXPECT_NEAR(ToUpperHemisphere(a.local[c + 1]).vec().dot(foot), 0.0, 1e-12) << "the foot keeps no roll";
+      EXPECT_LT(((a.local[c] * a.local[c + 1]) * foot - (b.local[c] * b.local[c + 1]) * foot).norm(), 1e-12);
     }
   }
 }

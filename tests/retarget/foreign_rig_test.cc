@@ -152,9 +152,13 @@ TEST(ForeignRigTest, TheSameMotionOnFourRigsGivesTheSameFeaturesAndScores) {
         if (reads_merged) continue;
         const double d = std::abs(score->sequence.members[i].normalized - original_score->sequence.members[i].normalized);
         worst_member = std::max(worst_member, d);
-        if (exact) EXPECT_LT(d, 0.05) << m.name;
+        if (exact) {
+          EXPECT_LT(d, 0.05) << m.name;
+        }
       }
-      if (exact && merged.empty()) EXPECT_NEAR(score->score, original_score->score, 0.05);
+      if (exact && merged.empty()) {
+        EXPECT_NEAR(score->score, original_score->score, 0.05);
+      }
       std::printf("%-22s %-28s positions %.1e  %s %.2e  members %.3f  verdict %+.3f vs %+.3f %s\n", clip + 4,
                   std::string(ForeignRigName(kind)).c_str(), worst_position, exact ? "features" : "mean deg", worst,
                   worst_member, score->score, original_score->score, joints.c_str());

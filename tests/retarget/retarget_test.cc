@@ -49,7 +49,9 @@ TEST(RetargetTest, TheCmuStyleWalkReadsAndMapsByName) {
     const CanonicalFrame cf = rig->Frame(walk, f);
     for (int c : {kLTibia, kRTibia, kLRadius, kRRadius}) {
       const Eigen::AngleAxisd aa(ToUpperHemisphere(cf.local[c]));
-      if (aa.angle() > 0.05) EXPECT_GT(aa.axis().dot(HingeAxis(c)), 0.999) << CanonicalJointName(c);
+      if (aa.angle() > 0.05) {
+        EXPECT_GT(aa.axis().dot(HingeAxis(c)), 0.999) << CanonicalJointName(c);
+      }
     }
   }
 }
@@ -67,10 +69,13 @@ TEST(RetargetTest, TheSameWalkOnFourRigsGivesItsRotations) {
     for (int c = 0; c < kNumCanonicalJoints; ++c) {
       if (std::find(merged.begin(), merged.end(), c) != merged.end()) continue;
       const double deg = MaxAngleDeg(rig_motion, *rig, walk, original, c);
-      if (kind != ForeignRig::kUnrealJointOriented) EXPECT_LT(deg, 1e-5) << CanonicalJointName(c);
-      // A joint-oriented zero pose: the hinges' swing is exact (the upper limbs' rolls come
-      // from them); the rest is estimated.
-      else if (IsHinge(c)) EXPECT_LT(deg, 1e-4) << CanonicalJointName(c);
+      if (kind != ForeignRig::kUnrealJointOriented) {
+        EXPECT_LT(deg, 1e-5) << CanonicalJointName(c);
+      } else if (IsHinge(c)) {
+        // A joint-oriented zero pose: the hinges' swing is exact (the upper limbs' rolls come
+        // from them); the rest is estimated.
+        EXPECT_LT(deg, 1e-4) << CanonicalJointName(c);
+      }
     }
   }
 }
