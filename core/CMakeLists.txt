@@ -11,6 +11,7 @@ add_library(natmo_runtime
   common/status.cc
   common/rotation.cc
   common/text_scanner.cc
+  common/utf8.cc
   common/file_util.cc
   common/fork_join.cc
   common/clamped_exp.cc

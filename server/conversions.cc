@@ -4,6 +4,7 @@
 
 #include <cmath>
 
+#include "core/common/utf8.h"
 #include "core/features/groups.h"
 #include "core/motion/motion_file.h"
 #include "core/motion/resample.h"
@@ -158,7 +159,7 @@ void FillResponse(const Ensemble& e, const ClipScore& s, const v1::ScoreOptions&
   for (int f : s.flagged) out->add_flagged(e.members()[f].name);
   out->set_frames_scored(s.sequence.frames);
   for (int sp : s.splits) out->add_splits(sp);
-  for (const auto& w : s.warnings) out->add_warnings(w);
+  for (const auto& w : s.warnings) out->add_warnings(AsUtf8(w));  // warnings quote file text
   out->set_window_score(s.window_score);
   out->set_window_frames(e.members().empty() ? 0 : e.members()[0].norm.window_frames);
   if (options.omit_frames()) return;

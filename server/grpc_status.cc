@@ -1,5 +1,7 @@
 #include "server/grpc_status.h"
 
+#include "core/common/utf8.h"
+
 namespace natmo::server {
 
 grpc::Status ToGrpcStatus(const Status& s) {
@@ -17,7 +19,7 @@ grpc::Status ToGrpcStatus(const Status& s) {
     case StatusCode::kInternal: code = grpc::StatusCode::INTERNAL; break;
     case StatusCode::kUnavailable: code = grpc::StatusCode::UNAVAILABLE; break;
   }
-  return grpc::Status(code, s.message());
+  return grpc::Status(code, AsUtf8(s.message()));  // file text may be Latin-1
 }
 
 }  // namespace natmo::server

@@ -10,6 +10,7 @@
 #include <unordered_map>
 
 #include "core/common/arena_message.h"
+#include "core/common/utf8.h"
 #include "core/features/groups.h"
 #include "core/motion/transition.h"
 #include "server/grpc_status.h"
@@ -127,7 +128,7 @@ Status NaturalnessService::DoScoreTransitions(grpc::CallbackServerContext* ctx, 
     spec.context_frames = t.context_frames() > 0 ? t.context_frames() : 30;
     auto spliced = SpliceTransition(clips[t.from_clip()], clips[t.to_clip()], spec);
     if (!spliced.ok()) {
-      out->set_error(spliced.status().message());
+      out->set_error(AsUtf8(spliced.status().message()));
       continue;
     }
     RiggedClip joined;
@@ -137,7 +138,7 @@ Status NaturalnessService::DoScoreTransitions(grpc::CallbackServerContext* ctx, 
     auto score = ScoreRiggedClip(e, joined, CancelOf(ctx));
     if (!score.ok()) {
       if (score.status().code() == StatusCode::kCancelled) return score.status();
-      out->set_error(score.status().message());
+      out->set_error(AsUtf8(score.status().message()));
       continue;
     }
     out->set_score(score->score);
@@ -677,7 +678,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
 
   static void FillError(const Status& s, v1::StreamError* e) {
     e->set_code(static_cast<int>(ToGrpcStatus(s).error_code()));
-    e->set_message(s.message());
+    e->set_message(AsUtf8(s.message()));
   }
 
   void Close(Streams::iterator it) {

@@ -29,6 +29,7 @@ endfunction()
 
 natmo_test(rotation_test common/rotation_test.cc)
 natmo_test(text_scanner_test common/text_scanner_test.cc)
+natmo_test(utf8_test common/utf8_test.cc)
 natmo_test(chunked_rows_test common/chunked_rows_test.cc)
 natmo_test(fork_join_test common/fork_join_test.cc)
 natmo_test(clamped_exp_test common/clamped_exp_test.cc)

@@ -13,8 +13,9 @@ from natmo.v1 import naturalness_pb2, naturalness_pb2_grpc
 
 def clip_from_file(path, asf=None):
     clip = naturalness_pb2.Clip()
-    clip.file.name = path
-    clip.file.text = open(path, encoding="latin-1").read()
+    clip.file.name = path  # its extension tells the server the format
+    with open(path, "rb") as f:
+        clip.file.data = f.read()  # bytes: any format natmo reads, any text encoding
     if path.lower().endswith(".amc"):
         clip.file.format = "amc"
         if asf is None:
@@ -23,9 +24,8 @@ def clip_from_file(path, asf=None):
             if len(asfs) != 1:
                 sys.exit(f"{path}: give --asf (found {len(asfs)} .asf files beside it)")
             asf = os.path.join(d, asfs[0])
-        clip.file.asf_text = open(asf, encoding="latin-1").read()
-    else:
-        clip.file.format = "bvh"
+        with open(asf, "rb") as f:
+            clip.file.asf_data = f.read()
     return clip
 
 

@@ -328,6 +328,10 @@ Result<Motion> ParseAmc(std::string_view text, const std::string& source, const 
   const int nj = skeleton.num_joints();
   bool degrees = skeleton.asf_degrees;
   bool fully_specified = false;
+  // :FORCE-ALL-JOINTS-BE-3DOF (the CMU/USC mocapPlayer tools' output): every bone line but
+  // the root's holds 3 values, the bone's own dofs in ASF order, then zeros.
+  bool force_three = false;
+  int nonzero_padding = 0, padding_line = 0;
   std::unordered_map<std::string, int> index;
   for (int j = 0; j < nj; ++j) index.emplace(skeleton.joints[j].name, j);
   std::vector<int> needs_data;  // joints with dofs
@@ -371,6 +375,7 @@ Result<Motion> ParseAmc(std::string_view text, const std::string& source, const 
       if (k == ":fully-specified") fully_specified = true;
       else if (k == ":degrees") degrees = true;
       else if (k == ":radians") degrees = false;
+      else if (k == ":force-all-joints-be-3dof") force_three = true;
       else return sc.Error("unknown AMC keyword '" + std::string(t[0]) + "'");
       if (in_frame) return sc.Error("keyword after the first frame");
       continue;
@@ -402,9 +407,18 @@ Result<Motion> ParseAmc(std::string_view text, const std::string& source, const 
     const Joint& joint = skeleton.joints[j];
     if (seen[j]) return sc.Error("bone '" + joint.name + "' appears twice in one frame");
     seen[j] = 1;
-    if (t.size() - 1 != joint.channels.size())
-      return sc.Error("bone '" + joint.name + "' has " + std::to_string(t.size() - 1) + " values; its ASF dofs are " +
-                      std::to_string(joint.channels.size()));
+    const bool padded = force_three && j != 0 && joint.channels.size() <= 3;
+    if (padded ? t.size() - 1 != 3 : t.size() - 1 != joint.channels.size())
+      return sc.Error("bone '" + joint.name + "' has " + std::to_string(t.size() - 1) + " values; " +
+                      (padded ? std::string("a :FORCE-ALL-JOINTS-BE-3DOF file gives every bone 3")
+                              : "its ASF dofs are " + std::to_string(joint.channels.size())));
+    if (padded)
+      for (size_t c = joint.channels.size(); c < 3; ++c) {
+        double pad;
+        if (!ParseDouble(t[c + 1], &pad))
+          return sc.Error("bone '" + joint.name + "' padding value '" + std::string(t[c + 1]) + "' is not a number");
+        if (pad != 0.0 && nonzero_padding++ == 0) padding_line = sc.line_number();
+      }
     const size_t base = static_cast<size_t>(m.num_frames - 1) * nj + j;
     angles.clear();
     Eigen::Vector3d tr = joint.offset;
@@ -426,6 +440,10 @@ Result<Motion> ParseAmc(std::string_view text, const std::string& source, const 
   }
   NATMO_RETURN_IF_ERROR(finish_frame(true));
   if (m.num_frames == 0) return sc.Error("no frames in AMC file");
+  if (nonzero_padding > 0)
+    m.warnings.push_back(fmt::format("{}:{}: {} padding value(s) of a :FORCE-ALL-JOINTS-BE-3DOF file are not 0; natmo "
+                                     "reads each bone's own dofs only",
+                                     source, padding_line, nonzero_padding));
   NATMO_RETURN_IF_ERROR(m.Validate().WithContext(source));
   return m;
 }

@@ -2,6 +2,8 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <cctype>
 #include <cmath>
 
 #include "core/common/text_scanner.h"
@@ -49,7 +51,8 @@ class HierarchyParser {
   }
 
  private:
-  bool Peek(std::string_view word) const { return pos_ < tokens_.size() && tokens_[pos_].text == word; }
+  // Keywords in any case: writers print "ROOT", "root", "End Site", "end SITE".
+  bool Peek(std::string_view word) const { return pos_ < tokens_.size() && ToLower(tokens_[pos_].text) == ToLower(word); }
   int LineHere() const {
     if (tokens_.empty()) return scanner_.line_number();
     return pos_ < tokens_.size() ? tokens_[pos_].line : tokens_.back().line;
@@ -112,9 +115,13 @@ class HierarchyParser {
       if (Peek("JOINT")) {
         ++pos_;
         NATMO_RETURN_IF_ERROR(ParseJoint(index, skeleton));
-      } else if (Peek("End")) {
-        ++pos_;
-        NATMO_RETURN_IF_ERROR(Expect("Site"));
+      } else if (Peek("End") || Peek("EndSite")) {
+        if (Peek("End")) {
+          ++pos_;
+          NATMO_RETURN_IF_ERROR(Expect("Site"));
+        } else {
+          ++pos_;
+        }
         NATMO_RETURN_IF_ERROR(Expect("{"));
         NATMO_RETURN_IF_ERROR(Expect("OFFSET"));
         Eigen::Vector3d end;
@@ -154,7 +161,7 @@ Result<Motion> ParseBvh(std::string_view text, const std::string& source) {
   while (scanner.NextLine()) {
     const auto t = Trim(scanner.line());
     if (t.empty()) continue;
-    if (t != "HIERARCHY") return scanner.Error("expected HIERARCHY, the first line of a BVH file");
+    if (ToLower(t) != "hierarchy") return scanner.Error("expected HIERARCHY, the first line of a BVH file");
     found_header = true;
     break;
   }
@@ -163,7 +170,7 @@ Result<Motion> ParseBvh(std::string_view text, const std::string& source) {
   bool found_motion = false;
   while (scanner.NextLine()) {
     auto line_tokens = scanner.Tokens();
-    if (!line_tokens.empty() && line_tokens[0] == "MOTION") {
+    if (!line_tokens.empty() && ToLower(line_tokens[0]) == "motion") {
       found_motion = true;
       break;
     }
@@ -187,32 +194,37 @@ Result<Motion> ParseBvh(std::string_view text, const std::string& source) {
   NATMO_RETURN_IF_ERROR(hp.Parse(&motion.skeleton));
   if (!found_motion) return scanner.Error("no MOTION section: the file is truncated");
 
-  // "Frames: N" and "Frame Time: t".
+  // "Frames: N" and "Frame Time: t", as writers spell them: "Frames:\t765", "Frames : 1",
+  // "FRAME TIME:0.0333", a decimal comma ("0,0333333"); some write no Frames line at all,
+  // and then the data lines say how many.
   long long frames = -1;
   double frame_time = 0.0;
-  while (scanner.NextLine()) {
-    const auto toks = scanner.Tokens();
-    if (toks.empty()) continue;
-    if (toks[0] == "Frames:" && toks.size() == 2) {
-      if (!ParseInt(toks[1], &frames) || frames < 0) return scanner.Error("Frames: needs a non-negative count");
-      break;
+  while (!(frame_time > 0) && scanner.NextLine()) {
+    std::string squeezed;
+    for (char c : scanner.line())
+      if (c != ' ' && c != '\t') squeezed += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    if (squeezed.empty()) continue;
+    if (squeezed.rfind("frames:", 0) == 0) {
+      if (frames >= 0) return scanner.Error("a second Frames: line");
+      if (!ParseInt(squeezed.substr(7), &frames) || frames < 0) return scanner.Error("Frames: needs a non-negative count");
+      continue;
     }
-    return scanner.Error("expected 'Frames: N'");
-  }
-  if (frames < 0) return scanner.Error("truncated: no 'Frames:' line");
-  while (scanner.NextLine()) {
-    const auto toks = scanner.Tokens();
-    if (toks.empty()) continue;
-    if (toks.size() == 3 && toks[0] == "Frame" && toks[1] == "Time:") {
-      if (!ParseDouble(toks[2], &frame_time) || !(frame_time > 0))
-        return scanner.Error("Frame Time must be a positive number of seconds");
-      break;
+    if (squeezed.rfind("frametime:", 0) == 0) {
+      std::string v = squeezed.substr(10);
+      if (!ParseDouble(v, &frame_time) && std::count(v.begin(), v.end(), ',') == 1 && v.find('.') == std::string::npos) {
+        std::replace(v.begin(), v.end(), ',', '.');
+        (void)ParseDouble(v, &frame_time);
+      }
+      if (!(frame_time > 0)) return scanner.Error("Frame Time must be a positive number of seconds");
+      continue;
     }
-    return scanner.Error("expected 'Frame Time: seconds'");
+    return scanner.Error(frames < 0 ? "expected 'Frames: N' or 'Frame Time: seconds'" : "expected 'Frame Time: seconds'");
   }
-  if (!(frame_time > 0)) return scanner.Error("truncated: no 'Frame Time:' line");
+  if (!(frame_time > 0)) return scanner.Error(frames < 0 ? "truncated: no 'Frames:' line" : "truncated: no 'Frame Time:' line");
+  const bool counted = frames < 0;  // no Frames line: as many as the data holds
   constexpr long long kMaxFrames = 10'000'000;
   if (frames > kMaxFrames) return scanner.Error("Frames: " + std::to_string(frames) + " exceeds natmo's limit");
+  if (counted) frames = kMaxFrames;
 
   const Skeleton& sk = motion.skeleton;
   const int nj = sk.num_joints();
@@ -221,9 +233,11 @@ Result<Motion> ParseBvh(std::string_view text, const std::string& source) {
 
   motion.frame_rate = RateFromFrameTime(frame_time);
   motion.num_frames = static_cast<int>(frames);
-  motion.rotations.reserve(static_cast<size_t>(frames) * nj);
-  motion.translations.reserve(static_cast<size_t>(frames) * nj);
-  motion.frame_lines.reserve(static_cast<size_t>(frames));
+  if (!counted) {
+    motion.rotations.reserve(static_cast<size_t>(frames) * nj);
+    motion.translations.reserve(static_cast<size_t>(frames) * nj);
+    motion.frame_lines.reserve(static_cast<size_t>(frames));
+  }
   std::vector<double> values(num_channels);
   std::vector<int> channel_joint;  // which joint each value belongs to
   for (int j = 0; j < nj; ++j) channel_joint.insert(channel_joint.end(), sk.joints[j].channels.size(), j);
@@ -234,7 +248,8 @@ Result<Motion> ParseBvh(std::string_view text, const std::string& source) {
     const auto toks = scanner.Tokens();
     if (toks.empty()) continue;
     if (frame >= frames)
-      return scanner.Error("more frame data than the " + std::to_string(frames) + " frames the header declares");
+      return scanner.Error(counted ? "more than " + std::to_string(kMaxFrames) + " frames"
+                                   : "more frame data than the " + std::to_string(frames) + " frames the header declares");
     if (toks.size() != num_channels)
       return scanner.Error("frame " + std::to_string(frame) + " has " + std::to_string(toks.size()) +
                            " values; the hierarchy declares " + std::to_string(num_channels) + " channels");
@@ -266,6 +281,11 @@ Result<Motion> ParseBvh(std::string_view text, const std::string& source) {
     }
     motion.frame_lines.push_back(scanner.line_number());
     ++frame;
+  }
+  if (counted) {
+    frames = frame;
+    motion.num_frames = static_cast<int>(frames);
+    motion.warnings.push_back(source + ": no 'Frames:' line; the data holds " + std::to_string(frames) + " frames");
   }
   if (frame != frames)
     return scanner.Error("truncated: the header declares " + std::to_string(frames) + " frames, the data holds " +

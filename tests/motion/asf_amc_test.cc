@@ -198,6 +198,32 @@ struct BadCase {
   const char* expect;
 };
 
+TEST(AmcTest, ForceAllJointsBe3DofReadsLikeItsPlainTwin) {
+  // The CMU/USC mocapPlayer tools write every bone with 3 values: its own dofs in ASF
+  // order, then zeros; bones without dofs appear too.
+  const std::string forced = ":FORCE-ALL-JOINTS-BE-3DOF\n" + std::string(kAmc);
+  std::string padded = Replace(forced, "upper 90\n", "upper 90 0 0\nfixed 0 0 0\n");
+  padded = Replace(padded, "upper -30\n", "upper -30 0 0\n");
+  auto sk = ParseAsf(kAsf, "tiny.asf");
+  ASSERT_TRUE(sk.ok());
+  auto plain = ParseAmc(kAmc, "tiny.amc", *sk, 120);
+  auto three = ParseAmc(padded, "tiny3.amc", *sk, 120);
+  ASSERT_TRUE(plain.ok() && three.ok()) << three.status().ToString();
+  ASSERT_EQ(three->num_frames, plain->num_frames);
+  for (size_t i = 0; i < plain->rotations.size(); ++i) EXPECT_LT(QuatDistance(three->rotations[i], plain->rotations[i]), 1e-12);
+  EXPECT_TRUE(three->warnings.empty());
+  // A bone line of its own dofs' count is an error in such a file, naming the rule.
+  auto short_line = ParseAmc(Replace(forced, "upper 90\n", "upper 90\n"), "f.amc", *sk, 120);
+  ASSERT_FALSE(short_line.ok());
+  EXPECT_NE(short_line.status().message().find("f.amc:7: bone 'upper' has 1 values; a :FORCE-ALL-JOINTS-BE-3DOF file gives every bone 3"),
+            std::string::npos) << short_line.status().message();
+  // Non-zero padding is read past, with a warning naming the line.
+  auto odd = ParseAmc(Replace(padded, "upper 90 0 0", "upper 90 0 7"), "odd.amc", *sk, 120);
+  ASSERT_TRUE(odd.ok());
+  ASSERT_EQ(odd->warnings.size(), 1u);
+  EXPECT_NE(odd->warnings[0].find("odd.amc:7: 1 padding value(s)"), std::string::npos) << odd->warnings[0];
+}
+
 TEST(AsfAmcTest, BadInputIsAClearErrorWithLine) {
   const std::string a = kAsf, m = kAmc;
   const std::vector<BadCase> cases = {

@@ -232,5 +232,50 @@ TEST(BvhTest, CrLfFilesParse) {
   EXPECT_EQ(m->num_frames, 2);
 }
 
+// What BVH writers in the wild print, each a variant of kSmallBvh that must read to the
+// same skeleton and values: keyword case, tabs, "End Site" glued, spaced colons, a decimal
+// comma in Frame Time, no Frames line at all (counted from the data, with a warning), and
+// joint names in Latin-1 bytes (kept as bytes; the service edge sanitizes them for output).
+TEST(BvhTest, WriterQuirksReadLikeThePlainFile) {
+  auto plain = ParseBvh(kSmallBvh, "small.bvh");
+  ASSERT_TRUE(plain.ok());
+  struct Variant {
+    std::string name, text;
+    bool warns;
+  };
+  const std::string good = kSmallBvh;
+  std::string tabs = good;
+  for (char& c : tabs)
+    if (c == ' ') c = '\t';
+  const std::vector<Variant> variants = {
+      {"lowercase keywords", Replace(Replace(Replace(Replace(Replace(good, "HIERARCHY", "hierarchy"), "ROOT", "root"), "MOTION", "Motion"), "End Site", "end site"), "Frames:", "FRAMES:"), false},
+      {"tabs", tabs, false},
+      {"EndSite glued", Replace(good, "End Site", "EndSite"), false},
+      {"spaced colons", Replace(Replace(good, "Frames: 2", "Frames : 2"), "Frame Time: 0.0333333", "Frame Time :0.0333333"), false},
+      {"decimal comma", Replace(good, "Frame Time: 0.0333333", "Frame Time: 0,0333333"), false},
+      {"no Frames line", Replace(good, "Frames: 2\n", ""), true},
+      {"blank lines", Replace(Replace(good, "MOTION\n", "MOTION\n\n"), "Frame Time: 0.0333333\n", "Frame Time: 0.0333333\n\n"), false},
+      {"Latin-1 name", Replace(good, "JOINT Leg", "JOINT Hanche_\xe9"), false},
+  };
+  for (const auto& v : variants) {
+    auto m = ParseBvh(v.text, "quirk.bvh");
+    ASSERT_TRUE(m.ok()) << v.name << ": " << m.status().ToString();
+    EXPECT_EQ(m->num_frames, 2) << v.name;
+    EXPECT_DOUBLE_EQ(m->frame_rate, 30.0) << v.name;
+    ASSERT_EQ(m->skeleton.num_joints(), 4) << v.name;
+    ASSERT_EQ(m->rotations.size(), plain->rotations.size()) << v.name;
+    for (size_t i = 0; i < m->rotations.size(); ++i)
+      EXPECT_LT(QuatDistance(m->rotations[i], plain->rotations[i]), 1e-12) << v.name << " rotation " << i;
+    EXPECT_EQ(!m->warnings.empty(), v.warns) << v.name;
+  }
+  auto counted = ParseBvh(Replace(good, "Frames: 2\n", ""), "quirk.bvh");
+  ASSERT_TRUE(counted.ok());
+  ASSERT_FALSE(counted->warnings.empty());
+  EXPECT_NE(counted->warnings[0].find("no 'Frames:' line; the data holds 2 frames"), std::string::npos);
+  // Still an error: a Frames line that disagrees with the data, or two of them.
+  EXPECT_FALSE(ParseBvh(Replace(good, "Frames: 2\n", "Frames: 2\nFrames: 2\n"), "q.bvh").ok());
+  EXPECT_FALSE(ParseBvh(Replace(good, "Frame Time: 0.0333333", "Frame Time: 0,03,3"), "q.bvh").ok());
+}
+
 }  // namespace
 }  // namespace natmo

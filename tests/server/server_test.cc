@@ -154,6 +154,27 @@ TEST_F(ServerTest, ErrorsAreClearAndTheServerKeepsServing) {
   bad.mutable_clip()->mutable_file()->set_text(nan);
   // NaN in the root's position: it reaches the canonical body, so it is refused, by frame and line.
   expect(bad, StatusCode::kInvalidArgument, "a value is not finite, and the joint moves the canonical body");
+  // The same file as bytes, its root named in Latin-1 (0xFC is 'ü'): the error quotes the
+  // name as UTF-8, so a protobuf/gRPC client can decode it.
+  {
+    v1::ScoreSequenceRequest bytes_req;
+    auto* f = bytes_req.mutable_clip()->mutable_file();
+    f->set_name("latin1.bvh");
+    std::string latin1 = nan;
+    const size_t root = latin1.find("ROOT ") + 5;
+    latin1.replace(root, latin1.find_first_of("\r\n", root) - root, "H\xfc" "fte");
+    f->set_data(latin1);
+    expect(bytes_req, StatusCode::kInvalidArgument, "joint 'H\xc3\xbc" "fte': a value is not finite");
+    // A binary file that is no motion format natmo reads is refused by name, not parsed.
+    f->set_name("render.png");
+    f->set_data(std::string("\x89PNG\r\n\x1a\n\0\0\0\rIHDR", 16));
+    expect(bytes_req, StatusCode::kInvalidArgument, "render.png");
+    // Binary bytes under a motion name: the reader names the file and what it found.
+    f->set_name("scene.fbx");
+    expect(bytes_req, StatusCode::kInvalidArgument, "scene.fbx");
+    f->set_name("take.glb");
+    expect(bytes_req, StatusCode::kInvalidArgument, "take.glb");
+  }
   // Wrong skeleton.
   Skeleton other;
   Joint j;
