@@ -91,6 +91,11 @@ Result<RiggedClip> ClipFrames(const v1::Clip& clip, const Ensemble& ensemble, co
     NATMO_ASSIGN_OR_RETURN(ro.amc_frame_rate, RateOrDefault(file.amc_frame_rate(), 120.0, name + ": amc_frame_rate"));
     ro.asf_text = file.asf_data().empty() ? file.asf_text() : file.asf_data();
     ro.animation = file.animation();
+    // The longest clip the frame limit allows (at 30 Hz): keyframed readers check it before sampling.
+    ro.max_seconds = static_cast<double>(limits.max_frames) / kFeatureRate;
+    if (file.sample_rate() != 0) {
+      NATMO_ASSIGN_OR_RETURN(ro.sample_rate, RateOrDefault(file.sample_rate(), 0.0, name + ": sample_rate"));
+    }
     NATMO_ASSIGN_OR_RETURN(Motion m, ParseMotionBytes(file.format(), file.data().empty() ? file.text() : file.data(), ro,
                                                       name));
     NATMO_RETURN_IF_ERROR(CheckFrameLimit(name + ": ", m.num_frames, m.frame_rate, limits));

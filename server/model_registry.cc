@@ -57,6 +57,14 @@ v1::ModelInfo DescribeModel(const Ensemble& e, const v1::ModelBundle& b, const s
   info.set_code_version(p.code_version());
   for (const auto& r : p.data_roots()) info.add_data_roots(r);
   info.set_command_line(p.command_line());
+  info.set_training_performers(p.performers());
+  info.set_calibration_files(p.calibration_files());
+  info.set_calibration_performers(p.calibration_performers());
+  info.set_calibration_by_performer(p.calibration_by_performer());
+  const double rate = b.frame_rate() > 0 ? b.frame_rate() : 30.0;
+  info.set_training_minutes(static_cast<double>(p.frames()) / rate / 60.0);
+  info.set_calibration_minutes(static_cast<double>(p.calibration_frames()) / rate / 60.0);
+  info.set_data_description(p.description());
   return info;
 }
 

@@ -38,6 +38,7 @@ natmo_test(asf_amc_test motion/asf_amc_test.cc)
 natmo_test(profile_test motion/profile_test.cc)
 natmo_test(resample_test motion/resample_test.cc)
 natmo_test(real_data_test motion/real_data_test.cc LABELS real_data)
+natmo_test(scene_readers_test motion/scene_readers_test.cc LIBS PkgConfig::LIBZIP nlohmann_json::nlohmann_json)
 natmo_test(features_test features/features_test.cc)
 natmo_test(retarget_test retarget/retarget_test.cc LIBS natmo_offline)
 natmo_test(foreign_rig_test retarget/foreign_rig_test.cc LIBS natmo_offline LABELS real_data)
@@ -60,7 +61,7 @@ natmo_test(cmu_training_test train/cmu_training_test.cc LIBS natmo_offline LABEL
 # libFuzzer targets (clang only): scripts/fuzz builds them in their own tree and runs
 # each for a bounded time.
 if(NATMO_BUILD_FUZZERS)
-  foreach(f fuzz_bvh fuzz_asf_amc fuzz_profile fuzz_bundle fuzz_request fuzz_mapping)
+  foreach(f fuzz_bvh fuzz_asf_amc fuzz_profile fuzz_bundle fuzz_request fuzz_mapping fuzz_scene)
     add_executable(${f} fuzz/${f}.cc)
     target_link_libraries(${f} PRIVATE natmo_runtime)
     target_compile_options(${f} PRIVATE -fsanitize=fuzzer)
@@ -68,13 +69,14 @@ if(NATMO_BUILD_FUZZERS)
   endforeach()
   # The model-file and request fuzzers train their tiny models on the tests' synthetic
   # clips (tests/fuzz/fuzz_util.h); the request fuzzer runs the daemon's conversions.
-  foreach(f fuzz_bundle fuzz_request fuzz_mapping)
+  foreach(f fuzz_bundle fuzz_request fuzz_mapping fuzz_scene)
     target_link_libraries(${f} PRIVATE natmo_offline)
     target_include_directories(${f} PRIVATE ${PROJECT_SOURCE_DIR})
     target_compile_definitions(${f} PRIVATE NATMO_SHARED_DATA_DIR="${NATMO_SHARED_DATA_DIR}"
                                NATMO_BINARY_DIR="${PROJECT_BINARY_DIR}" NATMO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   endforeach()
   target_link_libraries(fuzz_request PRIVATE natmo_service natmo_client)
+  target_link_libraries(fuzz_scene PRIVATE PkgConfig::LIBZIP nlohmann_json::nlohmann_json)  # its seed writers
 endif()
 
 # Deployment files, checked against the real binaries (Python: Debian's python3-yaml).

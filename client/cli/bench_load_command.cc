@@ -408,7 +408,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
   auto converted = client::FramesForModel(*at_rate, *info);
   if (!converted.ok()) return fail(converted.status());
   const std::vector<v1::Frame>* frames = &converted->frames;
-  auto clip = client::ClipFromFile(o.file, o.motion.asf_path, o.motion.amc_frame_rate);
+  auto clip = client::ClipFromFile(o.file, o.motion);
   if (!clip.ok()) return fail(clip.status());
   std::vector<std::unique_ptr<v1::Naturalness::Stub>> stubs;
   for (auto& c : clients) stubs.push_back(v1::Naturalness::NewStub(c->channel()));

@@ -14,6 +14,7 @@
 #include "core/features/groups.h"
 #include "core/motion/motion_file.h"
 #include "core/motion/profile.h"
+#include "core/motion/reader.h"
 #include "core/motion/resample.h"
 #include "core/retarget/retarget.h"
 
@@ -30,6 +31,7 @@ struct InspectOptions {
 
 Result<nlohmann::json> Inspect(const std::string& path, const InspectOptions& o) {
   NATMO_ASSIGN_OR_RETURN(Motion motion, LoadMotionFile(path, o.motion));
+  NATMO_ASSIGN_OR_RETURN(std::vector<AnimationInfo> animations, ListAnimations(path, o.motion));
   std::optional<SkeletonProfile> profile;
   if (!o.profile.empty()) {
     NATMO_ASSIGN_OR_RETURN(profile, FindProfile(o.profile));
@@ -45,7 +47,16 @@ Result<nlohmann::json> Inspect(const std::string& path, const InspectOptions& o)
   const auto joint_name = [&](int j) { return j >= 0 ? nlohmann::json(sk.joints[j].name) : nlohmann::json(nullptr); };
   nlohmann::json j;
   j["file"] = path;
-  j["format"] = SourceFormatName(sk.source_format);
+  j["format"] = std::string(ReaderForPath(path)->format());
+  nlohmann::json anims = nlohmann::json::array();
+  for (size_t i = 0; i < animations.size(); ++i)
+    anims.push_back({{"index", i},
+                     {"name", animations[i].name},
+                     {"duration_s", animations[i].duration_seconds},
+                     {"keys", animations[i].keys},
+                     {"frame_rate", animations[i].frame_rate}});
+  j["animations"] = anims;
+  j["animation"] = o.motion.animation.empty() ? nlohmann::json(0) : nlohmann::json(o.motion.animation);
   j["skeleton"] = {{"name", sk.name}, {"joints", sk.num_joints()}};
   nlohmann::json hierarchy = nlohmann::json::array();
   for (const auto& joint : sk.joints)
@@ -109,6 +120,15 @@ void PrintText(const nlohmann::json& j, bool tree) {
              j["skeleton"]["name"].get<std::string>(), j["skeleton"]["joints"].get<int>(),
              j["convention"].get<std::string>().empty() ? "" : ", names like " + j["convention"].get<std::string>(),
              j["profile"].get<std::string>().empty() ? "" : ", profile " + j["profile"].get<std::string>());
+  const std::string format = j["format"].get<std::string>();
+  if (j["animations"].size() > 1 || (format != "bvh" && format != "amc" && format != "npz")) {
+    fmt::print("  animations  {} (reading {}; choose with --animation NAME|INDEX)\n", j["animations"].size(),
+               j["animation"].dump());
+    for (const auto& a : j["animations"])
+      fmt::print("    [{}] {:<28} {:.2f} s, {} keys, sampled at {:.4g} Hz\n", a["index"].get<int>(),
+                 a["name"].get<std::string>().empty() ? "(unnamed)" : a["name"].get<std::string>(),
+                 a["duration_s"].get<double>(), a["keys"].get<int>(), a["frame_rate"].get<double>());
+  }
   if (tree) {
     fmt::print("  hierarchy\n");
     PrintTree(j["hierarchy"], nullptr, 0);
@@ -146,7 +166,7 @@ void PrintText(const nlohmann::json& j, bool tree) {
 void AddInspectCommand(CLI::App& app, int* exit_code) {
   auto opts = std::make_shared<InspectOptions>();
   CLI::App* cmd = app.add_subcommand("inspect", "Show the skeleton, its mapping onto the canonical body (joint, rule, why), ignored joints, rest pose, units, frames, pieces and feature groups");
-  cmd->add_option("files", opts->files, "Motion files (.bvh, .amc)")->required();
+  cmd->add_option("files", opts->files, "Motion files (" + ReaderExtensions() + ")")->required();
   AddMotionFileOptions(cmd, &opts->motion);
   cmd->add_option("--profile", opts->profile, "Skeleton profile name or file: overrides automatic joint mapping");
   cmd->add_flag("--json", opts->json, "Print JSON (one array of objects)");
@@ -164,7 +184,8 @@ void AddInspectCommand(CLI::App& app, int* exit_code) {
       if (opts->json) all.push_back(*r);
       else PrintText(*r, opts->tree);
     }
-    if (opts->json) std::cout << all.dump(2) << "\n";
+    // Joint names are file bytes (Latin-1 in old files): JSON output stays valid UTF-8.
+    if (opts->json) std::cout << all.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) << "\n";
   });
 }
 

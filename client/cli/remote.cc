@@ -17,6 +17,13 @@ void AddRemoteOptions(CLI::App* cmd, RemoteOptions* o) {
 void AddMotionFileOptions(CLI::App* cmd, MotionFileOptions* o) {
   cmd->add_option("--asf", o->asf_path, "Skeleton for .amc files (default: the .asf beside it)");
   cmd->add_option("--amc-rate", o->amc_frame_rate, "Capture rate of .amc files in Hz")->capture_default_str();
+  cmd->add_option("--animation", o->animation,
+                  "Files with several animations (FBX, glTF, Collada): which, by name or index (default: the first; "
+                  "'natmo inspect' lists them)");
+  cmd->add_option("--sample-rate", o->sample_rate,
+                  "Keyframed files (FBX, glTF, Collada): frames per second to sample at (default: the file's rate, "
+                  "else its keys', else 30)")
+      ->check(CLI::PositiveNumber);
 }
 
 }  // namespace natmo::cli

@@ -12,6 +12,7 @@
 #include "core/bundle/bundle_io.h"
 #include "core/common/file_util.h"
 #include "core/motion/motion_file.h"
+#include "core/motion/reader.h"
 #include "server/conversions.h"
 
 namespace natmo::cli {
@@ -89,7 +90,7 @@ int RunScore(const ScoreOptions& o) {
       r = ScoreOffline(*offline, f, o);
     } else {
       v1::ScoreSequenceRequest req;
-      auto clip = client::ClipFromFile(f, o.motion.asf_path, o.motion.amc_frame_rate);
+      auto clip = client::ClipFromFile(f, o.motion);
       if (!clip.ok()) {
         r = clip.status();
       } else {
@@ -228,7 +229,7 @@ void AddRemoteCommands(CLI::App& app, int* exit_code) {
   {
     auto o = std::make_shared<ScoreOptions>();
     CLI::App* cmd = app.add_subcommand("score", "Score motion files (exit 0 natural, 1 unnatural, 2 error)");
-    cmd->add_option("files", o->files, "Motion files (.bvh, .amc)")->required();
+    cmd->add_option("files", o->files, "Motion files (" + ReaderExtensions() + ")")->required();
     AddRemoteOptions(cmd, &o->remote);
     cmd->add_option("--model-file", o->model_file, "Score offline with this model bundle instead of a server");
     AddMotionFileOptions(cmd, &o->motion);
@@ -270,10 +271,19 @@ void AddRemoteCommands(CLI::App& app, int* exit_code) {
       if (*json) {
         std::cout << ToJson(*r) << "\n";
       } else {
-        for (const auto& m : r->models())
-          fmt::print("{}{} v{}  {} {}  profile {}  threshold {:.2f}  {} params  trained on {} frames ({} files, seed {})  {}\n",
-                     m.name(), m.is_default() ? " (default)" : "", m.version(), m.method(), m.ensemble() ? "ensemble" : "single",
-                     m.profile(), m.threshold(), m.parameters(), m.training_frames(), m.training_files(), m.seed(), m.source());
+        for (const auto& m : r->models()) {
+          fmt::print("{}{} v{}  {} {}  profile {}  threshold {:.2f} ({})  {} params  {}\n", m.name(),
+                     m.is_default() ? " (default)" : "", m.version(), m.method(), m.ensemble() ? "ensemble" : "single",
+                     m.profile(), m.threshold(), m.threshold_source(), m.parameters(), m.source());
+          fmt::print("  trained on {} files, {} performers, {:.1f} min ({} frames at 30 Hz), seed {}\n",
+                     m.training_files(), m.training_performers(), m.training_minutes(), m.training_frames(), m.seed());
+          if (m.calibration_files() > 0)
+            fmt::print("  calibrated on {} held-out files ({}), {:.1f} min\n", m.calibration_files(),
+                       m.calibration_by_performer() ? fmt::format("{} whole performers", m.calibration_performers())
+                                                    : std::string("single files"),
+                       m.calibration_minutes());
+          if (!m.data_description().empty()) fmt::print("  data: {}\n", m.data_description());
+        }
       }
       *exit_code = kExitOk;
     });

@@ -13,6 +13,7 @@
 #include "core/bundle/bundle_io.h"
 #include "core/common/file_util.h"
 #include "core/motion/motion_file.h"
+#include "core/motion/reader.h"
 #include "server/conversions.h"
 #include "server/model_registry.h"
 
@@ -70,7 +71,7 @@ class RemoteScorer : public Scorer {
   const v1::ModelInfo& model() const override { return info_; }
   Result<v1::ScoreSequenceResponse> Score(const std::string& path, const Motion&) override {
     v1::ScoreSequenceRequest req;
-    NATMO_ASSIGN_OR_RETURN(*req.mutable_clip(), client::ClipFromFile(path, options_.motion.asf_path, options_.motion.amc_frame_rate));
+    NATMO_ASSIGN_OR_RETURN(*req.mutable_clip(), client::ClipFromFile(path, options_.motion));
     // Pin the version GetModel described, so a reload between clips cannot mix models.
     req.mutable_model()->set_name(info_.name());
     req.mutable_model()->set_version(info_.version());
@@ -146,7 +147,7 @@ void AddReportCommand(CLI::App& app, int* exit_code) {
   CLI::App* cmd = app.add_subcommand(
       "report", "HTML pages that play each clip in 3-D with its joints coloured by score, plus an index "
                 "(exit 0 all natural, 1 some unnatural, 2 error)");
-  cmd->add_option("files", o->files, "Motion files (.bvh, .amc)")->required();
+  cmd->add_option("files", o->files, "Motion files (" + ReaderExtensions() + ")")->required();
   AddRemoteOptions(cmd, &o->remote);
   cmd->get_option("--model")->description(
       "Offline: a model bundle file. With --server: the served model's name (default: the server's default)");

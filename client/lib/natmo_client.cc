@@ -32,6 +32,13 @@ Status FromGrpcStatus(const grpc::Status& s) {
 }
 
 Result<v1::Clip> ClipFromFile(const std::string& path, const std::string& asf_path, double amc_rate) {
+  MotionFileOptions o;
+  o.asf_path = asf_path;
+  o.amc_frame_rate = amc_rate;
+  return ClipFromFile(path, o);
+}
+
+Result<v1::Clip> ClipFromFile(const std::string& path, const MotionFileOptions& options) {
   v1::Clip clip;
   auto* f = clip.mutable_file();
   const MotionReader* reader = ReaderForPath(path);
@@ -39,13 +46,15 @@ Result<v1::Clip> ClipFromFile(const std::string& path, const std::string& asf_pa
     return InvalidArgument(path + ": unknown motion file type '" + fs::path(path).extension().string() +
                            "' (natmo reads " + ReaderExtensions() + ")");
   // Bytes, not text: a file need not be UTF-8 (a Latin-1 BVH, a binary FBX).
-  NATMO_ASSIGN_OR_RETURN(std::string bytes, ReadFile(path, size_t{1} << 30));
+  NATMO_ASSIGN_OR_RETURN(std::string bytes, ReadFile(path, options.max_bytes));
   f->set_data(std::move(bytes));
   f->set_name(path);
   f->set_format(std::string(reader->format()));
+  f->set_animation(options.animation);
+  f->set_sample_rate(options.sample_rate);
   if (reader->format() == "amc") {
-    f->set_amc_frame_rate(amc_rate);
-    std::string asf = asf_path;
+    f->set_amc_frame_rate(options.amc_frame_rate);
+    std::string asf = options.asf_path;
     if (asf.empty()) {
       std::error_code ec;
       for (const auto& e : fs::directory_iterator(fs::path(path).parent_path().empty() ? "." : fs::path(path).parent_path(), ec))

@@ -14,6 +14,7 @@
 #include <string>
 
 #include "core/common/status.h"
+#include "core/motion/motion_file.h"
 #include "core/motion/motion.h"
 #include "core/motion/profile.h"
 #include "core/retarget/canonical_body.h"
@@ -38,7 +39,9 @@ struct ClientOptions {
 // gRPC status -> natmo Status (same codes, same message).
 Status FromGrpcStatus(const grpc::Status& s);
 
-// A motion file as a request clip: .bvh text, or .amc with its .asf (beside it unless given).
+// A motion file as a request clip: its bytes, its format from the extension; an .amc with
+// its .asf (beside it unless options.asf_path); the animation and sample rate to read.
+Result<v1::Clip> ClipFromFile(const std::string& path, const MotionFileOptions& options);
 Result<v1::Clip> ClipFromFile(const std::string& path, const std::string& asf_path = "", double amc_rate = 120.0);
 
 // Request frames for `motion` under a layout-1 `profile`: each canonical joint's local

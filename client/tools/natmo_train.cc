@@ -17,6 +17,7 @@
 
 #include "core/bundle/bundle_io.h"
 #include "core/features/groups.h"
+#include "core/motion/reader.h"
 #include "core/train/trainer.h"
 
 namespace {
@@ -66,7 +67,9 @@ int main(int argc, char** argv) {
   std::string out;
   int member = -2;
   bool single = false, json = false, quiet = false;
-  app.add_option("--data", data, "Directories or files of natural motion (.bvh, .amc; recursive)")->required();
+  app.add_option("--data", data, "Directories or files of natural motion (recursive: " + natmo::ReaderExtensions() + ")")->required();
+  app.add_option("--data-description", train.data_description,
+                 "What the data is (recorded in the model's provenance; shown by 'natmo models')");
   app.add_option("--profile", load.profile, "Skeleton profile name or file (default: detect from the first file)");
   app.add_option("--asf", load.motion.asf_path, "Skeleton for .amc files (default: the .asf beside each)");
   app.add_option("--amc-rate", load.motion.amc_frame_rate, "Capture rate of .amc files in Hz")->capture_default_str();
@@ -92,6 +95,9 @@ int main(int argc, char** argv) {
                      std::to_string(natmo::kMinClipsToHoldOut) + " clips)")
       ->check(CLI::Range(0.0, 0.5))
       ->capture_default_str();
+  app.add_flag("--normalize-on-training", train.normalize_members_on_training,
+               "Normalize each member on the fitted clips' scores (the paper); held-out clips then set only the "
+               "threshold and natmo's extra scores");
   bool raw_pca = false;
   app.add_flag("--raw-pca", raw_pca, "PCA on raw features as in the paper (default: standardized features)");
   app.add_option("--checkpoint-dir", train.checkpoint_dir, "Save each finished member here; a rerun resumes");
@@ -123,11 +129,15 @@ int main(int argc, char** argv) {
   auto data_or = natmo::LoadTrainingData(data, load);
   if (!data_or.ok()) return Fail(data_or.status());
   const natmo::TrainingData& td = *data_or;
-  spdlog::info("training data: {} clips, {} pieces, {} frames at 30 Hz ({:.1f} min), profile {}; {}", td.clips.size(),
-               td.pieces, td.frames, td.frames / 30.0 / 60.0, td.profile.name,
-               td.calibration.empty() ? std::string("normalization and threshold from these clips")
-                                      : fmt::format("{} more held out for normalization and threshold",
-                                                    td.calibration.size()));
+  spdlog::info("training data: {} clips of {} performers, {} pieces, {} frames at 30 Hz ({:.1f} min), profile {}; {}",
+               td.clips.size(), td.performers, td.pieces, td.frames, td.frames / 30.0 / 60.0, td.profile.name,
+               td.calibration.empty()
+                   ? std::string("normalization and threshold from these clips")
+                   : fmt::format("{} more ({:.1f} min, {}) held out for normalization and threshold",
+                                 td.calibration.size(), td.calibration_frames / 30.0 / 60.0,
+                                 td.calibration_by_performer
+                                     ? fmt::format("{} whole performers", td.calibration_performers)
+                                     : std::string("single files")));
 
   natmo::v1::ModelBundle bundle;
   if (merge->parsed() || combine->parsed()) {

@@ -5,6 +5,7 @@
 // <unit meter> into the root's scale. FBX pivots are baked into the nodes (no
 // $AssimpFbx$ helper nodes). The animation is sampled at ReadOptions::sample_rate, else at
 // its keys' own rate, else 30 Hz.
+#include <assimp/IOSystem.hpp>
 #include <assimp/Importer.hpp>
 #include <assimp/config.h>
 #include <assimp/postprocess.h>
@@ -13,6 +14,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <map>
 
 #include "core/motion/readers.h"
@@ -20,6 +22,16 @@
 
 namespace natmo {
 namespace {
+
+// The bytes in memory only: a file's references to other files (textures, external Collada
+// documents) are not followed, so a request's bytes never make the daemon open a file.
+class NoFileSystem final : public Assimp::IOSystem {
+ public:
+  bool Exists(const char*) const override { return false; }
+  char getOsSeparator() const override { return '/'; }
+  Assimp::IOStream* Open(const char*, const char*) override { return nullptr; }
+  void Close(Assimp::IOStream* stream) override { delete stream; }
+};
 
 SceneTransform FromMatrix(const aiMatrix4x4& m) {
   aiVector3D s, t;
@@ -30,6 +42,47 @@ SceneTransform FromMatrix(const aiMatrix4x4& m) {
   out.rotation = Eigen::Quaterniond(q.w, q.x, q.y, q.z);
   out.scale = Eigen::Vector3d(s.x, s.y, s.z);
   return out;
+}
+
+// assimp 5.2's Collada parser loops, allocating until it runs out of memory, on a number
+// list holding something that is not a number (one flipped byte in a <p> list took 160 s
+// and ended in bad_alloc). Those lists are checked before assimp sees the file: the integer
+// lists hold digits, signs and white space, the float arrays also decimal points, exponents
+// and the NaN / INF spellings.
+Status CheckColladaNumberLists(std::string_view xml, const std::string& source) {
+  struct List {
+    std::string_view tag;
+    bool floats;
+  };
+  static constexpr List kLists[] = {{"p", false},         {"vcount", false}, {"v", false},
+                                    {"int_array", false}, {"h", false},      {"float_array", true}};
+  for (const List& list : kLists) {
+    const std::string open = "<" + std::string(list.tag), close = "</" + std::string(list.tag) + ">";
+    for (size_t at = xml.find(open); at != std::string_view::npos; at = xml.find(open, at + 1)) {
+      const size_t after = at + open.size();
+      if (after >= xml.size() || (xml[after] != '>' && xml[after] != ' ' && xml[after] != '\t' && xml[after] != '\n' &&
+                                  xml[after] != '\r'))
+        continue;  // another tag with this prefix (<param>, <vertices>)
+      const size_t body = xml.find('>', after);
+      if (body == std::string_view::npos) break;
+      if (xml[body - 1] == '/') continue;  // <p/>
+      const size_t end = xml.find(close, body);
+      if (end == std::string_view::npos)
+        return InvalidArgument(fmt::format("{}: <{}> at byte {} is never closed: the file is truncated or damaged", source,
+                                           list.tag, at));
+      for (size_t i = body + 1; i < end; ++i) {
+        const char c = xml[i];
+        const bool ok = (c >= '0' && c <= '9') || c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '-' ||
+                        c == '+' ||
+                        (list.floats && c != '\0' && (c == '.' || c == 'e' || c == 'E' || std::strchr("nNaAiIfFtTyY#QD", c)));
+        if (!ok)
+          return InvalidArgument(fmt::format("{}: <{}> at byte {} holds '{}' at byte {}, not a number: the file is damaged",
+                                             source, list.tag, at, c, i));
+      }
+      at = end;
+    }
+  }
+  return Status::Ok();
 }
 
 template <class Key, class Value, class Lerp>
@@ -54,7 +107,7 @@ class AssimpReader : public MotionReader {
   std::string_view format() const override { return format_; }
   std::vector<std::string_view> extensions() const override { return extensions_; }
 
-  Result<std::vector<AnimationInfo>> Animations(std::string_view bytes, const std::string& source) const override {
+  Result<std::vector<AnimationInfo>> Animations(std::string_view bytes, const ReadOptions& options, const std::string& source) const override {
     Assimp::Importer importer;
     NATMO_ASSIGN_OR_RETURN(const aiScene* scene, Import(&importer, bytes, source));
     std::vector<AnimationInfo> out;
@@ -116,7 +169,9 @@ class AssimpReader : public MotionReader {
       for (unsigned c = n->mNumChildren; c > 0; --c) stack.emplace_back(n->mChildren[c - 1], index);
     }
     std::vector<int> joints;
-    const std::vector<double> times = SampleTimes(anim->mDuration / tps, rate);
+    NATMO_ASSIGN_OR_RETURN(const std::vector<double> times,
+                           SampleTimes(anim->mDuration / tps, rate, static_cast<int>(anim->mNumChannels), o.max_seconds,
+                                       fmt::format("{}: animation '{}'", source, anim->mName.C_Str())));
     for (unsigned c = 0; c < anim->mNumChannels; ++c) {
       const aiNodeAnim* ch = anim->mChannels[c];
       const auto it = by_name.find(ch->mNodeName.C_Str());
@@ -168,6 +223,8 @@ class AssimpReader : public MotionReader {
     importer->SetPropertyBool(AI_CONFIG_IMPORT_FBX_READ_LIGHTS, false);
     importer->SetPropertyBool(AI_CONFIG_IMPORT_NO_SKELETON_MESHES, true);
     if (bytes.empty()) return InvalidArgument(source + ": empty file");
+    if (format_ == "dae") NATMO_RETURN_IF_ERROR(CheckColladaNumberLists(bytes, source));
+    importer->SetIOHandler(new NoFileSystem);  // the importer owns it
     const aiScene* scene = importer->ReadFileFromMemory(bytes.data(), bytes.size(), 0, hint_);
     if (!scene || !scene->mRootNode) {
       std::string why = importer->GetErrorString();

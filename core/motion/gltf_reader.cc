@@ -6,7 +6,7 @@
 // the meter. The animation is sampled at ReadOptions::sample_rate, else at its keys' own
 // rate (snapped to a whole number), else 30 Hz (a file of two keys per channel has no frame
 // rate of its own). External buffers are read only for files on disk, from their own
-// directory; a request's must be embedded (a .glb).
+// directory (ReadOptions::base_directory); a request's must be embedded (a .glb, or data: URIs).
 #include <fmt/format.h>
 
 #include "core/motion/tinygltf_config.h"
@@ -19,6 +19,7 @@
 #include <cstring>
 #include <filesystem>
 #include <map>
+#include <set>
 
 #include "core/motion/readers.h"
 #include "core/motion/scene_motion.h"
@@ -38,7 +39,8 @@ struct FileAccess {
 };
 bool Exists(const std::string& path, void* user) {
   const auto* a = static_cast<FileAccess*>(user);
-  return !a->dir.empty() && fs::exists(fs::path(a->dir) / path);
+  // Without a directory, "yes": ReadWhole then says why the buffer cannot be read.
+  return a->dir.empty() || fs::exists(fs::path(a->dir) / path);
 }
 std::string Expand(const std::string& path, void*) { return path; }
 bool ReadWhole(std::vector<unsigned char>* out, std::string* err, const std::string& path, void* user) {
@@ -70,13 +72,10 @@ bool NoWrite(std::string* err, const std::string&, const std::vector<unsigned ch
   return false;
 }
 
-Result<tinygltf::Model> Load(std::string_view bytes, const std::string& source) {
+Result<tinygltf::Model> Load(std::string_view bytes, const std::string& base_directory, const std::string& source) {
   tinygltf::TinyGLTF loader;
   loader.SetImageLoader(NoImages, nullptr);
-  FileAccess access;
-  std::error_code ec;
-  if (fs::is_regular_file(source, ec)) access.dir = fs::path(source).parent_path().string();
-  if (access.dir.empty() && fs::is_regular_file(source, ec)) access.dir = ".";
+  FileAccess access{base_directory};
   tinygltf::FsCallbacks fsc{Exists, Expand, ReadWhole, NoWrite, &access};
   loader.SetFsCallbacks(fsc);
   tinygltf::Model model;
@@ -185,7 +184,11 @@ Eigen::Vector4d Evaluate(const Track& t, double time, bool rotation) {
   const size_t n = t.times.size();
   if (n == 1 || time <= t.times[0]) return Key(t, 0, 1);
   if (time >= t.times[n - 1]) return Key(t, n - 1, 1);
-  const size_t k = static_cast<size_t>(std::upper_bound(t.times.begin(), t.times.end(), static_cast<float>(time)) - t.times.begin()) - 1;
+  // Keys are floats, `time` a double: rounded to float it can reach the last key, so k is
+  // kept below it.
+  const size_t after = static_cast<size_t>(
+      std::upper_bound(t.times.begin(), t.times.end(), static_cast<float>(time)) - t.times.begin());
+  const size_t k = std::min(std::max<size_t>(after, 1), n - 1) - 1;
   const double h = static_cast<double>(t.times[k + 1]) - t.times[k];
   const double s = h > 0 ? (time - t.times[k]) / h : 0.0;
   if (t.interpolation == Track::kStep) return Key(t, k, 1);
@@ -214,7 +217,10 @@ Result<Channels> ReadChannels(const tinygltf::Model& m, const tinygltf::Animatio
   out.end = -1e300;
   std::vector<double> intervals;
   for (const auto& ch : anim.channels) {
-    if (ch.target_node < 0 || ch.target_node >= static_cast<int>(m.nodes.size())) continue;
+    if (ch.target_node < 0) continue;  // no node: an extension's target, not the skeleton
+    if (ch.target_node >= static_cast<int>(m.nodes.size()))
+      return InvalidArgument(fmt::format("{}: a channel targets node {}; the file has {} nodes", what, ch.target_node,
+                                         m.nodes.size()));
     const int width = ch.target_path == "rotation" ? 4 : 3;
     auto* map = ch.target_path == "translation" ? &out.translation
                 : ch.target_path == "rotation"  ? &out.rotation
@@ -275,8 +281,8 @@ class Gltf final : public MotionReader {
   std::string_view format() const override { return "gltf"; }
   std::vector<std::string_view> extensions() const override { return {".gltf", ".glb"}; }
 
-  Result<std::vector<AnimationInfo>> Animations(std::string_view bytes, const std::string& source) const override {
-    NATMO_ASSIGN_OR_RETURN(tinygltf::Model m, Load(bytes, source));
+  Result<std::vector<AnimationInfo>> Animations(std::string_view bytes, const ReadOptions& options, const std::string& source) const override {
+    NATMO_ASSIGN_OR_RETURN(tinygltf::Model m, Load(bytes, options.base_directory, source));
     std::vector<AnimationInfo> out;
     for (size_t i = 0; i < m.animations.size(); ++i) {
       NATMO_ASSIGN_OR_RETURN(Channels c, ReadChannels(m, m.animations[i], source + ": " + AnimationName(m, i)));
@@ -286,12 +292,16 @@ class Gltf final : public MotionReader {
   }
 
   Result<Motion> Read(std::string_view bytes, const ReadOptions& o, const std::string& source) const override {
-    NATMO_ASSIGN_OR_RETURN(tinygltf::Model m, Load(bytes, source));
+    NATMO_ASSIGN_OR_RETURN(tinygltf::Model m, Load(bytes, o.base_directory, source));
     NATMO_ASSIGN_OR_RETURN(const size_t which, ChooseAnimation(m, o.animation, source));
     const std::string what = source + ": " + AnimationName(m, which);
     NATMO_ASSIGN_OR_RETURN(Channels ch, ReadChannels(m, m.animations[which], what));
     const double rate = o.sample_rate > 0 ? o.sample_rate : RateOfKeys(ch.median_interval);
-    const std::vector<double> times = SampleTimes(ch.end - ch.start, rate);
+    std::set<int> animated;
+    for (const auto* tracks : {&ch.translation, &ch.rotation, &ch.scale})
+      for (const auto& [node, track] : *tracks) animated.insert(node);
+    NATMO_ASSIGN_OR_RETURN(const std::vector<double> times,
+                           SampleTimes(ch.end - ch.start, rate, static_cast<int>(animated.size()), o.max_seconds, what));
     // The scene graph, the animated nodes sampled; the joints: animated and skinned nodes.
     const int nn = static_cast<int>(m.nodes.size());
     std::vector<SceneNode> nodes(nn);

@@ -47,28 +47,52 @@ Result<Motion> ParseMotionBytes(std::string_view format, std::string_view bytes,
   return reader->Read(bytes, options, source);
 }
 
-Result<Motion> LoadMotionFile(const std::string& path, const MotionFileOptions& options) {
-  const MotionReader* reader = ReaderForPath(path);
-  if (!reader)
+namespace {
+
+// A file on disk: its reader, its bytes and the read options (for .amc, the skeleton's text
+// it needs, which `asf_text` holds).
+struct FileToRead {
+  const MotionReader* reader = nullptr;
+  std::string bytes;
+  std::string asf_text;
+  ReadOptions options;
+};
+
+Result<FileToRead> OpenMotionFile(const std::string& path, const MotionFileOptions& options) {
+  FileToRead f;
+  f.reader = ReaderForPath(path);
+  if (!f.reader)
     return InvalidArgument(path + ": unknown motion file type '" + Extension(path) + "' (natmo reads " +
                            ReaderExtensions() + ")");
-  ReadOptions ro;
-  ro.amc_frame_rate = options.amc_frame_rate;
-  ro.animation = options.animation;
-  ro.sample_rate = options.sample_rate;
-  std::string asf_text;
-  if (reader->format() == "amc") {
+  f.options.amc_frame_rate = options.amc_frame_rate;
+  f.options.animation = options.animation;
+  f.options.sample_rate = options.sample_rate;
+  f.options.base_directory = fs::path(path).parent_path().empty() ? "." : fs::path(path).parent_path().string();
+  if (f.reader->format() == "amc") {
     std::string asf = options.asf_path;
     if (asf.empty()) {
       NATMO_ASSIGN_OR_RETURN(asf, FindAsfBeside(path));
     }
-    NATMO_ASSIGN_OR_RETURN(asf_text, ReadFile(asf, options.max_bytes));
+    NATMO_ASSIGN_OR_RETURN(f.asf_text, ReadFile(asf, options.max_bytes));
     // An ASF's errors name the ASF file.
-    NATMO_RETURN_IF_ERROR(ParseAsf(asf_text, asf).status());
-    ro.asf_text = asf_text;
+    NATMO_RETURN_IF_ERROR(ParseAsf(f.asf_text, asf).status());
   }
-  NATMO_ASSIGN_OR_RETURN(std::string bytes, ReadFile(path, options.max_bytes));
-  return reader->Read(bytes, ro, path);
+  NATMO_ASSIGN_OR_RETURN(f.bytes, ReadFile(path, options.max_bytes));
+  return f;
+}
+
+}  // namespace
+
+Result<Motion> LoadMotionFile(const std::string& path, const MotionFileOptions& options) {
+  NATMO_ASSIGN_OR_RETURN(FileToRead f, OpenMotionFile(path, options));
+  f.options.asf_text = f.asf_text;
+  return f.reader->Read(f.bytes, f.options, path);
+}
+
+Result<std::vector<AnimationInfo>> ListAnimations(const std::string& path, const MotionFileOptions& options) {
+  NATMO_ASSIGN_OR_RETURN(FileToRead f, OpenMotionFile(path, options));
+  f.options.asf_text = f.asf_text;
+  return f.reader->Animations(f.bytes, f.options, path);
 }
 
 Result<std::vector<std::string>> FindMotionFiles(const std::vector<std::string>& paths) {

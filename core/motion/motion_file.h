@@ -23,6 +23,8 @@ struct MotionFileOptions {
 };
 
 Result<Motion> LoadMotionFile(const std::string& path, const MotionFileOptions& options = {});
+// The animations a file holds (FBX, glTF and Collada may hold several; the others one).
+Result<std::vector<AnimationInfo>> ListAnimations(const std::string& path, const MotionFileOptions& options = {});
 
 // The same from bytes in memory (a request): `format` names the reader ("bvh", "fbx",
 // ...), empty = by `source`'s extension; AMC needs options.asf_text. INVALID_ARGUMENT

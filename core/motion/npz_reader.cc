@@ -100,13 +100,16 @@ class ZipArchive {
   }
   ~ZipArchive() { zip_discard(z_); }
   bool Has(const std::string& name) const { return zip_name_locate(z_, name.c_str(), 0) >= 0; }
-  Result<std::string> Read(const std::string& name, const std::string& source) const {
+  // The member's inflated bytes; RESOURCE_EXHAUSTED if its size is over `max_bytes`.
+  Result<std::string> Read(const std::string& name, size_t max_bytes, const std::string& source) const {
     const zip_int64_t i = zip_name_locate(z_, name.c_str(), 0);
     if (i < 0) return NotFound(source + ": the archive has no " + name);
     zip_stat_t st;
     if (zip_stat_index(z_, static_cast<zip_uint64_t>(i), 0, &st) != 0 || !(st.valid & ZIP_STAT_SIZE))
       return InvalidArgument(source + ": cannot read " + name + " in the archive");
-    if (st.size > (zip_uint64_t{1} << 31)) return ResourceExhausted(source + ": " + name + " is over 2 GiB");
+    if (st.size > max_bytes)
+      return ResourceExhausted(fmt::format("{}: {} inflates to {} bytes, more than a motion natmo accepts ({})", source, name,
+                                           st.size, max_bytes));
     zip_file_t* f = zip_fopen_index(z_, static_cast<zip_uint64_t>(i), 0);
     if (!f) return InvalidArgument(source + ": cannot open " + name + ": " + zip_strerror(z_));
     std::string out(st.size, '\0');
@@ -127,16 +130,29 @@ class Npz final : public MotionReader {
   std::string_view format() const override { return "npz"; }
   std::vector<std::string_view> extensions() const override { return {".npz"}; }
 
-  Result<Motion> Read(std::string_view bytes, const ReadOptions&, const std::string& source) const override {
+  Result<Motion> Read(std::string_view bytes, const ReadOptions& options, const std::string& source) const override {
     NATMO_ASSIGN_OR_RETURN(auto zip, ZipArchive::Open(bytes, source));
-    const auto array = [&](const std::string& name) -> Result<NpyArray> {
-      NATMO_ASSIGN_OR_RETURN(std::string data, zip->Read(name + ".npy", source));
+    // Arrays are read whole, so their sizes are checked against what the motion can be
+    // before they are inflated (a small .npz can hold gigabytes of zeros).
+    const auto array = [&](const std::string& name, size_t max_bytes) -> Result<NpyArray> {
+      NATMO_ASSIGN_OR_RETURN(std::string data, zip->Read(name + ".npy", max_bytes, source));
       return ParseNpy(data, source + ": " + name);
     };
+    constexpr size_t kSmallArray = 1 << 20;
     if (!zip->Has("poses.npy") || !zip->Has("trans.npy"))
       return InvalidArgument(source + ": not an AMASS motion: it needs poses.npy and trans.npy");
-    NATMO_ASSIGN_OR_RETURN(NpyArray poses, array("poses"));
-    NATMO_ASSIGN_OR_RETURN(NpyArray trans, array("trans"));
+    const std::string rate_name = zip->Has("mocap_framerate.npy") ? "mocap_framerate" : "mocap_frame_rate";
+    if (!zip->Has(rate_name + ".npy")) return InvalidArgument(source + ": no mocap_framerate or mocap_frame_rate array");
+    NATMO_ASSIGN_OR_RETURN(NpyArray rate, array(rate_name, kSmallArray));
+    if (rate.is_string || rate.size() != 1 || !(rate.values[0] > 0) || !(rate.values[0] <= 10000))
+      return InvalidArgument(source + ": " + rate_name + " must be one rate in Hz (above 0, at most 10000)");
+    // At most kMaxJoints x frames transforms, and no longer than options.max_seconds.
+    constexpr size_t kMaxJoints = 55, kMaxTransforms = 40'000'000;
+    size_t max_frames = kMaxTransforms / kMaxJoints;
+    if (options.max_seconds > 0)
+      max_frames = std::min(max_frames, static_cast<size_t>(options.max_seconds * rate.values[0]) + 1);
+    NATMO_ASSIGN_OR_RETURN(NpyArray poses, array("poses", max_frames * kMaxJoints * 3 * 8 + 4096));
+    NATMO_ASSIGN_OR_RETURN(NpyArray trans, array("trans", max_frames * 3 * 8 + 4096));
     if (poses.is_string || poses.shape.size() != 2 || poses.shape[1] % 3 != 0)
       return InvalidArgument(source + ": poses must be a frames x (3 x joints) float array");
     const int joints = static_cast<int>(poses.shape[1] / 3);
@@ -146,12 +162,9 @@ class Npz final : public MotionReader {
     if (trans.is_string || trans.shape.size() != 2 || trans.shape[1] != 3 || trans.shape[0] != frames)
       return InvalidArgument(fmt::format("{}: trans must be {} x 3 (one translation per pose)", source, frames));
     if (frames == 0) return InvalidArgument(source + ": the motion has no frames");
-    if (frames > 10'000'000) return ResourceExhausted(source + ": more than 10,000,000 frames");
-    const std::string rate_name = zip->Has("mocap_framerate.npy") ? "mocap_framerate" : "mocap_frame_rate";
-    if (!zip->Has(rate_name + ".npy")) return InvalidArgument(source + ": no mocap_framerate or mocap_frame_rate array");
-    NATMO_ASSIGN_OR_RETURN(NpyArray rate, array(rate_name));
-    if (rate.is_string || rate.size() != 1 || !(rate.values[0] > 0) || !(rate.values[0] <= 10000))
-      return InvalidArgument(source + ": " + rate_name + " must be one rate in Hz (above 0, at most 10000)");
+    if (frames > max_frames)
+      return ResourceExhausted(fmt::format("{}: {} frames at {:g} Hz, more than the limit of {}", source, frames,
+                                           rate.values[0], max_frames));
     Motion m;
     m.skeleton.name = joints == 24 ? "smpl" : joints == 52 ? "smplh" : "smplx";
     m.skeleton.source_format = SourceFormat::kBvh;
@@ -172,8 +185,9 @@ class Npz final : public MotionReader {
     m.rotations.resize(frames * joints);
     m.translations.resize(frames * joints);
     if (zip->Has("gender.npy")) {
-      NATMO_ASSIGN_OR_RETURN(NpyArray gender, array("gender"));
+      NATMO_ASSIGN_OR_RETURN(NpyArray gender, array("gender", kSmallArray));
       if (!gender.is_string) return InvalidArgument(source + ": gender must be a string");
+      if (!gender.text.empty()) m.skeleton.name += " (" + gender.text + ")";  // shown by natmo inspect
     }
     for (size_t f = 0; f < frames; ++f)
       for (int j = 0; j < joints; ++j) {

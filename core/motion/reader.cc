@@ -7,8 +7,8 @@
 
 namespace natmo {
 
-Result<std::vector<AnimationInfo>> MotionReader::Animations(std::string_view bytes, const std::string& source) const {
-  NATMO_ASSIGN_OR_RETURN(Motion m, Read(bytes, ReadOptions{}, source));
+Result<std::vector<AnimationInfo>> MotionReader::Animations(std::string_view bytes, const ReadOptions& options, const std::string& source) const {
+  NATMO_ASSIGN_OR_RETURN(Motion m, Read(bytes, options, source));
   AnimationInfo a;
   a.duration_seconds = m.duration_seconds();
   a.keys = m.num_frames;

@@ -25,6 +25,14 @@ struct ReadOptions {
   // 0 = the file's own rate where it states one (FBX, AMASS), else the rate of its keys,
   // else 30.
   double sample_rate = 0.0;
+  // Formats that may refer to other files (a .gltf's external buffers): the directory they
+  // are read from, set only for a file read from disk. Empty = the bytes must be
+  // self-contained (a request's bytes never make the daemon open a file).
+  std::string base_directory;
+  // The longest motion to accept, in seconds (0 = only the readers' own caps). Keyframed
+  // files say their duration in a few bytes, so a reader checks it before sampling, not
+  // after (the daemon sets it from its frame limit).
+  double max_seconds = 0.0;
 };
 
 // An animation a file holds, for `natmo inspect` and for choosing one.
@@ -44,7 +52,7 @@ class MotionReader {
   // Reads `bytes` (the whole file); `source` names it in every error. Thread-safe.
   virtual Result<Motion> Read(std::string_view bytes, const ReadOptions& options, const std::string& source) const = 0;
   // The animations the file holds (the default: one, unnamed, of the whole file).
-  virtual Result<std::vector<AnimationInfo>> Animations(std::string_view bytes, const std::string& source) const;
+  virtual Result<std::vector<AnimationInfo>> Animations(std::string_view bytes, const ReadOptions& options, const std::string& source) const;
 };
 
 // Every reader natmo has, in a fixed order.

@@ -24,10 +24,23 @@ bool Finite(const SceneTransform& t) {
 
 }  // namespace
 
-std::vector<double> SampleTimes(double duration, double rate) {
-  std::vector<double> t;
-  const long long n = static_cast<long long>(std::floor(std::max(0.0, duration) * rate + 1e-6)) + 1;
-  for (long long k = 0; k < n && k < 10'000'000; ++k) t.push_back(static_cast<double>(k) / rate);
+Result<std::vector<double>> SampleTimes(double duration, double rate, int animated_nodes, double max_seconds,
+                                        const std::string& what) {
+  if (!std::isfinite(rate) || rate <= 0 || rate > 1000)
+    return InvalidArgument(fmt::format("{}: sample rate {} Hz is not usable (0 to 1,000 Hz)", what, rate));
+  if (!std::isfinite(duration)) return InvalidArgument(what + ": the animation's duration is not finite");
+  duration = std::max(0.0, duration);
+  if (max_seconds > 0 && duration > max_seconds)
+    return ResourceExhausted(fmt::format("{}: the animation lasts {:.1f} s, over the limit of {:.1f} s", what, duration,
+                                         max_seconds));
+  const double frames = std::floor(duration * rate + 1e-6) + 1;
+  if (frames > static_cast<double>(kMaxSampledFrames) ||
+      frames * std::max(1, animated_nodes) > static_cast<double>(kMaxSampledTransforms))
+    return ResourceExhausted(fmt::format("{}: {:.1f} s at {:g} Hz for {} animated nodes is {:.0f} frames, more than "
+                                         "natmo samples (give a lower sample rate)",
+                                         what, duration, rate, animated_nodes, frames));
+  std::vector<double> t(static_cast<size_t>(frames));
+  for (size_t k = 0; k < t.size(); ++k) t[k] = static_cast<double>(k) / rate;
   return t;
 }
 
@@ -114,6 +127,52 @@ Result<SceneSkeleton> SelectSkeleton(const std::vector<SceneNode>& nodes, const 
   return scene;
 }
 
+namespace {
+
+// Leaf joints of a scene rarely end anywhere: FBX, glTF and Collada store a node per joint
+// and seldom an end effector, so a foot or a head would be a segment of zero length and no
+// direction. Most tools give bones a local axis that runs along them (Blender +Y, Maya and
+// 3ds Max +X): when at least 80% of the joints with one child agree (their child within 20
+// degrees of the same local axis of their rest frame), each leaf gets an end along that axis,
+// half as long as the bone that leads to it. `rest_world`: each node's rest world rotation.
+void AddLeafEnds(const SceneSkeleton& scene, const std::vector<Eigen::Quaterniond>& rest_world, Skeleton* sk) {
+  const int nj = sk->num_joints();
+  std::vector<int> children(nj, 0), child(nj, -1);
+  for (int j = 1; j < nj; ++j) {
+    ++children[sk->joints[j].parent];
+    child[sk->joints[j].parent] = j;
+  }
+  std::map<int, int> votes;  // axis index (0..5 = +X -X +Y -Y +Z -Z) -> joints
+  int voters = 0;
+  for (int j = 0; j < nj; ++j) {
+    if (children[j] != 1) continue;
+    const Eigen::Vector3d local = scene.joints[child[j]].rest.translation;
+    if (local.norm() < 1e-9) continue;
+    ++voters;
+    const Eigen::Vector3d d = local.normalized();
+    for (int a = 0; a < 6; ++a) {
+      Eigen::Vector3d axis = Eigen::Vector3d::Zero();
+      axis[a / 2] = a % 2 ? -1.0 : 1.0;
+      if (d.dot(axis) > std::cos(20.0 * M_PI / 180.0)) ++votes[a];
+    }
+  }
+  if (voters < 4) return;
+  for (const auto& [a, n] : votes) {
+    if (n < 0.8 * voters) continue;
+    Eigen::Vector3d axis = Eigen::Vector3d::Zero();
+    axis[a / 2] = a % 2 ? -1.0 : 1.0;
+    for (int j = 1; j < nj; ++j) {
+      if (children[j] != 0 || sk->joints[j].end_offset) continue;
+      const double lead = sk->joints[j].offset.norm();
+      if (!(lead > 0)) continue;
+      sk->joints[j].end_offset = rest_world[j] * (0.5 * lead * axis);
+    }
+    return;
+  }
+}
+
+}  // namespace
+
 Result<Motion> MotionFromScene(const SceneSkeleton& scene, const std::string& source) {
   const int nj = static_cast<int>(scene.joints.size());
   if (nj == 0) return InvalidArgument(source + ": the file has no skeleton (no joint nodes)");
@@ -163,6 +222,7 @@ Result<Motion> MotionFromScene(const SceneSkeleton& scene, const std::string& so
     joint.offset = t[j];
     m.skeleton.joints.push_back(joint);
   }
+  AddLeafEnds(scene, rest_world, &m.skeleton);
   m.rotations.resize(static_cast<size_t>(m.num_frames) * nj);
   m.translations.resize(static_cast<size_t>(m.num_frames) * nj);
   std::vector<bool> moves(nj, false);

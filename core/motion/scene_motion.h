@@ -66,8 +66,15 @@ Result<SceneSkeleton> SelectSkeleton(const std::vector<SceneNode>& nodes, const 
 // finite or the skeleton is empty.
 Result<Motion> MotionFromScene(const SceneSkeleton& scene, const std::string& source);
 
-// The times at which to sample an animation of `duration` seconds at `rate` (from 0).
-std::vector<double> SampleTimes(double duration, double rate);
+// The times at which to sample an animation of `duration` seconds at `rate` (from 0) for
+// `animated_nodes` nodes. RESOURCE_EXHAUSTED naming `what` when the duration is over
+// `max_seconds` (0 = no limit) or the samples would not fit natmo's caps (kMaxSampledFrames
+// frames, kMaxSampledTransforms frames x nodes); INVALID_ARGUMENT for a rate that is not
+// one (not finite, <= 0 or over 1,000 Hz) or a duration that is not finite.
+constexpr long long kMaxSampledFrames = 2'000'000;
+constexpr long long kMaxSampledTransforms = 40'000'000;  // ~3 GB of sampled transforms
+Result<std::vector<double>> SampleTimes(double duration, double rate, int animated_nodes, double max_seconds,
+                                        const std::string& what);
 
 // A sample rate for keys spaced `interval` seconds apart (the median spacing): the keys'
 // own rate snapped to a whole number when within 1%, 30 when the keys are too sparse or

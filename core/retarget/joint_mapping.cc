@@ -243,11 +243,31 @@ std::string GuessConvention(const Skeleton& sk) {
   return best->score >= 3 ? std::string(best->name) : "";
 }
 
+// The part every joint's name starts with, up to a separator, when it is not the whole of
+// any name: exporters prefix the armature's or the file's name ("walk20_hip",
+// "Armature_Hips" from Blender's Collada). Empty when the names share none.
+std::string_view SharedNamePrefix(const Skeleton& sk) {
+  if (sk.num_joints() < 3) return {};
+  std::string_view prefix = sk.joints[0].name;
+  for (const auto& j : sk.joints) {
+    size_t k = 0;
+    while (k < prefix.size() && k < j.name.size() && prefix[k] == j.name[k]) ++k;
+    prefix = prefix.substr(0, k);
+  }
+  const size_t cut = prefix.find_last_of("_:|. -");
+  if (cut == std::string_view::npos) return {};
+  prefix = prefix.substr(0, cut + 1);
+  for (const auto& j : sk.joints)
+    if (j.name.size() <= prefix.size()) return {};
+  return prefix;
+}
+
 class Mapper {
  public:
   Mapper(const Skeleton& sk, const MappingOptions& o) : sk_(sk), o_(o), n_(sk.num_joints()) {
     parts_.reserve(n_);
-    for (const auto& j : sk.joints) parts_.push_back(ParseJointName(j.name));
+    const std::string_view shared = SharedNamePrefix(sk);
+    for (const auto& j : sk.joints) parts_.push_back(ParseJointName(std::string_view(j.name).substr(shared.size())));
     children_.assign(n_, {});
     for (int j = 1; j < n_; ++j) children_[sk.joints[j].parent].push_back(j);
     positions_ = o.pose_positions;

@@ -89,6 +89,60 @@ double TrimmedMeanStd(std::vector<double> v, double trim, double* stddev) {
   return mean;
 }
 
+// Joint names and bone geometry at 0.1 mm of a centimetre-scale file: equal for copies of one
+// skeleton file whatever their line endings, header names or comments.
+std::string PerformerDigest(const Skeleton& sk) {
+  std::string key;
+  const auto add = [&](const Eigen::Vector3d& v) {
+    for (int k = 0; k < 3; ++k) key += fmt::format("{:.4f} ", v[k] + 0.0);
+  };
+  for (const auto& j : sk.joints) {
+    key += j.name + ":" + std::to_string(j.parent) + " ";
+    add(j.offset);
+    if (j.end_offset) add(*j.end_offset);
+    key += '\n';
+  }
+  return Sha256Hex(key).substr(0, 16);
+}
+
+// Which clips to hold out of fitting for calibration: whole performers (in the order of
+// their digests' hashes, each taken unless it would overshoot the target by half again)
+// when there are enough of them, else single files by the hash of their names.
+std::vector<bool> ChooseCalibrationClips(const std::vector<TrainingClip>& clips, double fraction, TrainingData* data) {
+  std::vector<bool> held_out(clips.size(), false);
+  if (!(fraction > 0) || static_cast<int>(clips.size()) < kMinClipsToHoldOut) return held_out;
+  const size_t target = std::min(clips.size() - 1,
+                                 static_cast<size_t>(std::lround(fraction * static_cast<double>(clips.size()))));
+  std::map<std::string, std::vector<size_t>> by_performer;
+  for (size_t i = 0; i < clips.size(); ++i) by_performer[clips[i].performer].push_back(i);
+  if (static_cast<int>(by_performer.size()) >= kMinPerformersToHoldOut) {
+    std::vector<std::pair<std::string, const std::vector<size_t>*>> order;
+    for (const auto& [performer, members] : by_performer)
+      order.emplace_back(Sha256Hex("calibration\n" + performer), &members);
+    std::sort(order.begin(), order.end());
+    size_t taken = 0, performers_taken = 0;
+    for (const auto& [hash, members] : order) {
+      if (taken >= target) break;
+      if (performers_taken + 1 >= by_performer.size()) break;  // keep someone to fit
+      if (taken + members->size() > target + target / 2) continue;
+      for (size_t i : *members) held_out[i] = true;
+      taken += members->size();
+      ++performers_taken;
+    }
+    if (taken * 2 >= target) {  // else the performers are too unequal: fall back to files
+      data->calibration_by_performer = true;
+      return held_out;
+    }
+    held_out.assign(clips.size(), false);
+  }
+  std::vector<std::pair<std::string, size_t>> by_hash;
+  for (size_t i = 0; i < clips.size(); ++i)
+    by_hash.emplace_back(Sha256Hex("calibration\n" + fs::path(clips[i].path).filename().string()), i);
+  std::sort(by_hash.begin(), by_hash.end());
+  for (size_t k = 0; k < target; ++k) held_out[by_hash[k].second] = true;
+  return held_out;
+}
+
 }  // namespace
 
 Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, const LoadOptions& options) {
@@ -137,7 +191,7 @@ Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, con
       loaded[i] = feats.status().WithContext(path);
       return Status::Ok();
     }
-    loaded[i] = TrainingClip{path, std::move(feats).value()};
+    loaded[i] = TrainingClip{path, std::move(feats).value(), PerformerDigest(motion->skeleton)};
     const int d = ++done;
     if (d % 200 == 0 || d == static_cast<int>(files.size())) {
       const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -163,26 +217,22 @@ Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, con
     usable.push_back(std::move(loaded[i]).value());
   }
   if (usable.empty()) return NotFound("no usable training clip");
-  // Held-out clips: the smallest hashes of the file names.
-  std::vector<bool> held_out(usable.size(), false);
-  if (options.calibration_fraction > 0 && static_cast<int>(usable.size()) >= kMinClipsToHoldOut) {
-    std::vector<std::pair<std::string, size_t>> by_hash;
-    for (size_t i = 0; i < usable.size(); ++i)
-      by_hash.emplace_back(Sha256Hex("calibration\n" + fs::path(usable[i].path).filename().string()), i);
-    std::sort(by_hash.begin(), by_hash.end());
-    const size_t n = std::min(usable.size() - 1, static_cast<size_t>(std::lround(
-                                                     options.calibration_fraction * static_cast<double>(usable.size()))));
-    for (size_t k = 0; k < n; ++k) held_out[by_hash[k].second] = true;
-  }
+  const std::vector<bool> held_out = ChooseCalibrationClips(usable, options.calibration_fraction, &data);
+  std::set<std::string> fitted_performers, held_performers;
   for (size_t i = 0; i < usable.size(); ++i) {
     if (held_out[i]) {
+      held_performers.insert(usable[i].performer);
+      data.calibration_frames += usable[i].features.num_frames;
       data.calibration.push_back(std::move(usable[i]));
       continue;
     }
+    fitted_performers.insert(usable[i].performer);
     data.frames += usable[i].features.num_frames;
     data.pieces += static_cast<int>(usable[i].features.pieces.size());
     data.clips.push_back(std::move(usable[i]));
   }
+  data.performers = static_cast<int>(fitted_performers.size());
+  data.calibration_performers = static_cast<int>(held_performers.size());
   if (profile) {
     data.profile = *profile;
   } else {
@@ -304,11 +354,11 @@ Result<v1::Member> TrainMember(const TrainingData& data, int id, const TrainOpti
   std::vector<double> clip_scores, window_means;
   const int w = std::max(1, o.window_frames);
   Eigen::VectorXd per_frame;
-  const bool held_out = !data.calibration.empty();
+  const bool held_out = !data.calibration.empty() && !o.normalize_members_on_training;
   double total_ll = 0;  // over the fitted clips
   if (held_out)
     for (const auto& s : seqs) total_ll += model->LogLikelihood(s, &per_frame);
-  for (const auto& clip : data.CalibrationClips()) {
+  for (const auto& clip : held_out ? data.calibration : data.clips) {
     double ll = 0;
     Eigen::VectorXd frames(clip.features.num_frames);
     for (const auto& piece : clip.features.pieces) {
@@ -364,6 +414,11 @@ v1::ModelBundle BundleSkeleton(const TrainingData& data, const TrainOptions& o) 
   p->set_sequences(data.pieces);
   p->set_files(static_cast<int>(data.clips.size()));
   p->set_calibration_files(static_cast<int>(data.calibration.size()));
+  p->set_performers(data.performers);
+  p->set_calibration_performers(data.calibration_performers);
+  p->set_calibration_by_performer(data.calibration_by_performer);
+  p->set_calibration_frames(data.calibration_frames);
+  p->set_description(o.data_description);
   p->set_seed(o.seed);
   p->set_code_version(NATMO_VERSION);
   for (const auto& r : data.roots) p->add_data_roots(r);

@@ -18,6 +18,10 @@ namespace natmo {
 struct TrainingClip {
   std::string path;
   FeatureSequence features;
+  // Who performed it, as far as the file tells: a digest of the skeleton's joint names and
+  // bone geometry. A capture studio calibrates one skeleton per performer, so clips on the
+  // same skeleton are one performer's (CMU: one subject's .asf, whatever its folder).
+  std::string performer;
 };
 
 struct TrainingData {
@@ -33,6 +37,12 @@ struct TrainingData {
   // have not seen scores near 0 (in-sample statistics flatter the overfitted members,
   // which then dominate the min rule). Empty: those come from `clips`, the paper's way.
   std::vector<TrainingClip> calibration;
+  // Distinct performers among `clips` and among `calibration` (TrainingClip::performer);
+  // calibration_by_performer: the hold-out took whole performers.
+  int performers = 0;
+  int calibration_performers = 0;
+  bool calibration_by_performer = false;
+  int64_t calibration_frames = 0;
   const std::vector<TrainingClip>& CalibrationClips() const { return calibration.empty() ? clips : calibration; }
   std::vector<std::string> roots;
   std::string digest;  // SHA-256 over (relative path, bytes) of every file, in order
@@ -48,12 +58,17 @@ struct LoadOptions {
   int threads = 2;
   // Files that fail to parse are an error (default) or skipped with a warning.
   bool skip_bad_files = false;
-  // Fraction of the clips held out as TrainingData::calibration, chosen by a hash of the
-  // file name (the same files whatever the roots' location or thread count). Applies
-  // only from kMinClipsToHoldOut clips; 0 = none.
+  // Fraction of the clips held out as TrainingData::calibration. Whole performers are held
+  // out when the data has at least kMinPerformersToHoldOut of them: the threshold then
+  // comes from people the models never saw, as a user's capture will be (holding out single
+  // takes of a performer whose other takes train sets it from scores that flatter the
+  // model). Else single files. Chosen by a hash of the performer digest or the file name
+  // (the same choice whatever the roots' location or thread count). Applies only from
+  // kMinClipsToHoldOut clips; 0 = none.
   double calibration_fraction = 0.2;
 };
 constexpr int kMinClipsToHoldOut = 100;  // so that at least 20 are held out
+constexpr int kMinPerformersToHoldOut = 5;
 
 // Reads every motion file under `roots` (recursive, sorted), each retargeted onto the
 // canonical body.
@@ -83,6 +98,10 @@ struct TrainOptions {
   std::string name;             // bundle name (default "<profile>-<method>-<ensemble|single>")
   int64_t version = 0;          // bundle version (default: UTC seconds of training start)
   std::string command_line;
+  std::string data_description;
+  // Each member's normalization from the fitted clips' scores (the paper's way) even when
+  // calibration clips are held out; those then set only the threshold and the extra scores.
+  bool normalize_members_on_training = false;  // what the data is, for the provenance ("all shared CMU takes: ...")
 };
 
 // Member ids: 0..25 are FeatureGroups(); -1 is the single full-feature model.

@@ -1,0 +1,211 @@
+// Test-side writers for the keyframed and archive formats natmo reads but never writes:
+// glTF 2.0 (.gltf with a data: URI buffer, or .glb) and AMASS-style .npz. They write what
+// the formats' specifications say, from a Motion whose every rest rotation is identity (a
+// BVH-like skeleton), so that a reader's result can be compared with the source motion.
+#pragma once
+
+#include <zip.h>
+
+#include <cstdint>
+#include <cstring>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "core/motion/motion.h"
+#include "tests/test_util.h"
+
+namespace natmo::testing {
+
+inline std::string Base64(const std::string& in) {
+  static const char* k = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  size_t i = 0;
+  for (; i + 2 < in.size(); i += 3) {
+    const uint32_t v = (uint8_t(in[i]) << 16) | (uint8_t(in[i + 1]) << 8) | uint8_t(in[i + 2]);
+    for (int s = 18; s >= 0; s -= 6) out += k[(v >> s) & 63];
+  }
+  if (i + 1 == in.size()) {
+    const uint32_t v = uint8_t(in[i]) << 16;
+    out += k[(v >> 18) & 63];
+    out += k[(v >> 12) & 63];
+    out += "==";
+  } else if (i + 2 == in.size()) {
+    const uint32_t v = (uint8_t(in[i]) << 16) | (uint8_t(in[i + 1]) << 8);
+    out += k[(v >> 18) & 63];
+    out += k[(v >> 12) & 63];
+    out += k[(v >> 6) & 63];
+    out += '=';
+  }
+  return out;
+}
+
+inline std::string FromBase64(const std::string& in) {
+  static const std::string k = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  int val = 0, bits = -8;
+  for (char c : in) {
+    const size_t p = k.find(c);
+    if (p == std::string::npos) break;  // '=' padding ends it
+    val = (val << 6) + static_cast<int>(p);
+    bits += 6;
+    if (bits >= 0) {
+      out += static_cast<char>((val >> bits) & 0xFF);
+      bits -= 8;
+    }
+  }
+  return out;
+}
+
+struct GltfAnimation {
+  std::string name;
+  const Motion* motion = nullptr;  // its rotations per joint, its root translation
+};
+
+// A glTF document of the skeleton of `animations[0].motion` (one node per joint, named as
+// the joint, translation = offset; an End Site becomes a child node "<joint>_end") and one
+// animation per entry: LINEAR rotation channels on every joint, translation on the root.
+// `binary`: a .glb (JSON chunk + BIN chunk); else .gltf text with a base64 data: URI.
+inline std::string WriteGltf(const std::vector<GltfAnimation>& animations, bool binary) {
+  const Skeleton& sk = animations.at(0).motion->skeleton;
+  std::string bin;
+  nlohmann::json views = nlohmann::json::array(), accessors = nlohmann::json::array();
+  const auto add_floats = [&](const std::vector<float>& v, const char* type, int count) {
+    while (bin.size() % 4) bin += '\0';
+    views.push_back({{"buffer", 0}, {"byteOffset", bin.size()}, {"byteLength", v.size() * 4}});
+    bin.append(reinterpret_cast<const char*>(v.data()), v.size() * 4);
+    nlohmann::json a = {{"bufferView", views.size() - 1}, {"componentType", 5126}, {"count", count}, {"type", type}};
+    if (std::string(type) == "SCALAR") a["min"] = {v.front()}, a["max"] = {v.back()};
+    accessors.push_back(a);
+    return static_cast<int>(accessors.size()) - 1;
+  };
+  nlohmann::json nodes = nlohmann::json::array();
+  std::vector<std::vector<int>> children(sk.joints.size());
+  for (size_t j = 0; j < sk.joints.size(); ++j) {
+    const auto& joint = sk.joints[j];
+    nodes.push_back({{"name", joint.name}, {"translation", {joint.offset.x(), joint.offset.y(), joint.offset.z()}}});
+    if (joint.parent >= 0) children[joint.parent].push_back(static_cast<int>(j));
+  }
+  for (size_t j = 0; j < sk.joints.size(); ++j) {
+    const auto& e = sk.joints[j].end_offset;
+    if (e && children[j].empty()) {
+      nodes.push_back({{"name", sk.joints[j].name + "_end"}, {"translation", {e->x(), e->y(), e->z()}}});
+      children[j].push_back(static_cast<int>(nodes.size()) - 1);
+    }
+  }
+  for (size_t j = 0; j < sk.joints.size(); ++j)
+    if (!children[j].empty()) nodes[j]["children"] = children[j];
+  nlohmann::json anims = nlohmann::json::array();
+  for (const auto& a : animations) {
+    const Motion& m = *a.motion;
+    std::vector<float> times(m.num_frames);
+    for (int f = 0; f < m.num_frames; ++f) times[f] = static_cast<float>(f / m.frame_rate);
+    const int input = add_floats(times, "SCALAR", m.num_frames);
+    nlohmann::json samplers = nlohmann::json::array(), channels = nlohmann::json::array();
+    for (int j = 0; j < sk.num_joints(); ++j) {
+      std::vector<float> q;
+      for (int f = 0; f < m.num_frames; ++f) {
+        const auto& r = m.rotation(f, j);
+        q.insert(q.end(), {float(r.x()), float(r.y()), float(r.z()), float(r.w())});
+      }
+      samplers.push_back({{"input", input}, {"output", add_floats(q, "VEC4", m.num_frames)}, {"interpolation", "LINEAR"}});
+      channels.push_back({{"sampler", samplers.size() - 1}, {"target", {{"node", j}, {"path", "rotation"}}}});
+    }
+    std::vector<float> t;
+    for (int f = 0; f < m.num_frames; ++f) {
+      const auto& p = m.translation(f, 0);
+      t.insert(t.end(), {float(p.x()), float(p.y()), float(p.z())});
+    }
+    samplers.push_back({{"input", input}, {"output", add_floats(t, "VEC3", m.num_frames)}, {"interpolation", "LINEAR"}});
+    channels.push_back({{"sampler", samplers.size() - 1}, {"target", {{"node", 0}, {"path", "translation"}}}});
+    anims.push_back({{"name", a.name}, {"samplers", samplers}, {"channels", channels}});
+  }
+  while (bin.size() % 4) bin += '\0';
+  nlohmann::json buffer = {{"byteLength", bin.size()}};
+  if (!binary) buffer["uri"] = "data:application/octet-stream;base64," + Base64(bin);
+  nlohmann::json doc = {{"asset", {{"version", "2.0"}, {"generator", "natmo tests"}}},
+                        {"scene", 0},
+                        {"scenes", {{{"nodes", {0}}}}},
+                        {"nodes", nodes},
+                        {"buffers", {buffer}},
+                        {"bufferViews", views},
+                        {"accessors", accessors},
+                        {"animations", anims}};
+  std::string json = doc.dump();
+  if (!binary) return json;
+  while (json.size() % 4) json += ' ';
+  std::string glb;
+  const auto u32 = [&](uint32_t v) { glb.append(reinterpret_cast<const char*>(&v), 4); };
+  glb += "glTF";
+  u32(2);
+  u32(static_cast<uint32_t>(12 + 8 + json.size() + 8 + bin.size()));
+  u32(static_cast<uint32_t>(json.size()));
+  u32(0x4E4F534A);  // JSON
+  glb += json;
+  u32(static_cast<uint32_t>(bin.size()));
+  u32(0x004E4942);  // BIN
+  glb += bin;
+  return glb;
+}
+
+// One .npy file: version 1.0 header, the dict padded to a 64-byte boundary.
+inline std::string Npy(const std::string& descr, const std::vector<size_t>& shape, const std::string& data,
+                       bool fortran = false) {
+  // Python's tuple spelling: (), (4,), (2, 3).
+  std::string dims = "(";
+  for (size_t i = 0; i < shape.size(); ++i) dims += (i ? ", " : "") + std::to_string(shape[i]);
+  dims += shape.size() == 1 ? ",)" : ")";
+  std::string header = "{'descr': '" + descr + "', 'fortran_order': " + (fortran ? "True" : "False") +
+                       ", 'shape': " + dims + ", }";
+  while ((10 + header.size() + 1) % 64) header += ' ';
+  header += '\n';
+  std::string out = "\x93NUMPY";
+  out += '\x01';
+  out += '\x00';
+  const uint16_t len = static_cast<uint16_t>(header.size());
+  out.append(reinterpret_cast<const char*>(&len), 2);
+  return out + header + data;
+}
+inline std::string NpyDoubles(const std::vector<size_t>& shape, const std::vector<double>& v) {
+  return Npy("<f8", shape, std::string(reinterpret_cast<const char*>(v.data()), v.size() * 8));
+}
+// NumPy's '<U' string scalar, as AMASS stores `gender`.
+inline std::string NpyString(const std::string& s) {
+  std::string data;
+  for (char c : s) data += std::string(1, c) + std::string(3, '\0');
+  return Npy("<U" + std::to_string(s.size()), {}, data);
+}
+
+// An .npz (zip) of the named .npy files, written with libzip.
+inline std::string WriteNpz(const TempDir& dir, const std::string& name,
+                            const std::vector<std::pair<std::string, std::string>>& arrays) {
+  const std::string path = dir.File(name);
+  int err = 0;
+  zip_t* z = zip_open(path.c_str(), ZIP_CREATE | ZIP_TRUNCATE, &err);
+  EXPECT_NE(z, nullptr) << "zip_open " << err;
+  if (!z) return path;
+  std::vector<std::string> keep;  // libzip reads the buffers at zip_close
+  keep.reserve(arrays.size());
+  for (const auto& [member, bytes] : arrays) {
+    keep.push_back(bytes);
+    zip_source_t* src = zip_source_buffer(z, keep.back().data(), keep.back().size(), 0);
+    EXPECT_GE(zip_file_add(z, (member + ".npy").c_str(), src, ZIP_FL_OVERWRITE), 0);
+  }
+  EXPECT_EQ(zip_close(z), 0);
+  return path;
+}
+
+// An AMASS-style clip: `poses` frames x (3 joints) axis-angle, `trans`, the rate, gender, betas.
+inline std::string WriteAmassNpz(const TempDir& dir, const std::string& name, const std::vector<double>& poses,
+                                 int joints, const std::vector<double>& trans, double rate,
+                                 const std::string& rate_name = "mocap_framerate") {
+  const size_t frames = trans.size() / 3;
+  return WriteNpz(dir, name,
+                  {{"poses", NpyDoubles({frames, size_t(3 * joints)}, poses)},
+                   {"trans", NpyDoubles({frames, 3}, trans)},
+                   {rate_name, NpyDoubles({}, {rate})},
+                   {"gender", NpyString("female")},
+                   {"betas", NpyDoubles({16}, std::vector<double>(16, 0.1))}});
+}
+
+}  // namespace natmo::testing
