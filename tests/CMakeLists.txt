@@ -24,7 +24,11 @@ function(natmo_test name)
   if(NATMO_TEST_OPT)
     target_compile_options(${name} PRIVATE ${NATMO_TEST_OPT})
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${T_LABELS}")
+  # One label joined by '-' ("real_data-slow"): gtest_discover_tests hands a list on as
+  # "LABELS a b" and b is read as a property name. ctest -L/-LE take regular expressions,
+  # so -L real_data and -LE slow both still match it.
+  list(JOIN T_LABELS "-" labels)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${labels}")
 endfunction()
 
 natmo_test(rotation_test common/rotation_test.cc)
@@ -39,6 +43,7 @@ natmo_test(profile_test motion/profile_test.cc)
 natmo_test(resample_test motion/resample_test.cc)
 natmo_test(real_data_test motion/real_data_test.cc LABELS real_data)
 natmo_test(scene_readers_test motion/scene_readers_test.cc LIBS PkgConfig::LIBZIP nlohmann_json::nlohmann_json)
+natmo_test(exporter_roundtrip_test motion/exporter_roundtrip_test.cc LABELS "real_data;blender")
 natmo_test(features_test features/features_test.cc)
 natmo_test(retarget_test retarget/retarget_test.cc LIBS natmo_offline)
 natmo_test(foreign_rig_test retarget/foreign_rig_test.cc LIBS natmo_offline LABELS real_data)
@@ -98,7 +103,10 @@ if(NATMO_BUILD_BENCHMARKS)
   target_link_libraries(natmo_peer_bench PRIVATE natmo_offline CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog)
   target_include_directories(natmo_peer_bench PRIVATE ${PROJECT_SOURCE_DIR})
 endif()
-add_test(NAME python_client COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/client/python_client_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+# The Python package (client/python): installed offline into a fresh venv, pytest against
+# a real daemon (Debian's python3-venv and python3-pytest).
+add_test(NAME python_package COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/client/python_package_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+set_tests_properties(python_package PROPERTIES LABELS python TIMEOUT 600)
 add_test(NAME default_model_reproducible COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/server/default_model_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
 set_tests_properties(default_model_reproducible PROPERTIES LABELS "real_data;slow" RUN_SERIAL TRUE)
 

@@ -12,7 +12,9 @@
 
 #include <chrono>
 #include <ctime>
+#include <filesystem>
 #include <iostream>
+#include <map>
 #include <nlohmann/json.hpp>
 
 #include "core/bundle/bundle_io.h"
@@ -138,6 +140,15 @@ int main(int argc, char** argv) {
                                  td.calibration_by_performer
                                      ? fmt::format("{} whole performers", td.calibration_performers)
                                      : std::string("single files")));
+
+  if (!td.calibration.empty()) {
+    // Which folders were held out, so a user can tell what the threshold was set on.
+    std::map<std::string, int> held_out;
+    for (const auto& c : td.calibration) ++held_out[std::filesystem::path(c.path).parent_path().string()];
+    std::string list;
+    for (const auto& [dir, n] : held_out) list += fmt::format("{}{} ({})", list.empty() ? "" : ", ", dir, n);
+    spdlog::info("held out for calibration: {}", list);
+  }
 
   natmo::v1::ModelBundle bundle;
   if (merge->parsed() || combine->parsed()) {

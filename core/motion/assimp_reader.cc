@@ -5,6 +5,7 @@
 // <unit meter> into the root's scale. FBX pivots are baked into the nodes (no
 // $AssimpFbx$ helper nodes). The animation is sampled at ReadOptions::sample_rate, else at
 // its keys' own rate, else 30 Hz.
+#include <assimp/IOStream.hpp>
 #include <assimp/IOSystem.hpp>
 #include <assimp/Importer.hpp>
 #include <assimp/config.h>
@@ -107,7 +108,7 @@ class AssimpReader : public MotionReader {
   std::string_view format() const override { return format_; }
   std::vector<std::string_view> extensions() const override { return extensions_; }
 
-  Result<std::vector<AnimationInfo>> Animations(std::string_view bytes, const ReadOptions& options, const std::string& source) const override {
+  Result<std::vector<AnimationInfo>> Animations(std::string_view bytes, const ReadOptions&, const std::string& source) const override {
     Assimp::Importer importer;
     NATMO_ASSIGN_OR_RETURN(const aiScene* scene, Import(&importer, bytes, source));
     std::vector<AnimationInfo> out;
@@ -116,7 +117,8 @@ class AssimpReader : public MotionReader {
       const double tps = a->mTicksPerSecond > 0 ? a->mTicksPerSecond : 25.0;
       AnimationInfo info;
       info.name = a->mName.C_Str();
-      info.duration_seconds = a->mDuration / tps;
+      const auto [first, last] = KeyRange(a);
+      info.duration_seconds = (last - first) / tps;
       info.frame_rate = RateOfKeys(MedianInterval(a) / tps);
       for (unsigned c = 0; c < a->mNumChannels; ++c)
         info.keys = std::max<int>(info.keys, static_cast<int>(std::max(a->mChannels[c]->mNumRotationKeys, a->mChannels[c]->mNumPositionKeys)));
@@ -149,6 +151,8 @@ class AssimpReader : public MotionReader {
       return InvalidArgument(fmt::format("{}: animation '{}' lasts {} ticks: not a usable length", source, anim->mName.C_Str(),
                                          anim->mDuration));
     const double rate = o.sample_rate > 0 ? o.sample_rate : RateOfKeys(MedianInterval(anim) / tps);
+    // From the first key to the last: Blender's Collada starts at its frame 1 (33 ms).
+    const std::pair<double, double> key_range = KeyRange(anim);
     // The scene graph.
     std::vector<SceneNode> nodes;
     std::map<std::string, int> by_name;
@@ -170,7 +174,7 @@ class AssimpReader : public MotionReader {
     }
     std::vector<int> joints;
     NATMO_ASSIGN_OR_RETURN(const std::vector<double> times,
-                           SampleTimes(anim->mDuration / tps, rate, static_cast<int>(anim->mNumChannels), o.max_seconds,
+                           SampleTimes((key_range.second - key_range.first) / tps, rate, static_cast<int>(anim->mNumChannels), o.max_seconds,
                                        fmt::format("{}: animation '{}'", source, anim->mName.C_Str())));
     for (unsigned c = 0; c < anim->mNumChannels; ++c) {
       const aiNodeAnim* ch = anim->mChannels[c];
@@ -180,7 +184,7 @@ class AssimpReader : public MotionReader {
       joints.push_back(it->second);
       node.frames.resize(times.size(), node.rest);
       for (size_t f = 0; f < times.size(); ++f) {
-        const double ticks = times[f] * tps;
+        const double ticks = key_range.first + times[f] * tps;
         const aiVector3D t = Sample(ch->mPositionKeys, ch->mNumPositionKeys, ticks,
                                     aiVector3D(static_cast<float>(node.rest.translation.x()), static_cast<float>(node.rest.translation.y()),
                                                static_cast<float>(node.rest.translation.z())),
@@ -232,6 +236,28 @@ class AssimpReader : public MotionReader {
       return InvalidArgument(fmt::format("{}: not a readable {} file: {}", source, format_, why));
     }
     return scene;
+  }
+
+  // The first and last key times of any channel, in ticks; [0, duration] without keys.
+  static std::pair<double, double> KeyRange(const aiAnimation* a) {
+    double first = 1e300, last = -1e300;
+    for (unsigned c = 0; c < a->mNumChannels; ++c) {
+      const aiNodeAnim* ch = a->mChannels[c];
+      if (ch->mNumPositionKeys > 0) {
+        first = std::min(first, ch->mPositionKeys[0].mTime);
+        last = std::max(last, ch->mPositionKeys[ch->mNumPositionKeys - 1].mTime);
+      }
+      if (ch->mNumRotationKeys > 0) {
+        first = std::min(first, ch->mRotationKeys[0].mTime);
+        last = std::max(last, ch->mRotationKeys[ch->mNumRotationKeys - 1].mTime);
+      }
+      if (ch->mNumScalingKeys > 0) {
+        first = std::min(first, ch->mScalingKeys[0].mTime);
+        last = std::max(last, ch->mScalingKeys[ch->mNumScalingKeys - 1].mTime);
+      }
+    }
+    if (!(first <= last) || !std::isfinite(first) || !std::isfinite(last)) return {0.0, std::max(0.0, a->mDuration)};
+    return {first, last};
   }
 
   // The median spacing of the animation's rotation keys, in ticks.

@@ -33,7 +33,8 @@ Result<std::vector<double>> SampleTimes(double duration, double rate, int animat
   if (max_seconds > 0 && duration > max_seconds)
     return ResourceExhausted(fmt::format("{}: the animation lasts {:.1f} s, over the limit of {:.1f} s", what, duration,
                                          max_seconds));
-  const double frames = std::floor(duration * rate + 1e-6) + 1;
+  // A thousandth of a frame of slack: FBX time bases are floats (30.000031 ticks a second).
+  const double frames = std::floor(duration * rate + 1e-3) + 1;
   if (frames > static_cast<double>(kMaxSampledFrames) ||
       frames * std::max(1, animated_nodes) > static_cast<double>(kMaxSampledTransforms))
     return ResourceExhausted(fmt::format("{}: {:.1f} s at {:g} Hz for {} animated nodes is {:.0f} frames, more than "

@@ -150,10 +150,22 @@ std::vector<std::pair<const Motion*, int>> SpreadFrames(const std::vector<const 
 
 Result<Retargeter> Retargeter::CreateFromClips(const Skeleton& sk, const RetargetOptions& options,
                                                const std::vector<const Motion*>& clips) {
+  if (!options.profile)
+    if (const SkeletonProfile* builtin = BuiltinRestProfile(sk)) {
+      auto r = Build(sk, options, clips, builtin, /*builtin=*/true);
+      if (r.ok()) return r;
+      // The profile's joint names but another zero pose: the same rig through an exporter
+      // that re-expresses its rest frames (Blender's FBX). The rig's own rest pose says.
+    }
+  return Build(sk, options, clips, options.profile, /*builtin=*/false);
+}
+
+Result<Retargeter> Retargeter::Build(const Skeleton& sk, const RetargetOptions& options,
+                                     const std::vector<const Motion*>& clips, const SkeletonProfile* profile,
+                                     bool builtin) {
   const Motion* motion = clips.empty() ? nullptr : clips.front();
   const auto frames = SpreadFrames(clips, options.sample_frames);
   Retargeter rt;
-  const SkeletonProfile* profile = options.profile ? options.profile : BuiltinRestProfile(sk);
   const RestPose rest = ComputeRest(sk, profile);
   MappingOptions mo;
   mo.profile = profile;
@@ -180,7 +192,9 @@ Result<Retargeter> Retargeter::CreateFromClips(const Skeleton& sk, const Retarge
            (rest.position[m.source(a)] - rest.position[m.source(t)]).norm();
     ++legs;
   }
-  if (profile && profile->meters_per_unit > 0) {
+  // A profile natmo found by the joints' names describes files of its rig (Bandai-Namco's
+  // BVH in centimetres); a file that states its unit (an FBX of that rig) is believed first.
+  if (profile && profile->meters_per_unit > 0 && !(builtin && sk.meters_per_unit > 0)) {
     rt.meters_per_unit_ = profile->meters_per_unit;
     rt.units_source_ = fmt::format("profile '{}'", profile->name);
   } else if (sk.meters_per_unit > 0) {

@@ -92,6 +92,10 @@ class Retargeter {
   const Eigen::Quaterniond& segment_offset(int c) const { return offset_[c]; }
 
  private:
+  // CreateFromClips with `profile` (the caller's, a built-in one found by the joints' names
+  // (`builtin`), or none).
+  static Result<Retargeter> Build(const Skeleton& skeleton, const RetargetOptions& options,
+                                  const std::vector<const Motion*>& clips, const SkeletonProfile* profile, bool builtin);
   Retargeter() = default;
   void Plan(const Skeleton& skeleton);
   CanonicalFrame LegacyFrame(const Motion& motion, int frame) const;

@@ -107,34 +107,44 @@ std::string PerformerDigest(const Skeleton& sk) {
 
 // Which clips to hold out of fitting for calibration: whole performers (in the order of
 // their digests' hashes, each taken unless it would overshoot the target by half again)
-// when there are enough of them, else single files by the hash of their names.
+// when there are enough of them, else single files by the hash of their names. The target
+// is a fraction of the frames, not of the files: a performer with many short takes (CMU
+// subject 13's 62 jumps, 2.8 minutes) is a small share of what was captured.
 std::vector<bool> ChooseCalibrationClips(const std::vector<TrainingClip>& clips, double fraction, TrainingData* data) {
   std::vector<bool> held_out(clips.size(), false);
   if (!(fraction > 0) || static_cast<int>(clips.size()) < kMinClipsToHoldOut) return held_out;
-  const size_t target = std::min(clips.size() - 1,
-                                 static_cast<size_t>(std::lround(fraction * static_cast<double>(clips.size()))));
   std::map<std::string, std::vector<size_t>> by_performer;
-  for (size_t i = 0; i < clips.size(); ++i) by_performer[clips[i].performer].push_back(i);
+  int64_t all_frames = 0;
+  for (size_t i = 0; i < clips.size(); ++i) {
+    by_performer[clips[i].performer].push_back(i);
+    all_frames += clips[i].features.num_frames;
+  }
   if (static_cast<int>(by_performer.size()) >= kMinPerformersToHoldOut) {
+    const auto target = static_cast<int64_t>(std::llround(fraction * static_cast<double>(all_frames)));
     std::vector<std::pair<std::string, const std::vector<size_t>*>> order;
     for (const auto& [performer, members] : by_performer)
       order.emplace_back(Sha256Hex("calibration\n" + performer), &members);
     std::sort(order.begin(), order.end());
-    size_t taken = 0, performers_taken = 0;
+    int64_t taken = 0;
+    size_t performers_taken = 0;
     for (const auto& [hash, members] : order) {
       if (taken >= target) break;
       if (performers_taken + 1 >= by_performer.size()) break;  // keep someone to fit
-      if (taken + members->size() > target + target / 2) continue;
+      int64_t frames = 0;
+      for (size_t i : *members) frames += clips[i].features.num_frames;
+      if (taken + frames > target + target / 2) continue;
       for (size_t i : *members) held_out[i] = true;
-      taken += members->size();
+      taken += frames;
       ++performers_taken;
     }
-    if (taken * 2 >= target) {  // else the performers are too unequal: fall back to files
+    if (taken * 2 >= target && performers_taken >= 2) {  // else too unequal: fall back to files
       data->calibration_by_performer = true;
       return held_out;
     }
     held_out.assign(clips.size(), false);
   }
+  const size_t target = std::min(clips.size() - 1,
+                                 static_cast<size_t>(std::lround(fraction * static_cast<double>(clips.size()))));
   std::vector<std::pair<std::string, size_t>> by_hash;
   for (size_t i = 0; i < clips.size(); ++i)
     by_hash.emplace_back(Sha256Hex("calibration\n" + fs::path(clips[i].path).filename().string()), i);
@@ -497,6 +507,29 @@ Result<v1::ModelBundle> TrainBundle(const TrainingData& data, const TrainOptions
 
 void FixEigenBlockingForReproducibleModels() { Eigen::setCpuCacheSizes(48 << 10, 1280 << 10, 32 << 20); }
 
+namespace {
+
+// The score under which `quantile` of the clips fall, each performer weighing the same
+// (its clips share its weight): a threshold for what a new performer sends, not for the
+// performer who happened to record the most takes. One performer: the plain quantile.
+double PerformerWeightedQuantile(const std::vector<double>& scores, const std::vector<TrainingClip>& clips,
+                                 double quantile) {
+  std::map<std::string, int> per_performer;
+  for (const auto& c : clips) ++per_performer[c.performer];
+  std::vector<std::pair<double, double>> weighted;  // score, weight
+  for (size_t i = 0; i < scores.size(); ++i)
+    weighted.emplace_back(scores[i], 1.0 / (static_cast<double>(per_performer.size()) * per_performer[clips[i].performer]));
+  std::sort(weighted.begin(), weighted.end());
+  double below = 0;
+  for (const auto& [score, weight] : weighted) {
+    below += weight;
+    if (below > quantile) return score;
+  }
+  return weighted.back().first;
+}
+
+}  // namespace
+
 Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::ModelBundle* bundle) {
   // First fit the tempo model and calibrate natmo's extra scores on the training clips,
   // then set the threshold on the combined score they produce.
@@ -574,9 +607,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   std::vector<double> scores;
   for (size_t i = 0; i < calibration.size(); ++i)
     scores.push_back(Summarize(*ensemble, std::move(sequences[i]), calibration[i].features.splits, stats[i]).score);
-  std::sort(scores.begin(), scores.end());
-  const size_t at = std::min(scores.size() - 1, static_cast<size_t>(quantile * static_cast<double>(scores.size())));
-  bundle->set_threshold(scores[at]);
+  bundle->set_threshold(PerformerWeightedQuantile(scores, calibration, quantile));
   bundle->set_threshold_source(fmt::format("training-quantile:{}", quantile));
   return Status::Ok();
 }
