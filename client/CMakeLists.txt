@@ -49,3 +49,11 @@ add_executable(natmo-eval tools/natmo_eval.cc)
 target_link_libraries(natmo-eval PRIVATE natmo_offline natmo_report natmo_service CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog)
 target_compile_definitions(natmo-eval PRIVATE NATMO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 natmo_warnings(natmo-eval)
+
+# The Blender add-on as the zip Blender's Preferences > Add-ons > Install takes.
+add_custom_command(OUTPUT ${PROJECT_BINARY_DIR}/natmo_blender.zip
+  COMMAND ${CMAKE_COMMAND} -E tar cf ${PROJECT_BINARY_DIR}/natmo_blender.zip --format=zip natmo_blender
+  WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/blender
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/blender/natmo_blender/__init__.py ${CMAKE_CURRENT_SOURCE_DIR}/blender/natmo_blender/scoring.py
+  COMMENT "Blender add-on zip")
+add_custom_target(natmo_blender_zip ALL DEPENDS ${PROJECT_BINARY_DIR}/natmo_blender.zip)

@@ -41,7 +41,7 @@ def convert(path, scale, out_dir):
         bone.scale = (1, 1, 1)
     bpy.context.view_layer.update()
     bpy.ops.export_scene.fbx(filepath=base + ".fbx", bake_anim=True, bake_anim_use_nla_strips=False,
-                             bake_anim_use_all_actions=True)
+                             bake_anim_use_all_actions=True, bake_anim_simplify_factor=0.0)
     armature.animation_data.action = action
     bpy.ops.wm.collada_export(filepath=base + ".dae")
     bpy.ops.export_scene.gltf(filepath=base + ".glb", export_format="GLB")

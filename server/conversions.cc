@@ -166,6 +166,7 @@ void FillResponse(const Ensemble& e, const ClipScore& s, const v1::ScoreOptions&
   for (int sp : s.splits) out->add_splits(sp);
   for (const auto& w : s.warnings) out->add_warnings(AsUtf8(w));  // warnings quote file text
   out->set_window_score(s.window_score);
+  out->set_frame_threshold(s.frame_threshold);
   out->set_window_frames(e.members().empty() ? 0 : e.members()[0].norm.window_frames);
   if (options.omit_frames()) return;
   for (int t = 0; t < s.sequence.frames; ++t) {

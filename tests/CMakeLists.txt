@@ -107,6 +107,10 @@ endif()
 # a real daemon (Debian's python3-venv and python3-pytest).
 add_test(NAME python_package COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/client/python_package_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 set_tests_properties(python_package PROPERTIES LABELS python TIMEOUT 600)
+# The Blender add-on (client/blender) in Debian's blender, headless and under Xvfb, against
+# a real daemon; exit 77 = SKIPPED without blender, xvfb-run or the shared data.
+add_test(NAME blender_addon COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/blender/blender_addon_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+set_tests_properties(blender_addon PROPERTIES SKIP_RETURN_CODE 77 LABELS "real_data-blender" TIMEOUT 600)
 add_test(NAME default_model_reproducible COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/server/default_model_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
 set_tests_properties(default_model_reproducible PROPERTIES LABELS "real_data;slow" RUN_SERIAL TRUE)
 

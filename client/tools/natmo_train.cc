@@ -100,6 +100,10 @@ int main(int argc, char** argv) {
   app.add_flag("--normalize-on-training", train.normalize_members_on_training,
                "Normalize each member on the fitted clips' scores (the paper); held-out clips then set only the "
                "threshold and natmo's extra scores");
+  bool refit_on_all = false;
+  app.add_flag("--refit-on-all", refit_on_all,
+               "After calibrating on the held-out performers, refit the members on every clip (they included) and "
+               "keep that threshold and calibration (implies --normalize-on-training; training takes twice as long)");
   bool raw_pca = false;
   app.add_flag("--raw-pca", raw_pca, "PCA on raw features as in the paper (default: standardized features)");
   app.add_option("--checkpoint-dir", train.checkpoint_dir, "Save each finished member here; a rerun resumes");
@@ -180,9 +184,15 @@ int main(int argc, char** argv) {
     bundle.mutable_provenance()->set_wall_seconds(
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   } else {
+    if (refit_on_all) train.normalize_members_on_training = true;
     auto b = natmo::TrainBundle(td, train);
     if (!b.ok()) return Fail(b.status());
     bundle = std::move(b).value();
+    if (refit_on_all) {
+      auto refit = natmo::RefitOnAllClips(std::move(*data_or), train, bundle);  // td is not used after this
+      if (!refit.ok()) return Fail(refit.status());
+      bundle = std::move(refit).value();
+    }
   }
   if (reproducible) {
     // Where the file goes and how much is logged are not part of what it is: drop

@@ -100,8 +100,10 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
   out.smoothness = stats.smoothness;
   out.score = sequence.score;
   const Calibration& cal = ensemble.info().calibration;
+  out.frame_threshold = ensemble.info().threshold;
   if (cal.enabled) {
     out.window_z = (out.window_score - cal.window_mean) / cal.window_stddev;
+    out.frame_threshold = cal.window_mean + ensemble.info().threshold * cal.window_stddev;
     if (!cal.tempo.empty()) out.tempo_z = -std::abs(stats.tempo - cal.tempo_mean) / cal.tempo_stddev;
     if (!cal.coordination.empty())
       out.coordination_z = -(stats.coordination - cal.coordination_mean) / cal.coordination_stddev;

@@ -39,6 +39,9 @@ struct ClipScore {
   std::vector<int> frame_worst;       // member index of that minimum
   std::vector<double> running_score;  // per frame: the sequence score of frames 0..t
   double window_score = 0.0;          // min of frame_score past the start-up windows (short glitches)
+  // The frame_score below which a frame's window alone makes the clip unnatural (window_z
+  // under the threshold); the threshold itself for an uncalibrated ensemble.
+  double frame_threshold = 0.0;
   std::vector<int> flagged;           // members below the threshold, worst first
   std::vector<int> splits;
   std::vector<std::string> warnings;

@@ -149,8 +149,12 @@ Status MissingError(const SkeletonProfile& profile, const std::vector<std::strin
 const SkeletonProfile* BuiltinRestProfile(const Skeleton& skeleton) {
   for (const auto& p : BuiltinProfiles()) {
     if (p.rest_rotations.empty()) continue;
+    // Every joint with a rest rotation is there, but for those at rest already (identity):
+    // an exporter may drop a static root above the hips (Blender's Collada drops
+    // Bandai-Namco's joint_Root), and without it the others' rest is the same.
     bool fits = true;
-    for (const auto& [name, q] : p.rest_rotations) fits = fits && skeleton.FindJoint(name) >= 0;
+    for (const auto& [name, q] : p.rest_rotations)
+      fits = fits && (skeleton.FindJoint(name) >= 0 || q.angularDistance(Eigen::Quaterniond::Identity()) < 1e-6);
     ProfileMatch m;
     if (fits && Bind(p, skeleton, &m).empty()) return &p;
   }

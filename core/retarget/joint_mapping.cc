@@ -243,9 +243,8 @@ std::string GuessConvention(const Skeleton& sk) {
   return best->score >= 3 ? std::string(best->name) : "";
 }
 
-// The part every joint's name starts with, up to a separator, when it is not the whole of
-// any name: exporters prefix the armature's or the file's name ("walk20_hip",
-// "Armature_Hips" from Blender's Collada). Empty when the names share none.
+}  // namespace
+
 std::string_view SharedNamePrefix(const Skeleton& sk) {
   if (sk.num_joints() < 3) return {};
   std::string_view prefix = sk.joints[0].name;
@@ -261,6 +260,8 @@ std::string_view SharedNamePrefix(const Skeleton& sk) {
     if (j.name.size() <= prefix.size()) return {};
   return prefix;
 }
+
+namespace {
 
 class Mapper {
  public:

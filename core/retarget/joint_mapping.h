@@ -63,6 +63,11 @@ struct JointNameParts {
 };
 JointNameParts ParseJointName(std::string_view name);
 
+// The part every joint's name starts with, up to a separator, when it is not the whole of
+// any name: exporters prefix the armature's or the file's name ("walk20_hip",
+// "Armature_Hips" from Blender's Collada). Empty when the names share none.
+std::string_view SharedNamePrefix(const Skeleton& sk);
+
 struct MappingOptions {
   // Overrides names and topology where it names a joint (null: absent; unlisted: automatic).
   const SkeletonProfile* profile = nullptr;

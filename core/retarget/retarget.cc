@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <optional>
 
 namespace natmo {
 
@@ -150,13 +151,26 @@ std::vector<std::pair<const Motion*, int>> SpreadFrames(const std::vector<const 
 
 Result<Retargeter> Retargeter::CreateFromClips(const Skeleton& sk, const RetargetOptions& options,
                                                const std::vector<const Motion*>& clips) {
-  if (!options.profile)
-    if (const SkeletonProfile* builtin = BuiltinRestProfile(sk)) {
-      auto r = Build(sk, options, clips, builtin, /*builtin=*/true);
+  if (!options.profile) {
+    const SkeletonProfile* builtin = BuiltinRestProfile(sk);
+    // A known rig behind an exporter's name prefix (Blender's Collada writes "a_Hips"): the
+    // profile binds the names without it. Frames follow joint indices, not names, so the
+    // renamed copy serves the file's skeleton.
+    Skeleton unprefixed;
+    const Skeleton* named = &sk;
+    if (!builtin)
+      if (const std::string_view prefix = SharedNamePrefix(sk); !prefix.empty()) {
+        unprefixed = sk;
+        for (auto& j : unprefixed.joints) j.name.erase(0, prefix.size());
+        if ((builtin = BuiltinRestProfile(unprefixed))) named = &unprefixed;
+      }
+    if (builtin) {
+      auto r = Build(*named, options, clips, builtin, /*builtin=*/true);
       if (r.ok()) return r;
       // The profile's joint names but another zero pose: the same rig through an exporter
       // that re-expresses its rest frames (Blender's FBX). The rig's own rest pose says.
     }
+  }
   return Build(sk, options, clips, options.profile, /*builtin=*/false);
 }
 
@@ -192,23 +206,48 @@ Result<Retargeter> Retargeter::Build(const Skeleton& sk, const RetargetOptions& 
            (rest.position[m.source(a)] - rest.position[m.source(t)]).norm();
     ++legs;
   }
-  // A profile natmo found by the joints' names describes files of its rig (Bandai-Namco's
-  // BVH in centimetres); a file that states its unit (an FBX of that rig) is believed first.
-  if (profile && profile->meters_per_unit > 0 && !(builtin && sk.meters_per_unit > 0)) {
-    rt.meters_per_unit_ = profile->meters_per_unit;
-    rt.units_source_ = fmt::format("profile '{}'", profile->name);
-  } else if (sk.meters_per_unit > 0) {
-    rt.meters_per_unit_ = sk.meters_per_unit;
-    rt.units_source_ = "the file";
-  } else if (legs > 0 && leg > 0) {
+  // The unit the legs' length names (a leg is ~0.85 m): snapped to a common unit when one
+  // is within a factor 1.6.
+  struct Estimate {
+    double meters = 0;
+    std::string source;
+  };
+  std::optional<Estimate> from_legs;
+  if (legs > 0 && leg > 0) {
     const double estimate = kTypicalLegLength / (leg / legs);
     const Unit* best = &kUnits[0];
     for (const Unit& u : kUnits)
       if (std::abs(std::log(u.meters / estimate)) < std::abs(std::log(best->meters / estimate))) best = &u;
     const bool snapped = std::abs(std::log(best->meters / estimate)) < std::log(1.6);
-    rt.meters_per_unit_ = snapped ? best->meters : estimate;
-    rt.units_source_ = snapped ? fmt::format("{}, from the legs' length ({:.3g} units)", best->name, leg / legs)
-                               : fmt::format("{:.4g} m per unit, from the legs' length ({:.3g} units)", estimate, leg / legs);
+    from_legs = Estimate{snapped ? best->meters : estimate,
+                         snapped ? fmt::format("{}, from the legs' length ({:.3g} units)", best->name, leg / legs)
+                                 : fmt::format("{:.4g} m per unit, from the legs' length ({:.3g} units)", estimate, leg / legs)};
+  }
+  // A profile natmo found by the joints' names describes files of its rig (Bandai-Namco's
+  // BVH in centimetres); a file that states its unit (an FBX of that rig) is believed first.
+  std::optional<Estimate> stated;
+  if (profile && profile->meters_per_unit > 0 && !(builtin && sk.meters_per_unit > 0)) {
+    stated = Estimate{profile->meters_per_unit, fmt::format("profile '{}'", profile->name)};
+  } else if (sk.meters_per_unit > 0) {
+    stated = Estimate{sk.meters_per_unit, "the file"};
+  }
+  // ... unless it makes a giant or a doll: exporters write a unit they did not scale to
+  // (assimp's glTF of a centimetre BVH says metres, as glTF always does: legs 85 m long).
+  if (stated && from_legs) {
+    const double leg_m = leg / legs * stated->meters;
+    if ((leg_m > kTypicalLegLength * 4 || leg_m < kTypicalLegLength / 4) &&
+        std::abs(std::log(from_legs->meters * (leg / legs) / kTypicalLegLength)) < std::log(1.6)) {
+      stated->source = fmt::format("{}; not {}'s {:.4g} m per unit, which would make the legs {:.3g} m long",
+                                   from_legs->source, stated->source, stated->meters, leg_m);
+      stated->meters = from_legs->meters;
+    }
+  }
+  if (stated) {
+    rt.meters_per_unit_ = stated->meters;
+    rt.units_source_ = stated->source;
+  } else if (from_legs) {
+    rt.meters_per_unit_ = from_legs->meters;
+    rt.units_source_ = from_legs->source;
   } else {
     rt.meters_per_unit_ = 1.0;
     rt.units_source_ = "unknown (no leg to measure): meters assumed";

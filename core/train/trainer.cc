@@ -530,6 +530,42 @@ double PerformerWeightedQuantile(const std::vector<double>& scores, const std::v
 
 }  // namespace
 
+Result<v1::ModelBundle> RefitOnAllClips(TrainingData data, const TrainOptions& o, const v1::ModelBundle& calibrated) {
+  if (data.calibration.empty()) return FailedPrecondition("refit on all clips: no calibration clips were held out");
+  const int held_files = static_cast<int>(data.calibration.size());
+  const int64_t held_frames = data.calibration_frames;
+  const int held_performers = data.calibration_performers;
+  const bool by_performer = data.calibration_by_performer;
+  std::set<std::string> performers;
+  for (auto& c : data.calibration) {
+    data.frames += c.features.num_frames;
+    data.pieces += static_cast<int>(c.features.pieces.size());
+    data.clips.push_back(std::move(c));
+  }
+  for (const auto& c : data.clips) performers.insert(c.performer);
+  data.performers = static_cast<int>(performers.size());
+  data.calibration.clear();
+  data.calibration_frames = 0;
+  data.calibration_performers = 0;
+  data.calibration_by_performer = false;
+  TrainOptions all = o;
+  all.normalize_members_on_training = true;
+  if (!o.checkpoint_dir.empty()) all.checkpoint_dir = (fs::path(o.checkpoint_dir) / "refit").string();
+  spdlog::info("refitting the members on all {} clips ({:.1f} min); threshold and calibration from the first fit",
+               data.clips.size(), data.frames / kFeatureRate / 60.0);
+  NATMO_ASSIGN_OR_RETURN(v1::ModelBundle refit, TrainBundle(data, all));
+  *refit.mutable_calibration() = calibrated.calibration();
+  refit.set_threshold(calibrated.threshold());
+  refit.set_threshold_source(fmt::format("{}, refit:{}", calibrated.threshold_source(), data.clips.size()));
+  auto* p = refit.mutable_provenance();
+  p->set_calibration_files(held_files);
+  p->set_calibration_frames(held_frames);
+  p->set_calibration_performers(held_performers);
+  p->set_calibration_by_performer(by_performer);
+  p->set_wall_seconds(p->wall_seconds() + calibrated.provenance().wall_seconds());
+  return refit;
+}
+
 Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::ModelBundle* bundle) {
   // First fit the tempo model and calibrate natmo's extra scores on the training clips,
   // then set the threshold on the combined score they produce.

@@ -135,6 +135,15 @@ Result<v1::ModelBundle> MergeMemberBundles(const std::vector<v1::ModelBundle>& p
 // the threshold belong to the combination. method is the families joined by "+".
 Result<v1::ModelBundle> CombineBundles(const std::vector<v1::ModelBundle>& bundles, const TrainingData& data);
 
+// The members refit on every clip, the held-out calibration clips included, each
+// normalized on its own fitted clips' scores, and `calibrated`'s threshold and extra-score
+// calibration kept: `calibrated` was trained with normalize_members_on_training on
+// `data`'s fitted clips, so its threshold says how far below its training distribution a
+// performer it never saw falls, in the same units the refit members score in. What the
+// default model does (scripts/train-default-model): no performer is left out of the
+// models, and the threshold is still set on people the models had not seen.
+Result<v1::ModelBundle> RefitOnAllClips(TrainingData data, const TrainOptions& o, const v1::ModelBundle& calibrated);
+
 // Bundle header fields (everything but members and their provenance) for this run.
 v1::ModelBundle BundleSkeleton(const TrainingData& data, const TrainOptions& options);
 

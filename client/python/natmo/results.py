@@ -55,6 +55,8 @@ class ScoreResult:
     natural: bool
     worst_member: str
     members: List[MemberResult]
+    # The windowed frame score below which a frame's window alone makes the clip unnatural.
+    frame_threshold: float
     flagged: List[str]
     frames_scored: int
     frame_scores: np.ndarray
@@ -99,13 +101,13 @@ class ScoreResult:
             if self.member_frames is not None and name in index and self.member_frames.shape[1]:
                 row = self.member_frames[index[name]]
                 worst = int(np.argmin(row))
-                span = _run_around(row < self.threshold, worst)
+                span = _run_around(row < self.frame_threshold, worst)
             elif self.frame_scores.size:
                 mine = np.array([w == name for w in self.frame_worst_members])
                 if mine.any():
                     scores = np.where(mine, self.frame_scores, np.inf)
                     worst = int(np.argmin(scores))
-                    span = _run_around(mine & (self.frame_scores < self.threshold), worst)
+                    span = _run_around(mine & (self.frame_scores < self.frame_threshold), worst)
             out.append(Flag(name, m.kind if m else "", m.score if m else float("nan"), span, worst))
         return out
 
@@ -116,8 +118,10 @@ class ScoreResult:
         return [f for f in self.flags() if f.kind == "limb"]
 
     def unnatural_spans(self) -> List[Tuple[int, int]]:
-        """Runs of frames (30 Hz, end exclusive) whose windowed score is below the threshold."""
-        below = self.frame_scores < self.threshold
+        """Runs of frames (30 Hz, end exclusive) whose window alone makes the clip unnatural
+        (windowed score below frame_threshold), past the start-up windows."""
+        below = self.frame_scores < self.frame_threshold
+        below[:self.window_frames + 1] = False
         spans, start = [], None
         for t, b in enumerate(below):
             if b and start is None:
@@ -151,7 +155,8 @@ def score_result(r: pb.ScoreSequenceResponse) -> ScoreResult:
         member_frames = np.array([list(f.member_scores) for f in r.frames], dtype=np.float64).T
     return ScoreResult(
         model_name=r.model_name, model_version=r.model_version, score=r.score, threshold=r.threshold,
-        natural=r.natural, worst_member=r.worst_member, members=members, flagged=list(r.flagged),
+        natural=r.natural, worst_member=r.worst_member, members=members, frame_threshold=r.frame_threshold,
+        flagged=list(r.flagged),
         frames_scored=r.frames_scored, frame_scores=np.array([f.score for f in r.frames], dtype=np.float64),
         running_scores=np.array([f.running_score for f in r.frames], dtype=np.float64),
         frame_worst_members=[f.worst_member for f in r.frames], member_frames=member_frames,
