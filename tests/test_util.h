@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -20,7 +21,12 @@ class TempDir {
     path_ = std::filesystem::temp_directory_path() / ("natmo_test_" + std::to_string(rd()) + std::to_string(rd()));
     std::filesystem::create_directories(path_);
   }
+  // NATMO_KEEP_TEST_FILES=1 keeps the files (and says where) to look at after a failure.
   ~TempDir() {
+    if (const char* keep = std::getenv("NATMO_KEEP_TEST_FILES"); keep && *keep == '1') {
+      std::fprintf(stderr, "kept test files in %s\n", path_.c_str());
+      return;
+    }
     std::error_code ec;
     std::filesystem::remove_all(path_, ec);
   }

@@ -150,7 +150,13 @@ class AssimpReader : public MotionReader {
     if (!(anim->mDuration >= 0) || !std::isfinite(anim->mDuration) || anim->mDuration / tps > 36000)
       return InvalidArgument(fmt::format("{}: animation '{}' lasts {} ticks: not a usable length", source, anim->mName.C_Str(),
                                          anim->mDuration));
-    const double rate = o.sample_rate > 0 ? o.sample_rate : RateOfKeys(MedianInterval(anim) / tps);
+    const double key_interval = MedianInterval(anim);
+    const double rate = o.sample_rate > 0 ? o.sample_rate : RateOfKeys(key_interval / tps);
+    // At the keys' own rate, sample on the keys themselves: FBX keeps time in 1/46186158000 s
+    // ticks, and Blender's 30 fps keys land 30.000031 apart, so frame f at f/30 s drifts off
+    // its key (by 0.15 ms at frame 150: a millimetre of a jump) and interpolates.
+    const double tick_step =
+        key_interval > 0 && std::abs(rate * key_interval / tps - 1.0) < 1e-3 ? key_interval : tps / rate;
     // From the first key to the last: Blender's Collada starts at its frame 1 (33 ms).
     const std::pair<double, double> key_range = KeyRange(anim);
     // The scene graph.
@@ -184,7 +190,7 @@ class AssimpReader : public MotionReader {
       joints.push_back(it->second);
       node.frames.resize(times.size(), node.rest);
       for (size_t f = 0; f < times.size(); ++f) {
-        const double ticks = key_range.first + times[f] * tps;
+        const double ticks = std::min(key_range.first + static_cast<double>(f) * tick_step, key_range.second);
         const aiVector3D t = Sample(ch->mPositionKeys, ch->mNumPositionKeys, ticks,
                                     aiVector3D(static_cast<float>(node.rest.translation.x()), static_cast<float>(node.rest.translation.y()),
                                                static_cast<float>(node.rest.translation.z())),

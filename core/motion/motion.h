@@ -41,6 +41,9 @@ struct Joint {
   // The segment this joint drives, from its origin to its end (BVH "End Site"; the ASF
   // bone vector direction*length). Present on leaves, and on every ASF bone.
   std::optional<Eigen::Vector3d> end_offset;
+  // end_offset is natmo's guess (a scene file's leaf bone, along its rig's bone axis), not
+  // the file's: a rest profile measured on the rig's own files does without it.
+  bool end_offset_guessed = false;
   // Channels in file order. BVH rotation channels compose in this order; AMC dofs compose
   // in reverse order (Acclaim convention), see `source_format`.
   std::vector<Channel> channels;

@@ -167,6 +167,7 @@ void AddLeafEnds(const SceneSkeleton& scene, const std::vector<Eigen::Quaternion
       const double lead = sk->joints[j].offset.norm();
       if (!(lead > 0)) continue;
       sk->joints[j].end_offset = rest_world[j] * (0.5 * lead * axis);
+      sk->joints[j].end_offset_guessed = true;
     }
     return;
   }

@@ -50,14 +50,23 @@ RestPose ComputeRest(const Skeleton& sk, const SkeletonProfile* profile) {
 }
 
 // Where a segment with no canonical child ends (a head, a hand, a foot): its end site, else
-// the mean of its children (a hand's fingers), else its own origin (zero length).
-Vec3 SegmentEnd(const Skeleton& sk, const RestPose& rest, int j) {
-  if (sk.joints[j].end_offset && sk.joints[j].end_offset->norm() > 0)
+// the mean of its children (a hand's fingers), else its own origin (zero length). Under a
+// built-in rest profile (`measured_on`), only what its rig's own files have counts: not the
+// ends natmo guessed, nor joints an exporter added (Blender's FBX "Head_end" leaf bones),
+// so the same rig scores the same from a BVH (whose leaves end nowhere) and from an FBX.
+Vec3 SegmentEnd(const Skeleton& sk, const RestPose& rest, int j, const SkeletonProfile* measured_on) {
+  if (sk.joints[j].end_offset && sk.joints[j].end_offset->norm() > 0 && !(measured_on && sk.joints[j].end_offset_guessed))
     return rest.position[j] + rest.world[j] * *sk.joints[j].end_offset;
+  const auto in_rig = [&](int c) {
+    if (!measured_on) return true;
+    for (const auto& [name, q] : measured_on->rest_rotations)
+      if (name == sk.joints[c].name) return true;
+    return false;
+  };
   Vec3 sum = Vec3::Zero();
   int n = 0;
   for (int c = j + 1; c < sk.num_joints(); ++c)
-    if (sk.joints[c].parent == j && (rest.position[c] - rest.position[j]).norm() > 0) sum += rest.position[c], ++n;
+    if (sk.joints[c].parent == j && (rest.position[c] - rest.position[j]).norm() > 0 && in_rig(c)) sum += rest.position[c], ++n;
   return n > 0 ? Vec3(sum / n) : rest.position[j];
 }
 
@@ -231,11 +240,12 @@ Result<Retargeter> Retargeter::Build(const Skeleton& sk, const RetargetOptions& 
   } else if (sk.meters_per_unit > 0) {
     stated = Estimate{sk.meters_per_unit, "the file"};
   }
-  // ... unless it makes a giant or a doll: exporters write a unit they did not scale to
+  // ... unless it makes a giant or a doll (ten times off: a unit confused, not a child):
+  // exporters write a unit they did not scale to
   // (assimp's glTF of a centimetre BVH says metres, as glTF always does: legs 85 m long).
   if (stated && from_legs) {
     const double leg_m = leg / legs * stated->meters;
-    if ((leg_m > kTypicalLegLength * 4 || leg_m < kTypicalLegLength / 4) &&
+    if ((leg_m > kTypicalLegLength * 10 || leg_m < kTypicalLegLength / 10) &&
         std::abs(std::log(from_legs->meters * (leg / legs) / kTypicalLegLength)) < std::log(1.6)) {
       stated->source = fmt::format("{}; not {}'s {:.4g} m per unit, which would make the legs {:.3g} m long",
                                    from_legs->source, stated->source, stated->meters, leg_m);
@@ -270,7 +280,7 @@ Result<Retargeter> Retargeter::Build(const Skeleton& sk, const RetargetOptions& 
     direct[c] = rt.share_count_[c] > 0;
     if (!direct[c]) continue;
     const int s = m.source(c);
-    Vec3 end = SegmentEnd(sk, rest, s);
+    Vec3 end = SegmentEnd(sk, rest, s, builtin ? profile : nullptr);
     for (int d : Downstream(c))
       if (m.present(d) && m.source(d) != s) {
         end = rest.position[m.source(d)];

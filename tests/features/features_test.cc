@@ -9,9 +9,15 @@
 namespace natmo {
 namespace {
 
-// CMU's names under a "root" so the cmu-asf profile binds it; lengths in meters.
+// CMU's names under a "root" so the cmu-asf profile binds it; lengths in meters (CMU's
+// BVH lengths, ~15 units a leg, scaled by CMU's 0.0564 m a unit: stated units that made
+// 15 m legs would be overruled as a confused unit).
 Skeleton CmuNamedSkeleton() {
   Skeleton sk = natmo::testing::CmuBvhSkeleton("root");
+  for (auto& j : sk.joints) {
+    j.offset *= 0.0564;
+    if (j.end_offset) *j.end_offset *= 0.0564;
+  }
   sk.meters_per_unit = 1.0;
   return sk;
 }
