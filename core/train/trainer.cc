@@ -507,29 +507,6 @@ Result<v1::ModelBundle> TrainBundle(const TrainingData& data, const TrainOptions
 
 void FixEigenBlockingForReproducibleModels() { Eigen::setCpuCacheSizes(48 << 10, 1280 << 10, 32 << 20); }
 
-namespace {
-
-// The score under which `quantile` of the clips fall, each performer weighing the same
-// (its clips share its weight): a threshold for what a new performer sends, not for the
-// performer who happened to record the most takes. One performer: the plain quantile.
-double PerformerWeightedQuantile(const std::vector<double>& scores, const std::vector<TrainingClip>& clips,
-                                 double quantile) {
-  std::map<std::string, int> per_performer;
-  for (const auto& c : clips) ++per_performer[c.performer];
-  std::vector<std::pair<double, double>> weighted;  // score, weight
-  for (size_t i = 0; i < scores.size(); ++i)
-    weighted.emplace_back(scores[i], 1.0 / (static_cast<double>(per_performer.size()) * per_performer[clips[i].performer]));
-  std::sort(weighted.begin(), weighted.end());
-  double below = 0;
-  for (const auto& [score, weight] : weighted) {
-    below += weight;
-    if (below > quantile) return score;
-  }
-  return weighted.back().first;
-}
-
-}  // namespace
-
 Result<v1::ModelBundle> RefitOnAllClips(TrainingData data, const TrainOptions& o, const v1::ModelBundle& calibrated) {
   if (data.calibration.empty()) return FailedPrecondition("refit on all clips: no calibration clips were held out");
   const int held_files = static_cast<int>(data.calibration.size());
@@ -643,7 +620,9 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   std::vector<double> scores;
   for (size_t i = 0; i < calibration.size(); ++i)
     scores.push_back(Summarize(*ensemble, std::move(sequences[i]), calibration[i].features.splits, stats[i]).score);
-  bundle->set_threshold(PerformerWeightedQuantile(scores, calibration, quantile));
+  std::sort(scores.begin(), scores.end());
+  const size_t at = std::min(scores.size() - 1, static_cast<size_t>(quantile * static_cast<double>(scores.size())));
+  bundle->set_threshold(scores[at]);
   bundle->set_threshold_source(fmt::format("training-quantile:{}", quantile));
   return Status::Ok();
 }

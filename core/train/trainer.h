@@ -59,9 +59,8 @@ struct LoadOptions {
   // Files that fail to parse are an error (default) or skipped with a warning.
   bool skip_bad_files = false;
   // Fraction held out as TrainingData::calibration: of the frames when whole performers are
-  // held out, which happens when the data has at least kMinPerformersToHoldOut of them
-  // (each performer's clips then weigh as much as another's in the threshold's quantile),
-  // of the files otherwise. With whole performers the threshold then
+  // held out, which happens when the data has at least kMinPerformersToHoldOut of them, of
+  // the files otherwise. With whole performers the threshold then
   // comes from people the models never saw, as a user's capture will be (holding out single
   // takes of a performer whose other takes train sets it from scores that flatter the
   // model). Else single files. Chosen by a hash of the performer digest or the file name
