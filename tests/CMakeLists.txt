@@ -95,7 +95,8 @@ add_dependencies(distributed_training_test natmo-train natmo)
 if(NATMO_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_executable(natmo_bench bench/natmo_bench.cc)
-  target_link_libraries(natmo_bench PRIVATE natmo_offline benchmark::benchmark)
+  # scene_fixtures.h (the npz writer) uses libzip and gtest assertions.
+  target_link_libraries(natmo_bench PRIVATE natmo_offline benchmark::benchmark GTest::gtest PkgConfig::LIBZIP)
   target_include_directories(natmo_bench PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_definitions(natmo_bench PRIVATE NATMO_SHARED_DATA_DIR="${NATMO_SHARED_DATA_DIR}"
     NATMO_BINARY_DIR="${PROJECT_BINARY_DIR}" NATMO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -10,6 +10,7 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <string>
 #include <random>
@@ -24,6 +25,7 @@
 #include "core/train/fit.h"
 #include "core/train/trainer.h"
 #include "tests/fixtures.h"
+#include "tests/motion/scene_fixtures.h"
 
 namespace natmo {
 namespace {
@@ -162,6 +164,45 @@ void BM_ParseBvh(benchmark::State& state) {
   state.SetBytesProcessed(state.iterations() * static_cast<int64_t>(text.size()));
 }
 BENCHMARK(BM_ParseBvh)->Unit(benchmark::kMillisecond);
+
+// Reading, per format (issue 32: reading must not be the bottleneck): frames a second out
+// of LoadMotionFile, file bytes to the motion record. 0 BVH and 1 AMASS npz (natmo's
+// writers, 3,000 frames); 2 a CMU ASF/AMC run; 3 FBX (MotionBuilder), 4 Collada, 5 glb
+// (COLLADA2GLTF) from ../shared/data/real-world (skipped without it).
+void BM_ReadFormat(benchmark::State& state) {
+  static natmo::testing::TempDir dir;
+  static const std::vector<std::string> paths = [] {
+    const Motion walk = natmo::testing::SyntheticWalk(2, 3000);
+    std::vector<double> poses(3000 * 52 * 3, 0.0), trans(3000 * 3, 0.0);
+    std::mt19937 rng(5);
+    std::normal_distribution<double> n(0, 0.2);
+    for (auto& v : poses) v = n(rng);
+    const std::string shared = NATMO_SHARED_DATA_DIR;
+    return std::vector<std::string>{dir.Write("walk.bvh", WriteBvh(walk)),
+                                    natmo::testing::WriteAmassNpz(dir, "walk.npz", poses, 52, trans, 120),
+                                    shared + "/cmu/09/09_06-run.amc",
+                                    shared + "/real-world/fbx/pab_walk_mobu2015.fbx",
+                                    shared + "/real-world/collada/pab_walk_fbxcollada.dae",
+                                    shared + "/real-world/gltf/cesium_rigged_figure.glb"};
+  }();
+  const std::string& path = paths[static_cast<size_t>(state.range(0))];
+  if (!std::filesystem::exists(path)) {
+    state.SkipWithError("../shared/data is absent");
+    return;
+  }
+  int64_t frames = 0;
+  for (auto _ : state) {
+    auto m = LoadMotionFile(path);
+    if (!m.ok()) {
+      state.SkipWithError(m.status().ToString().c_str());
+      return;
+    }
+    frames += m->num_frames;
+  }
+  state.SetItemsProcessed(frames);
+  state.SetLabel(std::filesystem::path(path).extension().string());
+}
+BENCHMARK(BM_ReadFormat)->DenseRange(0, 5)->Unit(benchmark::kMillisecond);
 
 // The 26-member HMM ensemble at the paper's sizes (180 / 60 states), trained once.
 std::shared_ptr<const Ensemble> PaperSizeHmmEnsemble() {
