@@ -113,10 +113,8 @@ set_tests_properties(python_package PROPERTIES LABELS python TIMEOUT 600)
 # a real daemon; exit 77 = SKIPPED without blender, xvfb-run or the shared data.
 add_test(NAME blender_addon COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/blender/blender_addon_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 set_tests_properties(blender_addon PROPERTIES SKIP_RETURN_CODE 77 LABELS "real_data-blender" TIMEOUT 600)
-add_test(NAME default_model_reproducible COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/server/default_model_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} full)
-set_tests_properties(default_model_reproducible PROPERTIES LABELS "real_data;slow;reproduce" RUN_SERIAL TRUE)
-add_test(NAME default_model_subset_digest COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/server/default_model_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} subset)
-set_tests_properties(default_model_subset_digest PROPERTIES LABELS "real_data;slow" RUN_SERIAL TRUE)
+add_test(NAME default_model_reproducible COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/server/default_model_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+set_tests_properties(default_model_reproducible PROPERTIES LABELS "real_data;slow" RUN_SERIAL TRUE)
 
 # HTML reports (issue 8): the page builder on fixtures, and real pages in headless Chromium
 # (skipped, exit 77, when Chromium or ../shared/data is absent; .ci/run installs Chromium).

@@ -221,6 +221,22 @@ std::shared_ptr<const Ensemble> PaperSizeHmmEnsemble() {
 // The daemon's embedded default model (the HMM ensemble scripts/train-default-model trains on CMU data
 // to convergence): its transitions are mostly at the trainer's floor, which the
 // synthetic two-iteration ensemble above does not show.
+// Loading the default model as the daemon does at start and on reload: the file's bytes
+// parsed, validated and built into the runtime ensemble (issue 31: under a second).
+void BM_LoadDefaultModel(benchmark::State& state) {
+  const std::string path = std::string(NATMO_SOURCE_DIR) + "/server/default_model/cmu-hmm-ensemble.natmo";
+  for (auto _ : state) {
+    auto e = LoadEnsembleFile(path);
+    if (!e.ok()) {
+      state.SkipWithError(e.status().ToString().c_str());
+      return;
+    }
+    benchmark::DoNotOptimize(e);
+  }
+  state.SetBytesProcessed(state.iterations() * static_cast<int64_t>(std::filesystem::file_size(path)));
+}
+BENCHMARK(BM_LoadDefaultModel)->Unit(benchmark::kMillisecond);
+
 std::shared_ptr<const Ensemble> EmbeddedCmuEnsemble() {
   static std::shared_ptr<const Ensemble> ensemble = [] {
     auto e = LoadEnsembleFile(std::string(NATMO_SOURCE_DIR) + "/server/default_model/cmu-hmm-ensemble.natmo");
