@@ -82,7 +82,8 @@ if(NATMO_BUILD_FUZZERS)
                                NATMO_BINARY_DIR="${PROJECT_BINARY_DIR}" NATMO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   endforeach()
   target_link_libraries(fuzz_request PRIVATE natmo_service natmo_client)
-  target_link_libraries(fuzz_scene PRIVATE PkgConfig::LIBZIP nlohmann_json::nlohmann_json)  # its seed writers
+  # Its seed writers (tests/motion/scene_fixtures.h: libzip, JSON, gtest assertions).
+  target_link_libraries(fuzz_scene PRIVATE PkgConfig::LIBZIP nlohmann_json::nlohmann_json GTest::gtest)
 endif()
 
 # Deployment files, checked against the real binaries (Python: Debian's python3-yaml).
