@@ -39,16 +39,14 @@ void WriteSeeds(const std::string& dir) {
 
 }  // namespace
 
+// Before libFuzzer runs any input: an exit from inside a run is a "fuzz target exited" failure.
+extern "C" int LLVMFuzzerInitialize(int*, char***) {
+  natmo::fuzz::QuietProtobuf();
+  natmo::fuzz::WriteSeedsIfAsked(WriteSeeds);
+  return 0;
+}
+
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  static const bool seeds_written = [] {
-    natmo::fuzz::QuietProtobuf();
-    if (const char* dir = std::getenv("NATMO_FUZZ_WRITE_SEEDS")) {
-      WriteSeeds(dir);
-      std::exit(0);
-    }
-    return true;
-  }();
-  (void)seeds_written;
   if (size < 1) return 0;
   const char* format = kFormats[data[0] % std::size(kFormats)];
   const std::string_view bytes(reinterpret_cast<const char*>(data) + 1, size - 1);

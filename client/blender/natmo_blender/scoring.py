@@ -70,19 +70,32 @@ def write_bvh(obj, scene, frame_start, frame_end, path):
     bones = _bones_in_order(obj)
     if not bones:
         raise ScoringError(f"armature '{obj.name}' has no bones")
+    # Several root bones (IK targets, props, a game rig's helpers beside the body): the
+    # body is the largest tree; the others are left out, as natmo ignores extra joints.
     roots = [b for b in bones if b.parent is None]
-    if len(roots) != 1:
-        raise ScoringError(f"armature '{obj.name}' has {len(roots)} root bones; natmo needs one skeleton")
+    body = max(roots, key=lambda r: len(r.children_recursive))
+    if len(body.children_recursive) < 10:
+        raise ScoringError(f"armature '{obj.name}': its largest bone tree ('{body.name}') has "
+                           f"{len(body.children_recursive) + 1} bones, too few for a body")
+    roots = [body]
+    bones = [b for b in bones if b == body or body in b.parent_recursive]  # depth first, as emitted
     world = obj.matrix_world.copy()
     rest_rot = {b.name: _rotation(world @ b.matrix_local) for b in bones}
     rest_head = {b.name: (world @ b.head_local) * CM_PER_M for b in bones}
     moving = _translated_bones(obj, bones)
+    # BVH names are single tokens: "Bras droit" is written "Bras_droit" (kept unique).
+    bvh_name = {}
+    for b in bones:
+        name = "_".join(b.name.split()) or "bone"
+        while name in bvh_name.values():
+            name += "_"
+        bvh_name[b.name] = name
     lines = ["HIERARCHY"]
 
     def emit(b, depth):
         pad = "  " * depth
         offset = rest_head[b.name] - (rest_head[b.parent.name] if b.parent else Vector((0, 0, 0)))
-        lines.append(f"{pad}{'ROOT' if b.parent is None else 'JOINT'} {b.name}")
+        lines.append(f"{pad}{'ROOT' if b is roots[0] else 'JOINT'} {bvh_name[b.name]}")
         lines.append(f"{pad}{{")
         lines.append(f"{pad}  OFFSET {offset.x:.6f} {offset.y:.6f} {offset.z:.6f}")
         lines.append(f"{pad}  CHANNELS " + ("6 Xposition Yposition Zposition " if b.name in moving else "3 ")
@@ -127,7 +140,7 @@ def write_bvh(obj, scene, frame_start, frame_end, path):
         scene.frame_set(current)
     with open(path, "w") as f:
         f.write("\n".join(lines) + "\n")
-    return fps
+    return fps, {v: k for k, v in bvh_name.items()}
 
 
 def natmo_command(prefs):
@@ -156,12 +169,13 @@ def score_file(prefs, bvh_path):
     else:
         raise ScoringError("set a natmo-server address or a model file in the add-on's preferences")
     run = subprocess.run(cmd + [bvh_path], capture_output=True, text=True, timeout=prefs.timeout + 30)
-    if run.returncode not in (0, 1) or not run.stdout.strip():
-        raise ScoringError((run.stderr or run.stdout).strip().splitlines()[-1] if (run.stderr or run.stdout).strip()
-                           else f"natmo score exited with {run.returncode}")
-    entry = json.loads(run.stdout)[0]
+    try:
+        entry = json.loads(run.stdout)[0]  # errors too are JSON entries (exit status 2)
+    except (ValueError, IndexError, KeyError):
+        lines = (run.stderr or run.stdout).strip().splitlines()
+        raise ScoringError(lines[-1] if lines else f"natmo score exited with {run.returncode}") from None
     if "error" in entry:
-        raise ScoringError(entry["error"])
+        raise ScoringError(entry["error"] if isinstance(entry["error"], str) else json.dumps(entry["error"]))
     inspect = subprocess.run([exe, "inspect", "--json", bvh_path], capture_output=True, text=True, timeout=120)
     mapping = json.loads(inspect.stdout)[0] if inspect.returncode == 0 else {}
     return entry, mapping
@@ -271,8 +285,10 @@ def score_action(context, prefs):
         raise ScoringError(f"the action spans {end - start + 1} frame(s): natmo needs at least 3")
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, bpy.path.clean_name(obj.name) + ".bvh")
-        fps = write_bvh(obj, scene, start, end, path)
+        fps, bone_of_joint = write_bvh(obj, scene, start, end, path)
         entry, mapping = score_file(prefs, path)
+    for m in mapping.get("mapping", []):  # the file's joint names back to the bones'
+        m["joint"] = bone_of_joint.get(m.get("joint"), m.get("joint"))
     summary = summarize(entry, start, fps)
     apply(scene, obj, summary, mapping)
     return summary
