@@ -210,9 +210,11 @@ Result<Retargeter> Retargeter::Build(const Skeleton& sk, const RetargetOptions& 
   double leg = 0;
   int legs = 0;
   for (const auto [f, t, a] : {std::array{kLFemur, kLTibia, kLMetatarsal}, std::array{kRFemur, kRTibia, kRMetatarsal}}) {
-    if (!m.present(f) || !m.present(t) || !m.present(a)) continue;
-    leg += (rest.position[m.source(t)] - rest.position[m.source(f)]).norm() +
-           (rest.position[m.source(a)] - rest.position[m.source(t)]).norm();
+    if (!m.present(f) || !m.present(a)) continue;
+    // Hip to ankle through the knee; straight for a game rig whose legs are one bone.
+    leg += m.present(t) ? (rest.position[m.source(t)] - rest.position[m.source(f)]).norm() +
+                              (rest.position[m.source(a)] - rest.position[m.source(t)]).norm()
+                        : (rest.position[m.source(a)] - rest.position[m.source(f)]).norm();
     ++legs;
   }
   // The unit the legs' length names (a leg is ~0.85 m): snapped to a common unit when one
