@@ -453,7 +453,11 @@ bool CheckpointMatches(const v1::ModelBundle& cp, const v1::ModelBundle& want, c
 
 }  // namespace
 
-Result<v1::ModelBundle> TrainBundle(const TrainingData& data, const TrainOptions& o) {
+namespace {
+
+// Every member fitted and assembled; no calibration or threshold yet (TrainBundle sets them
+// on the data's calibration clips, RefitOnAllClips takes them from its first fit).
+Result<v1::ModelBundle> TrainMembers(const TrainingData& data, const TrainOptions& o) {
   const auto start = std::chrono::steady_clock::now();
   v1::ModelBundle bundle = BundleSkeleton(data, o);
   std::vector<int> ids = MemberIds(o);
@@ -501,6 +505,13 @@ Result<v1::ModelBundle> TrainBundle(const TrainingData& data, const TrainOptions
   for (auto& m : members) *bundle.add_members() = std::move(m);
   bundle.mutable_provenance()->set_wall_seconds(
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  return bundle;
+}
+
+}  // namespace
+
+Result<v1::ModelBundle> TrainBundle(const TrainingData& data, const TrainOptions& o) {
+  NATMO_ASSIGN_OR_RETURN(v1::ModelBundle bundle, TrainMembers(data, o));
   NATMO_RETURN_IF_ERROR(SetTrainingThreshold(data, 0.05, &bundle));
   return bundle;
 }
@@ -530,7 +541,7 @@ Result<v1::ModelBundle> RefitOnAllClips(TrainingData data, const TrainOptions& o
   if (!o.checkpoint_dir.empty()) all.checkpoint_dir = (fs::path(o.checkpoint_dir) / "refit").string();
   spdlog::info("refitting the members on all {} clips ({:.1f} min); threshold and calibration from the first fit",
                data.clips.size(), data.frames / kFeatureRate / 60.0);
-  NATMO_ASSIGN_OR_RETURN(v1::ModelBundle refit, TrainBundle(data, all));
+  NATMO_ASSIGN_OR_RETURN(v1::ModelBundle refit, TrainMembers(data, all));
   *refit.mutable_calibration() = calibrated.calibration();
   refit.set_threshold(calibrated.threshold());
   refit.set_threshold_source(fmt::format("{}, refit:{}", calibrated.threshold_source(), data.clips.size()));

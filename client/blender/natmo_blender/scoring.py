@@ -155,7 +155,7 @@ def score_file(prefs, bvh_path):
     """(score JSON, inspect JSON) of a file, through the daemon at prefs.server, or offline
     with prefs.model_file when no server is set."""
     exe = natmo_command(prefs)
-    cmd = [exe, "score", "--json", "--frames", "--member-frames"]
+    cmd = [exe, "score", "--json", "--frames"]  # per-frame verdict scores; members' rows go unused
     if prefs.server:
         cmd += ["--server", prefs.server, "--deadline", str(prefs.timeout)]
         if prefs.tls_ca:
@@ -252,7 +252,7 @@ def apply(scene, obj, summary, mapping):
     for f in summary["flagged"]:
         joints = LIMB_JOINTS.get(f["name"], (f["name"],) if f["kind"] == "joint" else ())
         if f["kind"] == "root" and mapping.get("root"):
-            flagged_bones.add(mapping["root"] if isinstance(mapping["root"], str) else mapping["root"].get("joint", ""))
+            flagged_bones.add(mapping["root"]["joint"])
         for j in joints:
             if j in bone_of:
                 flagged_bones.add(bone_of[j])
@@ -287,8 +287,8 @@ def score_action(context, prefs):
         path = os.path.join(tmp, bpy.path.clean_name(obj.name) + ".bvh")
         fps, bone_of_joint = write_bvh(obj, scene, start, end, path)
         entry, mapping = score_file(prefs, path)
-    for m in mapping.get("mapping", []):  # the file's joint names back to the bones'
-        m["joint"] = bone_of_joint.get(m.get("joint"), m.get("joint"))
+    for m in mapping.get("mapping", []) + ([mapping["root"]] if mapping.get("root") else []):
+        m["joint"] = bone_of_joint.get(m.get("joint"), m.get("joint"))  # the file's joint names back to the bones'
     summary = summarize(entry, start, fps)
     apply(scene, obj, summary, mapping)
     return summary
