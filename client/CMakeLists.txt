@@ -28,7 +28,7 @@ add_library(natmo_report report/clip_report.cc ${CMAKE_CURRENT_BINARY_DIR}/embed
 target_link_libraries(natmo_report PUBLIC natmo_runtime natmo_grpc_proto PRIVATE nlohmann_json::nlohmann_json OpenSSL::Crypto ZLIB::ZLIB)
 natmo_warnings(natmo_report)
 
-add_executable(natmo cli/natmo_main.cc cli/inspect_command.cc cli/remote.cc cli/remote_commands.cc cli/report_command.cc cli/bench_load_command.cc cli/rig_profile_command.cc)
+add_executable(natmo cli/natmo_main.cc cli/inspect_command.cc cli/remote.cc cli/remote_commands.cc cli/report_command.cc cli/bench_load_command.cc cli/bench_hostile_command.cc cli/rig_profile_command.cc)
 target_link_libraries(natmo PRIVATE natmo_client natmo_service natmo_report CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog)
 natmo_warnings(natmo)
 

@@ -17,6 +17,8 @@ add_library(natmo_service
   model_registry.cc
   conversions.cc
   metrics.cc
+  memory_guard.cc
+  bulk_lane.cc
   naturalness_service.cc
 )
 target_link_libraries(natmo_service PUBLIC natmo_runtime natmo_grpc_proto prometheus-cpp::pull spdlog::spdlog)

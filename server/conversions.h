@@ -24,6 +24,12 @@ struct Limits {
   int max_transitions = 10000;
   // All open streams' per-frame histories together (StreamHistoryBudget).
   int64_t max_stream_history_bytes = int64_t{4096} << 20;
+  // A stream or StreamScoreMany call that neither receives a message nor gets an answer
+  // written for this long is ended (DEADLINE_EXCEEDED), so that clients that open streams
+  // and go quiet, or never read, cannot hold --max-streams slots for ever. 0: never.
+  double stream_idle_seconds = 120;
+  // Unary requests this large are scored on the bulk lane (BulkLane), at low priority.
+  size_t bulk_request_bytes = size_t{1} << 20;
 };
 
 // A request frame as a CanonicalFrame: 18 joints, finite, unit (normalised when within

@@ -66,17 +66,38 @@ std::vector<CanonicalFrame> FromCanonicalMotion(const Motion& m) {
 
 }  // namespace
 
-grpc::ServerUnaryReactor* NaturalnessService::Finish(grpc::CallbackServerContext* ctx, const char* method,
-                                                     const Status& s, double t0) {
+void NaturalnessService::Complete(grpc::ServerUnaryReactor* reactor, grpc::CallbackServerContext* ctx,
+                                  const char* method, const Status& s, double t0) {
   metrics_->Request(method, CodeName(s), Now() - t0);
   if (!s.ok() && s.code() != StatusCode::kCancelled) spdlog::info("{} from {}: {}", method, ctx->peer(), s.ToString());
-  auto* reactor = ctx->DefaultReactor();
   reactor->Finish(ToGrpcStatus(s));
+}
+
+grpc::ServerUnaryReactor* NaturalnessService::Finish(grpc::CallbackServerContext* ctx, const char* method,
+                                                     const Status& s, double t0) {
+  auto* reactor = ctx->DefaultReactor();
+  Complete(reactor, ctx, method, s, t0);
+  return reactor;
+}
+
+grpc::ServerUnaryReactor* NaturalnessService::Run(grpc::CallbackServerContext* ctx, const char* method,
+                                                  size_t request_bytes, std::function<Status()> work) {
+  const double t0 = Now();
+  if (bulk_ == nullptr || request_bytes < limits_.bulk_request_bytes) return Finish(ctx, method, work(), t0);
+  auto* reactor = ctx->DefaultReactor();
+  // The request and response live until the call is finished, so the task may use them.
+  if (bulk_->TrySubmit([this, reactor, ctx, method, t0, work = std::move(work)] { Complete(reactor, ctx, method, work(), t0); }))
+    return reactor;
+  Complete(reactor, ctx, method,
+           ResourceExhausted(fmt::format("{}: {} large requests (over {} KiB) are being scored already; retry later",
+                                         method, bulk_->threads() + bulk_->max_waiting(), limits_.bulk_request_bytes >> 10)),
+           t0);
   return reactor;
 }
 
 Status NaturalnessService::DoScoreSequence(grpc::CallbackServerContext* ctx, const v1::ScoreSequenceRequest& req,
                                            v1::ScoreSequenceResponse* resp) {
+  NATMO_RETURN_IF_ERROR(AdmitUnderMemory("ScoreSequence"));
   NATMO_ASSIGN_OR_RETURN(auto model, registry_->Get(req.model()));
   NATMO_ASSIGN_OR_RETURN(RiggedClip clip, ClipFrames(req.clip(), *model->ensemble, limits_));
   NATMO_RETURN_IF_ERROR(CheckDeadline(ctx));
@@ -90,12 +111,12 @@ Status NaturalnessService::DoScoreSequence(grpc::CallbackServerContext* ctx, con
 grpc::ServerUnaryReactor* NaturalnessService::ScoreSequence(grpc::CallbackServerContext* ctx,
                                                             const v1::ScoreSequenceRequest* req,
                                                             v1::ScoreSequenceResponse* resp) {
-  const double t0 = Now();
-  return Finish(ctx, "ScoreSequence", DoScoreSequence(ctx, *req, resp), t0);
+  return Run(ctx, "ScoreSequence", req->ByteSizeLong(), [=, this] { return DoScoreSequence(ctx, *req, resp); });
 }
 
 Status NaturalnessService::DoScoreTransitions(grpc::CallbackServerContext* ctx, const v1::ScoreTransitionsRequest& req,
                                               v1::ScoreTransitionsResponse* resp) {
+  NATMO_RETURN_IF_ERROR(AdmitUnderMemory("ScoreTransitions"));
   NATMO_ASSIGN_OR_RETURN(auto model, registry_->Get(req.model()));
   if (req.transitions_size() > limits_.max_transitions)
     return ResourceExhausted(std::to_string(req.transitions_size()) + " transitions exceed the limit of " +
@@ -154,8 +175,7 @@ Status NaturalnessService::DoScoreTransitions(grpc::CallbackServerContext* ctx, 
 grpc::ServerUnaryReactor* NaturalnessService::ScoreTransitions(grpc::CallbackServerContext* ctx,
                                                                const v1::ScoreTransitionsRequest* req,
                                                                v1::ScoreTransitionsResponse* resp) {
-  const double t0 = Now();
-  return Finish(ctx, "ScoreTransitions", DoScoreTransitions(ctx, *req, resp), t0);
+  return Run(ctx, "ScoreTransitions", req->ByteSizeLong(), [=, this] { return DoScoreTransitions(ctx, *req, resp); });
 }
 
 grpc::ServerUnaryReactor* NaturalnessService::ListModels(grpc::CallbackServerContext* ctx, const v1::ListModelsRequest*,
@@ -277,13 +297,15 @@ class LogicalStream {
 // answers it holds, for the per-frame latency histogram. Answers are built in pooled arena
 // messages (TakeResponseLocked), which go back to the pool once written. Subclasses hold
 // mu_ around TakeResponseLocked, Enqueue and RequestFinish.
+// The call is watched for idleness (IdleExpirable) from WatchIdle() to UnwatchIdle().
 template <class Request, class Response, size_t kResponseBlockBytes>
-class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
+class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, public IdleExpirable {
  public:
   using Pooled = ArenaMessage<Response, kResponseBlockBytes>;
 
   void OnWriteDone(bool ok) override {
     std::lock_guard<std::mutex> lock(mu_);
+    Touch();
     Outgoing& front = queue_.front();
     if (ok && front.frames > 0) {
       const double latency = Now() - front.arrived;  // arrival -> answer written
@@ -311,7 +333,40 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
   // `max_queued`: answers that may wait for a client before reading pauses (ReadNextLocked);
   // `method` names the call in logs.
   AnsweringReactor(Metrics* metrics, grpc::CallbackServerContext* ctx, const char* method, size_t max_queued)
-      : metrics_(metrics), ctx_(ctx), method_(method), max_queued_(max_queued) {}
+      : metrics_(metrics), ctx_(ctx), method_(method), max_queued_(max_queued), last_activity_(Now()) {}
+
+  // A message arrived or an answer went out.
+  void Touch() { last_activity_.store(Now(), std::memory_order_relaxed); }
+
+  // Idle: no message read and no answer written for `idle_seconds`. With nothing queued
+  // the call ends with DEADLINE_EXCEEDED at once; with answers waiting for a client that
+  // does not read, nothing can reach it, so the call is cancelled.
+  void ExpireIfIdle(double now, double idle_seconds) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (finished_ || expired_) return;
+    const double quiet = now - last_activity_.load(std::memory_order_relaxed);
+    if (quiet < idle_seconds) return;
+    expired_ = true;
+    if (queue_.empty() && !finish_pending_) {
+      spdlog::info("{} from {}: idle for {:.0f} s, ended", method_, ctx_->peer(), quiet);
+      RequestFinish(Status(StatusCode::kDeadlineExceeded,
+                           fmt::format("{}: no message for {:.0f} s (--stream-idle-seconds {:g}): the server ended the "
+                                       "idle call; send frames at least that often, or end the stream",
+                                       method_, quiet, idle_seconds)));
+    } else {
+      spdlog::info("{} from {}: {} answer(s) unread for {:.0f} s, cancelled", method_, ctx_->peer(), queue_.size(), quiet);
+      ctx_->TryCancel();
+    }
+  }
+  void WatchIdle(IdleStreams* idle) {
+    idle_ = idle;
+    idle_->Add(this);
+  }
+  // First thing in OnDone: after it, the sweep no longer sees the call.
+  void UnwatchIdle() {
+    if (idle_) idle_->Remove(this);
+    idle_ = nullptr;
+  }
 
   // With mu_ held, just before the call finishes.
   virtual void BeforeFinishLocked() {}
@@ -384,6 +439,9 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response> {
   std::vector<std::unique_ptr<Pooled>> spare_;
   const char* method_;
   const size_t max_queued_;
+  std::atomic<double> last_activity_;
+  IdleStreams* idle_ = nullptr;
+  bool expired_ = false;
   bool read_paused_ = false, paused_before_ = false;
   bool finish_pending_ = false, finished_ = false;
   Status final_status_;
@@ -405,6 +463,7 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
         stream_(service->registry_, service->limits_, &service->history_budget_) {
     t0_ = Now();
     metrics_->StreamOpened();
+    WatchIdle(&service_->idle_);
     Status slot = service_->AcquireStreamSlot();
     if (!slot.ok()) {
       slot_released_ = true;  // none was taken
@@ -416,6 +475,7 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
 
   void OnReadDone(bool ok) override {
     const double arrived = Now();
+    Touch();
     if (!ok) {  // the client half-closed: last frame, then the summary
       OnClientDone();
       return;
@@ -430,6 +490,7 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
   }
 
   void OnDone() override {
+    UnwatchIdle();
     metrics_->StreamClosed();
     metrics_->Request("StreamScore", CodeName(final_status()), Now() - t0_);
     {
@@ -525,6 +586,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     t0_ = Now();
     // A call holds memory before it holds any logical stream: calls are limited too, or a
     // client could open them without end.
+    WatchIdle(&service_->idle_);
     Status slot = AcquireSlot(&service_->open_many_calls_, service_->limits_.max_many_calls, "StreamScoreMany calls");
     if (!slot.ok()) {
       holds_call_slot_ = false;
@@ -537,6 +599,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
 
   void OnReadDone(bool ok) override {
     const double arrived = Now();
+    Touch();
     {
       std::lock_guard<std::mutex> lock(mu_);
       if (!resp_) resp_ = TakeResponseLocked();  // else the last message's, unsent (empty)
@@ -560,6 +623,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   }
 
   void OnDone() override {
+    UnwatchIdle();
     CloseAll();  // a cancelled call's logical streams give their slots back
     if (holds_call_slot_) --service_->open_many_calls_;
     metrics_->Request("StreamScoreMany", CodeName(final_status()), Now() - t0_);
@@ -705,7 +769,14 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   bool holds_call_slot_ = true;  // under --max-many-calls
 };
 
-Status NaturalnessService::AcquireStreamSlot() { return AcquireSlot(&open_streams_, limits_.max_streams, "streams"); }
+Status NaturalnessService::AcquireStreamSlot() {
+  NATMO_RETURN_IF_ERROR(AdmitUnderMemory("a new stream"));
+  return AcquireSlot(&open_streams_, limits_.max_streams, "streams");
+}
+
+void NaturalnessService::ExpireIdleStreams() {
+  if (limits_.stream_idle_seconds > 0) idle_.Sweep(Now(), limits_.stream_idle_seconds);
+}
 
 grpc::ServerBidiReactor<v1::StreamScoreRequest, v1::StreamScoreResponse>* NaturalnessService::StreamScore(
     grpc::CallbackServerContext* ctx) {

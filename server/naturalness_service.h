@@ -4,10 +4,15 @@
 #pragma once
 
 #include <atomic>
+#include <mutex>
+#include <unordered_set>
 
 #include "core/common/fork_join.h"
 #include "natmo/v1/naturalness.grpc.pb.h"
+#include "server/arena_allocator.h"
+#include "server/bulk_lane.h"
 #include "server/conversions.h"
+#include "server/memory_guard.h"
 #include "server/metrics.h"
 #include "server/model_registry.h"
 
@@ -39,16 +44,57 @@ class StreamHistoryBudget {
   std::atomic<int64_t> held_{0};
 };
 
+// A streaming call the idle sweep may end: ExpireIfIdle() finishes it when it has seen no
+// traffic for `idle_seconds`. Registered for the call's life (IdleStreams).
+class IdleExpirable {
+ public:
+  virtual void ExpireIfIdle(double now, double idle_seconds) = 0;
+
+ protected:
+  ~IdleExpirable() = default;
+};
+
+// The open streaming calls, for the idle sweep. A call leaves the set in OnDone before it
+// is deleted, under the same lock the sweep holds, so the sweep never touches a gone call.
+class IdleStreams {
+ public:
+  void Add(IdleExpirable* c) {
+    std::lock_guard<std::mutex> lock(mu_);
+    calls_.insert(c);
+  }
+  void Remove(IdleExpirable* c) {
+    std::lock_guard<std::mutex> lock(mu_);
+    calls_.erase(c);
+  }
+  void Sweep(double now, double idle_seconds) {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (IdleExpirable* c : calls_) c->ExpireIfIdle(now, idle_seconds);
+  }
+
+ private:
+  std::mutex mu_;
+  std::unordered_set<IdleExpirable*> calls_;
+};
+
 class NaturalnessService final : public v1::Naturalness::CallbackService {
  public:
   // `scoring_workers`: threads that help score a StreamScoreMany message's frames
   // (StreamBatch::Run), besides the gRPC thread that read it; 0: none.
-  NaturalnessService(const ModelRegistry* registry, Metrics* metrics, Limits limits, int scoring_workers = 0)
+  // `memory` (optional, outliving the service): new streams and unary scoring are refused
+  // while it is over its high-water mark. `bulk` (optional, outliving the service): where
+  // unary requests of limits.bulk_request_bytes or more are scored.
+  NaturalnessService(const ModelRegistry* registry, Metrics* metrics, Limits limits, int scoring_workers = 0,
+                     const MemoryGuard* memory = nullptr, BulkLane* bulk = nullptr)
       : registry_(registry),
         metrics_(metrics),
         limits_(limits),
+        memory_(memory),
+        bulk_(bulk),
         scoring_pool_(scoring_workers),
-        history_budget_(limits.max_stream_history_bytes, metrics) {}
+        history_budget_(limits.max_stream_history_bytes, metrics) {
+    SetMessageAllocatorFor_ScoreSequence(&score_allocator_);
+    SetMessageAllocatorFor_ScoreTransitions(&transitions_allocator_);
+  }
 
   grpc::ServerUnaryReactor* ScoreSequence(grpc::CallbackServerContext* ctx, const v1::ScoreSequenceRequest* req,
                                           v1::ScoreSequenceResponse* resp) override;
@@ -64,6 +110,9 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
                                      v1::ModelInfo* resp) override;
 
   int open_streams() const { return open_streams_.load(); }
+  // Ends the streaming calls idle for longer than --stream-idle-seconds; the daemon's main
+  // loop calls it every second.
+  void ExpireIdleStreams();
   int64_t stream_history_bytes() const { return history_budget_.held(); }
 
  private:
@@ -74,14 +123,28 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
   Status DoScoreTransitions(grpc::CallbackServerContext* ctx, const v1::ScoreTransitionsRequest& req,
                             v1::ScoreTransitionsResponse* resp);
   grpc::ServerUnaryReactor* Finish(grpc::CallbackServerContext* ctx, const char* method, const Status& s, double t0);
+  // Finish() on a reactor taken before (the bulk lane's calls).
+  void Complete(grpc::ServerUnaryReactor* reactor, grpc::CallbackServerContext* ctx, const char* method,
+                const Status& s, double t0);
+  // Runs `work` (its status finishes the call) on the bulk lane when `request_bytes` make
+  // the request large and a lane exists, else at once.
+  grpc::ServerUnaryReactor* Run(grpc::CallbackServerContext* ctx, const char* method, size_t request_bytes,
+                                std::function<Status()> work);
   // A slot under --max-streams for a StreamScore call or a StreamScoreMany logical stream:
   // RESOURCE_EXHAUSTED, and no slot taken, over the limit.
   Status AcquireStreamSlot();
+  // OK, or RESOURCE_EXHAUSTED while the memory guard is over its mark.
+  Status AdmitUnderMemory(const char* what) const { return memory_ ? memory_->Admit(what) : Status::Ok(); }
   void ReleaseStreamSlot() { --open_streams_; }
 
   const ModelRegistry* registry_;
   Metrics* metrics_;
   Limits limits_;
+  const MemoryGuard* memory_;
+  BulkLane* bulk_;
+  ArenaMessageAllocator<v1::ScoreSequenceRequest, v1::ScoreSequenceResponse> score_allocator_;
+  ArenaMessageAllocator<v1::ScoreTransitionsRequest, v1::ScoreTransitionsResponse> transitions_allocator_;
+  IdleStreams idle_;
   ForkJoinPool scoring_pool_;
   std::atomic<int> open_streams_{0};
   std::atomic<int> open_many_calls_{0};  // StreamScoreMany calls, under limits_.max_many_calls

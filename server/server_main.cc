@@ -21,6 +21,7 @@
 
 #include "core/common/embedded.h"
 #include "core/common/file_util.h"
+#include "server/memory_guard.h"
 #include "server/model_registry.h"
 #include "server/naturalness_service.h"
 
@@ -50,6 +51,12 @@ struct Flags {
   int max_queued_answers = 1024;
   int max_transitions = 10000;
   int max_stream_history_mb = 4096;
+  double stream_idle_seconds = 120;
+  double handshake_seconds = 20;
+  int bulk_threads = 1;
+  int bulk_queue = 16;
+  int bulk_kib = 1024;
+  int64_t max_memory_mb = 0;
   // Off by default: on a 2-core machine shared with its clients, a helper cost ~0.1 core
   // and no p99 (docs/PERFORMANCE.md, session 10).
   int scoring_threads = 0;
@@ -140,6 +147,34 @@ int main(int argc, char** argv) {
                  "RESOURCE_EXHAUSTED")
       ->capture_default_str()
       ->check(CLI::Range(1, 1 << 24));
+  app.add_option("--stream-idle-seconds", f.stream_idle_seconds,
+                 "End a stream or StreamScoreMany call that receives no message and gets no answer written for "
+                 "this long (DEADLINE_EXCEEDED; a client that never reads is cancelled); 0: never")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1e7));
+  app.add_option("--handshake-seconds", f.handshake_seconds,
+                 "A new connection must finish its HTTP/2 (and TLS) handshake in this long (gRPC's default: "
+                 "120): a client that trickles bytes holds a connection no longer")
+      ->capture_default_str()
+      ->check(CLI::Range(0.1, 3600.0));
+  app.add_option("--bulk-threads", f.bulk_threads,
+                 "Threads, at the lowest CPU priority (nice 19), that score unary requests of --bulk-kib or more, so "
+                 "that large clips never take a core from live streams; 0: score them on gRPC's threads")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 256));
+  app.add_option("--bulk-queue", f.bulk_queue,
+                 "Large requests that may wait for a bulk thread; more are refused (RESOURCE_EXHAUSTED)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1 << 20));
+  app.add_option("--bulk-kib", f.bulk_kib, "Unary requests this large (KiB) go to the bulk threads")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1 << 22));
+  app.add_option("--max-memory-mb", f.max_memory_mb,
+                 "Refuse new streams and unary scoring (RESOURCE_EXHAUSTED) while RSS is above 85% of this; the "
+                 "cgroup's memory limit and RLIMIT_AS (ulimit -v) are obeyed the same way without it (0: none but "
+                 "those)")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{0}, int64_t{1} << 30));
   app.add_option("--scoring-threads", f.scoring_threads,
                  "Threads that help score a large StreamScoreMany message (its members split among them and the "
                  "gRPC thread that read it): a burst is answered sooner where cores sit idle, at some CPU for "
@@ -186,6 +221,8 @@ int main(int argc, char** argv) {
     spdlog::error("{}", creds.status().ToString());
     return 2;
   }
+  natmo::server::MemoryGuard memory(f.max_memory_mb << 20);
+  memory.Sample();
   natmo::server::Limits limits;
   limits.max_frames = f.max_frames;
   limits.max_streams = f.max_streams;
@@ -193,9 +230,19 @@ int main(int argc, char** argv) {
   limits.max_queued_answers = f.max_queued_answers;
   limits.max_transitions = f.max_transitions;
   limits.max_stream_history_bytes = int64_t{f.max_stream_history_mb} << 20;
+  limits.stream_idle_seconds = f.stream_idle_seconds;
+  limits.bulk_request_bytes = static_cast<size_t>(f.bulk_kib) << 10;
+  // Histories are the one store that grows with streams' length: under a known limit they
+  // get half of it at most, so that a long-stream load meets the budget before the OOM killer.
+  if (memory.limit_bytes() > 0 && limits.max_stream_history_bytes > memory.limit_bytes() / 2) {
+    limits.max_stream_history_bytes = memory.limit_bytes() / 2;
+    spdlog::info("stream histories limited to {} MiB: half the {}", limits.max_stream_history_bytes >> 20,
+                 memory.Describe());
+  }
   const int scoring_threads =
       f.scoring_threads >= 0 ? f.scoring_threads : std::max(0, static_cast<int>(std::thread::hardware_concurrency()) - 1);
-  natmo::server::NaturalnessService service(&registry, &metrics, limits, scoring_threads);
+  natmo::server::BulkLane bulk(f.bulk_threads, f.bulk_queue, 19);
+  natmo::server::NaturalnessService service(&registry, &metrics, limits, scoring_threads, &memory, &bulk);
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -205,6 +252,11 @@ int main(int argc, char** argv) {
   builder.SetMaxReceiveMessageSize(f.max_message_mb * 1024 * 1024);
   builder.SetMaxSendMessageSize(f.max_message_mb * 1024 * 1024);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, f.bdp_probe ? 1 : 0);
+  // A client whose machine vanished leaves a half-open connection that no write reveals:
+  // a ping a minute finds it (20 s to answer), and its calls end and free their slots.
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 60 * 1000);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20 * 1000);
+  builder.AddChannelArgument(GRPC_ARG_SERVER_HANDSHAKE_TIMEOUT_MS, static_cast<int>(f.handshake_seconds * 1000));
   builder.RegisterService(&service);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || port == 0) {
@@ -213,11 +265,11 @@ int main(int argc, char** argv) {
   }
   server->GetHealthCheckService()->SetServingStatus(true);
   spdlog::info("natmo-server serving on port {} ({}), {} model(s), metrics {}, {} scoring helper thread(s), "
-               "HTTP/2 BDP probe {}, malloc on {}",
+               "HTTP/2 BDP probe {}, malloc on {}, memory: {}",
                port, (f.tls_cert.empty() ? "plaintext" : (f.require_client_cert ? "mutual TLS" : "TLS")), registry.size(),
                f.metrics_listen.empty() ? "off" : f.metrics_listen + " (port " + metrics.bound_address() + ")",
                scoring_threads, f.bdp_probe ? "on" : "off",
-               MallocPages());
+               MallocPages(), memory.Describe());
   if (!f.port_file.empty()) {
     if (auto s = natmo::WriteFileAtomic(f.port_file, std::to_string(port) + "\n"); !s.ok()) spdlog::error("{}", s.ToString());
   }
@@ -227,8 +279,21 @@ int main(int argc, char** argv) {
   signal(SIGHUP, OnSignal);
   signal(SIGPIPE, SIG_IGN);
   auto last_scan = std::chrono::steady_clock::now();
-  while (true) {
+  auto last_sweep = last_scan;
+  bool was_over = false;
+  for (int tick = 0;; ++tick) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    if (tick % 2 == 0 && memory.limit_bytes() > 0) {
+      memory.Sample();
+      const bool over = !memory.Admit("").ok();
+      if (over && !was_over) spdlog::warn("memory above its high-water mark ({}): refusing new streams and scoring", memory.Describe());
+      if (!over && was_over) spdlog::warn("memory below its high-water mark again ({}): admitting new work", memory.Describe());
+      was_over = over;
+    }
+    if (std::chrono::steady_clock::now() - last_sweep > std::chrono::seconds(1)) {
+      last_sweep = std::chrono::steady_clock::now();
+      service.ExpireIdleStreams();
+    }
     const int sig = g_signal.exchange(0);
     const bool periodic = f.reload_seconds > 0 && !f.model_dir.empty() &&
                           std::chrono::steady_clock::now() - last_scan > std::chrono::duration<double>(f.reload_seconds);

@@ -14,6 +14,7 @@ void AddInspectCommand(CLI::App& app, int* exit_code);
 void AddRemoteCommands(CLI::App& app, int* exit_code);
 void AddReportCommand(CLI::App& app, int* exit_code);
 void AddBenchLoadCommand(CLI::App& app, int* exit_code);
+void AddBenchHostileCommand(CLI::App& app, int* exit_code);
 void AddRigProfileCommand(CLI::App& app, int* exit_code);
 
 }  // namespace natmo::cli

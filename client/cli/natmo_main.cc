@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   natmo::cli::AddRemoteCommands(app, &exit_code);
   natmo::cli::AddReportCommand(app, &exit_code);
   natmo::cli::AddBenchLoadCommand(app, &exit_code);
+  natmo::cli::AddBenchHostileCommand(app, &exit_code);
   natmo::cli::AddRigProfileCommand(app, &exit_code);
   try {
     app.parse(argc, argv);
