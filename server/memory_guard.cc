@@ -1,6 +1,7 @@
 #include "server/memory_guard.h"
 
 #include <fmt/format.h>
+#include <malloc.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -106,8 +107,12 @@ int64_t MemoryGuard::ReadUsage() const {
       const int64_t cache = ReadKeyed(cgroup_dir_ + "/memory.stat", cgroup_v2_ ? "inactive_file" : "total_inactive_file");
       return std::max<int64_t>(0, used - std::max<int64_t>(0, cache));
     }
-    case Source::kAddressSpace:
-      return ReadKeyed("/proc/self/status", "VmSize") * 1024;
+    case Source::kAddressSpace: {
+      // Address space malloc holds free can be reused without growing it: not counted, or
+      // the guard would stay shut after a load that freed its memory.
+      const struct mallinfo2 mi = mallinfo2();
+      return std::max<int64_t>(0, ReadKeyed("/proc/self/status", "VmSize") * 1024 - static_cast<int64_t>(mi.fordblks));
+    }
     case Source::kFlag:
       return ReadKeyed("/proc/self/status", "VmRSS") * 1024;
   }
@@ -116,7 +121,13 @@ int64_t MemoryGuard::ReadUsage() const {
 
 int64_t MemoryGuard::Sample() {
   if (source_ == Source::kNone) return 0;
-  const int64_t used = ReadUsage();
+  int64_t used = ReadUsage();
+  if (used > high_water_bytes_ && source_ != Source::kAddressSpace) {
+    // Over the mark: give freed heap pages back to the kernel first (a load that ended may
+    // have left them resident), then look again.
+    malloc_trim(0);
+    used = ReadUsage();
+  }
   usage_.store(used, std::memory_order_relaxed);
   over_.store(used > high_water_bytes_, std::memory_order_relaxed);
   return used;

@@ -2,7 +2,8 @@
 // RESOURCE_EXHAUSTED before the kernel's OOM killer ends it with every stream in it
 // (issue 30). The limit is the smallest of --max-memory-mb, the cgroup's (v2 memory.max,
 // v1 memory.limit_in_bytes) and RLIMIT_AS (`ulimit -v`); each is compared with the usage
-// it counts: the cgroup's charge less reclaimable page cache, the address space, or RSS.
+// it counts: the cgroup's charge less reclaimable page cache, the address space less what
+// malloc holds free, or RSS (after malloc_trim once over the mark).
 // Sampled from the main loop (a few reads of /proc and /sys every 100 ms), read by the
 // handlers as one atomic.
 #pragma once

@@ -233,11 +233,13 @@ int main(int argc, char** argv) {
   limits.stream_idle_seconds = f.stream_idle_seconds;
   limits.bulk_request_bytes = static_cast<size_t>(f.bulk_kib) << 10;
   // Histories are the one store that grows with streams' length: under a known limit they
-  // get half of it at most, so that a long-stream load meets the budget before the OOM killer.
-  if (memory.limit_bytes() > 0 && limits.max_stream_history_bytes > memory.limit_bytes() / 2) {
-    limits.max_stream_history_bytes = memory.limit_bytes() / 2;
-    spdlog::info("stream histories limited to {} MiB: half the {}", limits.max_stream_history_bytes >> 20,
-                 memory.Describe());
+  // get half of the headroom at most, so that a long-stream load meets the budget before
+  // the OOM killer does.
+  if (const int64_t headroom = memory.limit_bytes() - memory.Sample();
+      memory.limit_bytes() > 0 && limits.max_stream_history_bytes > headroom / 2) {
+    limits.max_stream_history_bytes = std::max<int64_t>(1 << 20, headroom / 2);
+    spdlog::info("stream histories limited to {} MiB: half the headroom under the {}",
+                 limits.max_stream_history_bytes >> 20, memory.Describe());
   }
   const int scoring_threads =
       f.scoring_threads >= 0 ? f.scoring_threads : std::max(0, static_cast<int>(std::thread::hardware_concurrency()) - 1);

@@ -63,6 +63,8 @@ natmo_test(eval_cli_test eval/eval_cli_test.cc)
 add_dependencies(eval_cli_test natmo-train natmo-testset natmo-eval)
 natmo_test(server_test server/server_test.cc LIBS natmo_offline natmo_client)
 add_dependencies(server_test natmo-server natmo)
+natmo_test(resource_limits_test server/resource_limits_test.cc LIBS natmo_offline natmo_client LABELS slow)
+add_dependencies(resource_limits_test natmo-server natmo-train)
 natmo_test(cmu_training_test train/cmu_training_test.cc LIBS natmo_offline LABELS "real_data;slow")
 
 # libFuzzer targets (clang only): scripts/fuzz builds them in their own tree and runs
@@ -93,6 +95,8 @@ add_test(NAME deploy_manifests
 set_tests_properties(deploy_manifests PROPERTIES LABELS deploy)
 natmo_test(distributed_training_test train/distributed_training_test.cc LIBS natmo_offline)
 add_dependencies(distributed_training_test natmo-train natmo)
+natmo_test(crash_safety_test train/crash_safety_test.cc LIBS natmo_offline LABELS slow)
+add_dependencies(crash_safety_test natmo-train)
 
 if(NATMO_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
@@ -109,6 +113,20 @@ if(NATMO_BUILD_BENCHMARKS)
 endif()
 # The Python package (client/python): installed offline into a fresh venv, pytest against
 # a real daemon (Debian's python3-venv and python3-pytest).
+# Reliability (issue 30), short versions of what docs/RELIABILITY.md reports: hostile clients
+# beside well-behaved streams, and a one-minute soak that fails on growth. Alone (RUN_SERIAL):
+# they measure the daemon, not the other tests.
+add_test(NAME reliability_hostile_clients
+         COMMAND ${PROJECT_SOURCE_DIR}/scripts/hostile-clients --build ${PROJECT_BINARY_DIR} --seconds 8 --streams 100
+                 --hostile-clients 100 --idle-seconds 3 --handshake-seconds 3 --max-message-mb 16
+                 --out ${PROJECT_BINARY_DIR}/reliability/hostile
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+add_test(NAME reliability_soak
+         COMMAND ${PROJECT_SOURCE_DIR}/scripts/soak --build ${PROJECT_BINARY_DIR} --seconds 60 --warmup 20 --chunk 20
+                 --reload-interval 10 --rss-growth 0.10 --out ${PROJECT_BINARY_DIR}/reliability/soak
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(reliability_hostile_clients reliability_soak PROPERTIES
+  LABELS reliability RUN_SERIAL TRUE SKIP_RETURN_CODE 77 TIMEOUT 900)
 add_test(NAME python_package COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/client/python_package_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 set_tests_properties(python_package PROPERTIES LABELS python TIMEOUT 600)
 # The Blender add-on (client/blender) in Debian's blender, headless and under Xvfb, against

@@ -1,11 +1,13 @@
 #include "core/common/file_util.h"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <random>
 
@@ -29,6 +31,25 @@ Result<std::string> ReadFile(const std::string& path, size_t max_bytes) {
   if (static_cast<size_t>(in.gcount()) != data.size()) return Unavailable(path + ": short read");
   return data;
 }
+
+namespace {
+
+// Temp files "<name>.tmp.<pid>.<n>" of writers that were killed (kill -9, a crash, the
+// OOM killer) before their rename: removed by the next write of the same file, so that
+// repeated crashes cannot fill a model directory. A live writer's (its pid exists) stays.
+void RemoveDeadWritersTempFiles(const std::filesystem::path& target) {
+  std::error_code ec;
+  const std::string prefix = target.filename().string() + ".tmp.";
+  const auto dir = target.has_parent_path() ? target.parent_path() : std::filesystem::path(".");
+  for (const auto& e : std::filesystem::directory_iterator(dir, ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.compare(0, prefix.size(), prefix) != 0) continue;
+    const long pid = std::strtol(name.c_str() + prefix.size(), nullptr, 10);
+    if (pid > 0 && ::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH) std::filesystem::remove(e.path(), ec);
+  }
+}
+
+}  // namespace
 
 Status WriteFileAtomic(const std::string& path, std::string_view bytes) {
   std::random_device rd;
@@ -57,6 +78,14 @@ Status WriteFileAtomic(const std::string& path, std::string_view bytes) {
     ::unlink(tmp.c_str());
     return Unavailable(path + ": rename failed: " + err);
   }
+  // The rename itself survives a power cut only once its directory is on disk.
+  const std::filesystem::path target(path);
+  const std::string dir = target.has_parent_path() ? target.parent_path().string() : ".";
+  if (const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC); dfd >= 0) {
+    ::fsync(dfd);
+    ::close(dfd);
+  }
+  RemoveDeadWritersTempFiles(target);
   return Status::Ok();
 }
 

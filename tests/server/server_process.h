@@ -25,11 +25,16 @@ namespace natmo::testing {
 class ServerProcess {
  public:
   // Extra flags are appended to: --listen 127.0.0.1:0 --port-file F --metrics-listen 127.0.0.1:0.
-  explicit ServerProcess(std::vector<std::string> flags, bool expect_start = true) {
+  // `launcher` goes before the binary (e.g. {"/usr/bin/prlimit", "--as=N", "--"}).
+  explicit ServerProcess(std::vector<std::string> flags, bool expect_start = true,
+                         std::vector<std::string> launcher = {}) {
     port_file_ = dir_.File("port");
     log_ = dir_.File("server.log");
-    std::vector<std::string> args = {Binary("server/natmo-server"), "--listen", "127.0.0.1:0", "--port-file", port_file_,
-                                     "--metrics-listen", "127.0.0.1:0", "--reload-interval", "0.3"};
+    std::vector<std::string> args = launcher;
+    for (std::string a : {Binary("server/natmo-server"), std::string("--listen"), std::string("127.0.0.1:0"),
+                          std::string("--port-file"), port_file_, std::string("--metrics-listen"),
+                          std::string("127.0.0.1:0"), std::string("--reload-interval"), std::string("0.3")})
+      args.push_back(a);
     args.insert(args.end(), flags.begin(), flags.end());
     pid_ = fork();
     if (pid_ == 0) {
@@ -53,6 +58,7 @@ class ServerProcess {
   ~ServerProcess() { Stop(); }
 
   int port() const { return port_; }
+  pid_t pid() const { return pid_; }
   std::string address() const { return "127.0.0.1:" + std::to_string(port_); }
   std::string log() const {
     std::ifstream in(log_);
