@@ -53,7 +53,7 @@ struct Flags {
   int max_stream_history_mb = 4096;
   double stream_idle_seconds = 120;
   double handshake_seconds = 20;
-  int bulk_threads = 1;
+  int bulk_threads = -1;
   int bulk_queue = 16;
   int bulk_kib = 1024;
   int64_t max_memory_mb = 0;
@@ -159,9 +159,10 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.1, 3600.0));
   app.add_option("--bulk-threads", f.bulk_threads,
                  "Threads, at the lowest CPU priority (nice 19), that score unary requests of --bulk-kib or more, so "
-                 "that large clips never take a core from live streams; 0: score them on gRPC's threads")
+                 "that large clips never take a core from live streams; -1: one less than the cores (at least "
+                 "one); 0: score them on gRPC's threads")
       ->capture_default_str()
-      ->check(CLI::Range(0, 256));
+      ->check(CLI::Range(-1, 256));
   app.add_option("--bulk-queue", f.bulk_queue,
                  "Large requests that may wait for a bulk thread; more are refused (RESOURCE_EXHAUSTED)")
       ->capture_default_str()
@@ -243,7 +244,9 @@ int main(int argc, char** argv) {
   }
   const int scoring_threads =
       f.scoring_threads >= 0 ? f.scoring_threads : std::max(0, static_cast<int>(std::thread::hardware_concurrency()) - 1);
-  natmo::server::BulkLane bulk(f.bulk_threads, f.bulk_queue, 19);
+  const int bulk_threads =
+      f.bulk_threads >= 0 ? f.bulk_threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()) - 1);
+  natmo::server::BulkLane bulk(bulk_threads, f.bulk_queue, 19);
   natmo::server::NaturalnessService service(&registry, &metrics, limits, scoring_threads, &memory, &bulk);
 
   grpc::EnableDefaultHealthCheckService(true);
@@ -267,10 +270,11 @@ int main(int argc, char** argv) {
   }
   server->GetHealthCheckService()->SetServingStatus(true);
   spdlog::info("natmo-server serving on port {} ({}), {} model(s), metrics {}, {} scoring helper thread(s), "
-               "HTTP/2 BDP probe {}, malloc on {}, memory: {}",
+               "HTTP/2 BDP probe {}, {} bulk thread(s) at nice 19 for requests of {} KiB or more, malloc on {}, "
+               "memory: {}",
                port, (f.tls_cert.empty() ? "plaintext" : (f.require_client_cert ? "mutual TLS" : "TLS")), registry.size(),
                f.metrics_listen.empty() ? "off" : f.metrics_listen + " (port " + metrics.bound_address() + ")",
-               scoring_threads, f.bdp_probe ? "on" : "off",
+               scoring_threads, f.bdp_probe ? "on" : "off", bulk_threads, f.bulk_kib,
                MallocPages(), memory.Describe());
   if (!f.port_file.empty()) {
     if (auto s = natmo::WriteFileAtomic(f.port_file, std::to_string(port) + "\n"); !s.ok()) spdlog::error("{}", s.ToString());

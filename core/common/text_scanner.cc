@@ -28,6 +28,7 @@ bool TextScanner::NextLine() {
 }
 
 std::vector<std::string_view> TextScanner::Tokens() const { return SplitWhitespace(line_); }
+void TextScanner::Tokens(std::vector<std::string_view>* out) const { SplitWhitespace(line_, out); }
 
 Status TextScanner::Error(std::string_view message) const { return ErrorAt(line_number_, message); }
 
@@ -61,22 +62,27 @@ bool ParseInt(std::string_view token, long long* out) {
   return ec == std::errc() && ptr == token.data() + token.size();
 }
 
-std::vector<std::string_view> SplitWhitespace(std::string_view s) {
-  std::vector<std::string_view> out;
+void SplitWhitespace(std::string_view s, std::vector<std::string_view>* out) {
+  out->clear();
   size_t i = 0;
   while (i < s.size()) {
-    while (i < s.size() && std::isspace(static_cast<unsigned char>(s[i]))) ++i;
+    while (i < s.size() && IsAsciiSpace(s[i])) ++i;
     size_t j = i;
-    while (j < s.size() && !std::isspace(static_cast<unsigned char>(s[j]))) ++j;
-    if (j > i) out.push_back(s.substr(i, j - i));
+    while (j < s.size() && !IsAsciiSpace(s[j])) ++j;
+    if (j > i) out->push_back(s.substr(i, j - i));
     i = j;
   }
+}
+
+std::vector<std::string_view> SplitWhitespace(std::string_view s) {
+  std::vector<std::string_view> out;
+  SplitWhitespace(s, &out);
   return out;
 }
 
 std::string_view Trim(std::string_view s) {
-  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.front()))) s.remove_prefix(1);
-  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.back()))) s.remove_suffix(1);
+  while (!s.empty() && IsAsciiSpace(s.front())) s.remove_prefix(1);
+  while (!s.empty() && IsAsciiSpace(s.back())) s.remove_suffix(1);
   return s;
 }
 

@@ -23,6 +23,8 @@ class TextScanner {
   int line_number() const { return line_number_; }
   // Splits the current line on spaces, tabs and commas-free whitespace.
   std::vector<std::string_view> Tokens() const;
+  // The same into `out`, reusing its storage (the frame loops: no allocation per line).
+  void Tokens(std::vector<std::string_view>* out) const;
   bool at_end() const { return pos_ >= text_.size(); }
 
   // "source:line: message" as an INVALID_ARGUMENT status.
@@ -45,8 +47,11 @@ bool ParseDouble(std::string_view token, double* out);
 // readers record such values (Motion::nonfinite) instead of refusing the file.
 bool IsNonFiniteNumber(std::string_view token);
 bool ParseInt(std::string_view token, long long* out);
+// ASCII whitespace, as the C locale's isspace, without its call (a parser's hot loop).
+inline bool IsAsciiSpace(char c) { return c == ' ' || (c >= '\t' && c <= '\r'); }
 // Splits on ASCII whitespace.
 std::vector<std::string_view> SplitWhitespace(std::string_view s);
+void SplitWhitespace(std::string_view s, std::vector<std::string_view>* out);
 std::string_view Trim(std::string_view s);
 std::string ToLower(std::string_view s);
 

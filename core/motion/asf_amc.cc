@@ -366,10 +366,15 @@ Result<Motion> ParseAmc(std::string_view text, const std::string& source, const 
     return Status::Ok();
   };
   std::vector<double> angles;
+  std::vector<std::string_view> t;
+  // Bones come in the same order every frame: each bone's successor in the last frame is
+  // tried before the name lookup (a string compare instead of a hash and an allocation).
+  std::vector<int> next_bone(static_cast<size_t>(nj) + 1, -1);  // [nj]: a frame's first
+  int previous_bone = nj;
   while (sc.NextLine()) {
     const auto line = Trim(sc.line());
     if (line.empty() || line[0] == '#') continue;
-    const auto t = sc.Tokens();
+    sc.Tokens(&t);
     if (t[0][0] == ':') {
       const std::string k = ToLower(t[0]);
       if (k == ":fully-specified") fully_specified = true;
@@ -398,12 +403,18 @@ Result<Motion> ParseAmc(std::string_view text, const std::string& source, const 
       std::fill(seen.begin(), seen.end(), 0);
       frame_line = sc.line_number();
       in_frame = true;
+      previous_bone = nj;
       continue;
     }
     if (!in_frame) return sc.Error("bone data before the first frame number");
-    auto it = index.find(std::string(t[0]));
-    if (it == index.end()) return sc.Error("unknown bone '" + std::string(t[0]) + "' (not in the ASF)");
-    const int j = it->second;
+    int j = next_bone[static_cast<size_t>(previous_bone)];
+    if (j < 0 || skeleton.joints[j].name != t[0]) {
+      auto it = index.find(std::string(t[0]));
+      if (it == index.end()) return sc.Error("unknown bone '" + std::string(t[0]) + "' (not in the ASF)");
+      j = it->second;
+      next_bone[static_cast<size_t>(previous_bone)] = j;
+    }
+    previous_bone = j;
     const Joint& joint = skeleton.joints[j];
     if (seen[j]) return sc.Error("bone '" + joint.name + "' appears twice in one frame");
     seen[j] = 1;

@@ -244,8 +244,9 @@ Result<Motion> ParseBvh(std::string_view text, const std::string& source) {
   std::vector<Axis> axes;
   std::vector<double> angles;
   long long frame = 0;
+  std::vector<std::string_view> toks;
   while (scanner.NextLine()) {
-    const auto toks = scanner.Tokens();
+    scanner.Tokens(&toks);
     if (toks.empty()) continue;
     if (frame >= frames)
       return scanner.Error(counted ? "more than " + std::to_string(kMaxFrames) + " frames"
