@@ -183,7 +183,9 @@ void BM_ReadFormat(benchmark::State& state) {
                                     shared + "/cmu/09/09_06-run.amc",
                                     shared + "/real-world/fbx/pab_walk_mobu2015.fbx",
                                     shared + "/real-world/collada/pab_walk_fbxcollada.dae",
-                                    shared + "/real-world/gltf/cesium_rigged_figure.glb"};
+                                    shared + "/real-world/gltf/cesium_rigged_figure.glb",
+                                    natmo::testing::WriteAmassNpz(dir, "walk_stored.npz", poses, 52, trans, 120,
+                                                                  "mocap_framerate", /*compressed=*/false)};
   }();
   const std::string& path = paths[static_cast<size_t>(state.range(0))];
   if (!std::filesystem::exists(path)) {
@@ -200,9 +202,9 @@ void BM_ReadFormat(benchmark::State& state) {
     frames += m->num_frames;
   }
   state.SetItemsProcessed(frames);
-  state.SetLabel(std::filesystem::path(path).extension().string());
+  state.SetLabel(std::filesystem::path(path).filename().string());
 }
-BENCHMARK(BM_ReadFormat)->DenseRange(0, 5)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ReadFormat)->DenseRange(0, 6)->Unit(benchmark::kMillisecond);
 
 // The 26-member HMM ensemble at the paper's sizes (180 / 60 states), trained once.
 std::shared_ptr<const Ensemble> PaperSizeHmmEnsemble() {

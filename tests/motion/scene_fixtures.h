@@ -176,9 +176,10 @@ inline std::string NpyString(const std::string& s) {
   return Npy("<U" + std::to_string(s.size()), {}, data);
 }
 
-// An .npz (zip) of the named .npy files, written with libzip.
+// An .npz (zip) of the named .npy files, written with libzip: deflated, as
+// numpy.savez_compressed writes them, or stored, as numpy.savez (and AMASS) does.
 inline std::string WriteNpz(const TempDir& dir, const std::string& name,
-                            const std::vector<std::pair<std::string, std::string>>& arrays) {
+                            const std::vector<std::pair<std::string, std::string>>& arrays, bool compressed = true) {
   const std::string path = dir.File(name);
   int err = 0;
   zip_t* z = zip_open(path.c_str(), ZIP_CREATE | ZIP_TRUNCATE, &err);
@@ -189,7 +190,11 @@ inline std::string WriteNpz(const TempDir& dir, const std::string& name,
   for (const auto& [member, bytes] : arrays) {
     keep.push_back(bytes);
     zip_source_t* src = zip_source_buffer(z, keep.back().data(), keep.back().size(), 0);
-    EXPECT_GE(zip_file_add(z, (member + ".npy").c_str(), src, ZIP_FL_OVERWRITE), 0);
+    const zip_int64_t index = zip_file_add(z, (member + ".npy").c_str(), src, ZIP_FL_OVERWRITE);
+    EXPECT_GE(index, 0);
+    if (!compressed && index >= 0) {
+      EXPECT_EQ(zip_set_file_compression(z, static_cast<zip_uint64_t>(index), ZIP_CM_STORE, 0), 0);
+    }
   }
   EXPECT_EQ(zip_close(z), 0);
   return path;
@@ -198,14 +203,15 @@ inline std::string WriteNpz(const TempDir& dir, const std::string& name,
 // An AMASS-style clip: `poses` frames x (3 joints) axis-angle, `trans`, the rate, gender, betas.
 inline std::string WriteAmassNpz(const TempDir& dir, const std::string& name, const std::vector<double>& poses,
                                  int joints, const std::vector<double>& trans, double rate,
-                                 const std::string& rate_name = "mocap_framerate") {
+                                 const std::string& rate_name = "mocap_framerate", bool compressed = true) {
   const size_t frames = trans.size() / 3;
   return WriteNpz(dir, name,
                   {{"poses", NpyDoubles({frames, size_t(3 * joints)}, poses)},
                    {"trans", NpyDoubles({frames, 3}, trans)},
                    {rate_name, NpyDoubles({}, {rate})},
                    {"gender", NpyString("female")},
-                   {"betas", NpyDoubles({16}, std::vector<double>(16, 0.1))}});
+                   {"betas", NpyDoubles({16}, std::vector<double>(16, 0.1))}},
+                  compressed);
 }
 
 }  // namespace natmo::testing

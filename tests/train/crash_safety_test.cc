@@ -123,6 +123,9 @@ TEST(CrashSafetyTest, TrainingKilledAnywhereResumesToTheSameBytes) {
   const int kills = Kills(20);
   int finished_anyway = 0, saw_new = 0;
   for (int i = 0; i < kills; ++i) {
+    // Each run replaces the older model (put back each time): a kill during its write must
+    // leave that one or the finished one.
+    ASSERT_TRUE(WriteFileAtomic(out, old).ok());
     const pid_t pid = Spawn(args(out, checkpoints, 7));
     // Anywhere in a run: the later runs resume most members and spend their time in the
     // last members, their checkpoints and the model file.
