@@ -133,7 +133,7 @@ int64_t MemoryGuard::Sample() {
   return used;
 }
 
-Status MemoryGuard::Admit(const char* what) const {
+Status MemoryGuard::Admit(std::string_view what) const {
   if (!over_.load(std::memory_order_relaxed)) return Status::Ok();
   return ResourceExhausted(fmt::format("{} refused: the server uses {} MiB of its {} ({}% high-water mark); "
                                        "open streams go on, retry new work later",

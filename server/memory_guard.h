@@ -11,6 +11,7 @@
 #include <atomic>
 #include <cstdint>
 #include <string>
+#include <string_view>
 
 #include "core/common/status.h"
 
@@ -27,7 +28,7 @@ class MemoryGuard {
   // Reads the current usage; returns it (bytes; 0 without a limit).
   int64_t Sample();
   // OK, or RESOURCE_EXHAUSTED naming `what` was refused, the usage, limit and its source.
-  Status Admit(const char* what) const;
+  Status Admit(std::string_view what) const;
 
   int64_t limit_bytes() const { return limit_; }
   Source source() const { return source_; }

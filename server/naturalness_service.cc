@@ -218,8 +218,9 @@ static Status AcquireSlot(std::atomic<int>* open, int limit, const char* what) {
 // one per logical stream. Not thread-safe: its reactor's reads are serialized.
 class LogicalStream {
  public:
-  LogicalStream(const ModelRegistry* registry, const Limits& limits, StreamHistoryBudget* budget)
-      : registry_(registry), limits_(limits), budget_(budget) {}
+  LogicalStream(const ModelRegistry* registry, const Limits& limits, StreamHistoryBudget* budget,
+                const MemoryGuard* memory)
+      : registry_(registry), limits_(limits), budget_(budget), memory_(memory) {}
   LogicalStream(const LogicalStream&) = delete;
   LogicalStream& operator=(const LogicalStream&) = delete;
   ~LogicalStream() {
@@ -250,6 +251,10 @@ class LogicalStream {
           "stream frame {}: the open streams' frame histories fill the server's {} MiB (--max-stream-history-mb); "
           "end long streams (each keeps its frames until its summary) and start new ones",
           frames_in_ - 1, budget_->limit() >> 20));
+    // Over the memory guard's mark, a frame that needs a new history chunk (every 256
+    // frames) ends its stream too: open streams cannot grow the daemon into the OOM killer.
+    if (memory_ != nullptr && scorer_->history_next_frame_bytes() > 0)
+      NATMO_RETURN_IF_ERROR(memory_->Admit(fmt::format("stream frame {} (its history needs another chunk)", frames_in_ - 1)));
     NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(frame, *model_->ensemble, "stream frame", frames_in_ - 1));
     const Status pushed = scorer_->Push(f, ready, batch);
     const auto grown = static_cast<int64_t>(scorer_->history_bytes()) - charged_;
@@ -283,6 +288,7 @@ class LogicalStream {
   const ModelRegistry* registry_;
   const Limits& limits_;
   StreamHistoryBudget* budget_;
+  const MemoryGuard* memory_;
   int64_t charged_ = 0;  // this stream's history bytes, counted in budget_
   std::shared_ptr<const LoadedModel> model_;  // held for the stream's life: reloads never disturb it
   std::unique_ptr<StreamScorer> scorer_;
@@ -460,7 +466,7 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
       : AnsweringReactor(service->metrics_, ctx, "StreamScore",
                          static_cast<size_t>(std::max(1, service->limits_.max_queued_answers))),
         service_(service),
-        stream_(service->registry_, service->limits_, &service->history_budget_) {
+        stream_(service->registry_, service->limits_, &service->history_budget_, service->memory_) {
     t0_ = Now();
     metrics_->StreamOpened();
     WatchIdle(&service_->idle_);
@@ -634,7 +640,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
 
  private:
   struct Logical {
-    explicit Logical(NaturalnessService* s) : stream(s->registry_, s->limits_, &s->history_budget_) {}
+    explicit Logical(NaturalnessService* s) : stream(s->registry_, s->limits_, &s->history_budget_, s->memory_) {}
     LogicalStream stream;
     std::vector<StreamScorer::FrameResult> answers;  // completed by this message's batch
     bool queued = false;                              // has frames in this message's batch

@@ -134,7 +134,7 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
   // RESOURCE_EXHAUSTED, and no slot taken, over the limit.
   Status AcquireStreamSlot();
   // OK, or RESOURCE_EXHAUSTED while the memory guard is over its mark.
-  Status AdmitUnderMemory(const char* what) const { return memory_ ? memory_->Admit(what) : Status::Ok(); }
+  Status AdmitUnderMemory(std::string_view what) const { return memory_ ? memory_->Admit(what) : Status::Ok(); }
   void ReleaseStreamSlot() { --open_streams_; }
 
   const ModelRegistry* registry_;

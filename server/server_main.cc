@@ -236,8 +236,10 @@ int main(int argc, char** argv) {
   // Histories are the one store that grows with streams' length: under a known limit they
   // get half of the headroom at most, so that a long-stream load meets the budget before
   // the OOM killer does.
+  // (An explicit --max-stream-history-mb is the operator's call and stays.)
   if (const int64_t headroom = memory.limit_bytes() - memory.Sample();
-      memory.limit_bytes() > 0 && limits.max_stream_history_bytes > headroom / 2) {
+      memory.limit_bytes() > 0 && app.count("--max-stream-history-mb") == 0 &&
+      limits.max_stream_history_bytes > headroom / 2) {
     limits.max_stream_history_bytes = std::max<int64_t>(1 << 20, headroom / 2);
     spdlog::info("stream histories limited to {} MiB: half the headroom under the {}",
                  limits.max_stream_history_bytes >> 20, memory.Describe());

@@ -117,8 +117,8 @@ endif()
 # beside well-behaved streams, and a one-minute soak that fails on growth. Alone (RUN_SERIAL):
 # they measure the daemon, not the other tests.
 add_test(NAME reliability_hostile_clients
-         COMMAND ${PROJECT_SOURCE_DIR}/scripts/hostile-clients --build ${PROJECT_BINARY_DIR} --seconds 8 --streams 100
-                 --hostile-clients 100 --idle-seconds 3 --handshake-seconds 3 --max-message-mb 16
+         COMMAND ${PROJECT_SOURCE_DIR}/scripts/hostile-clients --build ${PROJECT_BINARY_DIR} --seconds 10 --streams 100
+                 --hostile-clients 100 --idle-seconds 3 --handshake-seconds 3 --max-message-mb 16 --max-queued-answers 16
                  --out ${PROJECT_BINARY_DIR}/reliability/hostile
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 add_test(NAME reliability_soak

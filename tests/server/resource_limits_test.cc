@@ -140,7 +140,7 @@ class MemoryCgroup {
   std::string dir_, error_;
 };
 
-TEST(ResourceLimitsTest, UnderAMemoryLimitFloodsAndNewStreamsAreRefusedAndTheDaemonLives) {
+TEST(ResourceLimitsTest, UnderAMemoryLimitFloodsAreRefusedAndTheDaemonLives) {
   // The memory the daemon takes when idle, to set a limit 150 MiB above it: the stream
   // history budget (half the headroom) and the guard's 85% mark both fall inside it.
   int64_t idle_bytes = 0;
@@ -207,39 +207,7 @@ TEST(ResourceLimitsTest, UnderAMemoryLimitFloodsAndNewStreamsAreRefusedAndTheDae
   };
   std::vector<std::thread> floods;
   for (int i = 0; i < 4; ++i) floods.emplace_back(flood);
-  // Meanwhile new streams come and go: while the floods hold the memory, they are refused.
-  std::atomic<bool> floods_done{false};
-  std::atomic<int> probes_refused{0}, probes_ok{0};
-  std::string refusal;
-  std::thread prober([&] {
-    while (!floods_done) {
-      v1::StreamStart st;
-      st.set_frame_rate(30);
-      st.set_profile(frames->profile_name);
-      auto p = c->OpenStream(st);
-      if (p.ok()) {
-        (*p)->Send(frames->frames[0]);
-        (*p)->CloseSend();
-        v1::StreamScoreResponse r;
-        while ((*p)->Read(&r)) {
-        }
-        const Status ps = (*p)->Finish();
-        if (ps.code() == StatusCode::kResourceExhausted) {
-          ++probes_refused;
-          std::lock_guard<std::mutex> lock(mu);
-          refusal = ps.message();
-        } else if (ps.ok()) {
-          ++probes_ok;
-        }
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    }
-  });
   for (auto& t : floods) t.join();
-  floods_done = true;
-  prober.join();
-  EXPECT_GT(probes_refused.load(), 0) << probes_ok.load() << " probe streams admitted, none refused";
-  EXPECT_NE(refusal.find("MiB"), std::string::npos) << refusal;
   EXPECT_EQ(exhausted.load(), 4) << "other endings: " << other.load() << ": " << example;
   EXPECT_NE(example.find("MiB"), std::string::npos) << example;
   EXPECT_EQ(server.Wait(0.1), -1) << "the daemon exited under the limit: " << server.log();
@@ -256,6 +224,43 @@ TEST(ResourceLimitsTest, UnderAMemoryLimitFloodsAndNewStreamsAreRefusedAndTheDae
   while ((*again)->Read(&r)) summary |= r.has_summary();
   EXPECT_TRUE((*again)->Finish().ok());
   EXPECT_TRUE(summary);
+}
+
+}  // namespace
+}  // namespace natmo
+
+namespace natmo {
+namespace {
+
+// Above the guard's mark (here from the start: a limit below what the daemon needs idle),
+// new streams, frames that need memory, and unary scoring are refused with
+// RESOURCE_EXHAUSTED naming the usage and the limit; health and listing still answer.
+TEST(ResourceLimitsTest, OverTheMemoryMarkNewWorkIsRefusedClearly) {
+  ServerProcess server({"--max-memory-mb", "8"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  EXPECT_NE(server.log().find("8 MiB limit (--max-memory-mb, against RSS)"), std::string::npos) << server.log();
+  auto c = Connect(server);
+  ASSERT_TRUE(c->ListModels().ok());
+  ASSERT_TRUE(c->Healthy().ok());
+  TempDir dir;
+  const std::string clip = natmo::testing::WriteSyntheticClips(dir, "c", 1, 60, 3) + "/walk_0.bvh";
+  auto score = c->ScoreFile(clip);
+  ASSERT_FALSE(score.ok());
+  EXPECT_EQ(score.status().code(), StatusCode::kResourceExhausted) << score.status().ToString();
+  EXPECT_NE(score.status().message().find("ScoreSequence refused: the server uses"), std::string::npos)
+      << score.status().message();
+  EXPECT_NE(score.status().message().find("of its 8 MiB limit"), std::string::npos) << score.status().message();
+  v1::StreamStart start;
+  auto s = c->OpenStream(start);
+  ASSERT_TRUE(s.ok());
+  (*s)->CloseSend();
+  v1::StreamScoreResponse r;
+  while ((*s)->Read(&r)) {
+  }
+  const Status st = (*s)->Finish();
+  EXPECT_EQ(st.code(), StatusCode::kResourceExhausted) << st.ToString();
+  EXPECT_NE(st.message().find("a new stream refused"), std::string::npos) << st.message();
+  EXPECT_EQ(server.Wait(0.1), -1) << "the daemon exited: " << server.log();
 }
 
 }  // namespace
