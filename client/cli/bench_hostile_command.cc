@@ -843,7 +843,8 @@ void AddBenchHostileCommand(CLI::App& app, int* exit_code) {
   AddRemoteOptions(cmd, &o->remote);
   AddMotionFileOptions(cmd, &o->motion);
   cmd->add_option("file", o->file, "Motion file whose frames the clients send")->required();
-  cmd->add_option("--mode", o->mode, "What the clients do wrong")
+  cmd->add_option("--mode", o->mode, "What the clients do wrong (slow-bytes and no-read speak plaintext HTTP/2 to an IPv4 "
+                                     "--server themselves)")
       ->required()
       ->check(CLI::IsMember({"idle", "slow-bytes", "no-read", "cancel-storm", "bad-frames", "max-messages", "over-limit"}));
   cmd->add_option("--clients", o->clients, "Misbehaving calls, connections or threads")->capture_default_str();
