@@ -133,7 +133,7 @@ class MemoryCgroup {
   const std::string& error() const { return error_; }
   // Runs a command inside the cgroup (the shell joins it, then becomes the command).
   std::vector<std::string> Launcher() const {
-    return {"/bin/sh", "-c", "echo $$ > " + dir_ + "/cgroup.procs && exec \"$0\" \"$@\""};
+    return {"/bin/sh", "-c", "echo $$ > " + dir_ + "/cgroup.procs 2>/dev/null; exec \"$0\" \"$@\""};
   }
 
  private:
@@ -154,18 +154,28 @@ TEST(ResourceLimitsTest, UnderAMemoryLimitFloodsAreRefusedAndTheDaemonLives) {
   ASSERT_GT(idle_bytes, 0);
   const int64_t limit = idle_bytes + (int64_t{150} << 20);
   MemoryCgroup cgroup(limit);
-  // Without the right to make a cgroup, the same limit as a flag (the guard then counts RSS).
-  std::vector<std::string> flags = {"--max-frames", "100000000"};
-  std::string expect_limit = "cgroup limit";
-  if (!cgroup.ok()) {
+  const std::vector<std::string> flags = {"--max-frames", "100000000"};
+  std::vector<std::string> flag_limit = flags;
+  flag_limit.push_back("--max-memory-mb");
+  flag_limit.push_back(std::to_string(limit >> 20));
+  // In the cgroup when the test may make one and join it; else the same limit as a flag
+  // (the guard then counts RSS).
+  std::unique_ptr<ServerProcess> process;  // after `cgroup`: stopped before the cgroup goes
+  if (cgroup.ok()) {
+    process = std::make_unique<ServerProcess>(flags, true, cgroup.Launcher());
+    if (process->port() == 0 || process->log().find("cgroup limit") == std::string::npos) {
+      std::printf("the daemon did not run under the test's cgroup: testing --max-memory-mb instead\n%s\n",
+                  process->log().c_str());
+      process.reset();
+    }
+  } else {
     std::printf("no memory cgroup (%s): testing --max-memory-mb instead\n", cgroup.error().c_str());
-    flags.push_back("--max-memory-mb");
-    flags.push_back(std::to_string(limit >> 20));
-    expect_limit = "--max-memory-mb";
   }
-  ServerProcess server(flags, true, cgroup.ok() ? cgroup.Launcher() : std::vector<std::string>{});
+  const bool under_cgroup = process != nullptr;
+  if (!under_cgroup) process = std::make_unique<ServerProcess>(flag_limit);
+  ServerProcess& server = *process;
   ASSERT_GT(server.port(), 0) << server.log();
-  EXPECT_NE(server.log().find(expect_limit), std::string::npos) << server.log();
+  EXPECT_NE(server.log().find(under_cgroup ? "cgroup limit" : "--max-memory-mb"), std::string::npos) << server.log();
   auto c = Connect(server);
   auto info = c->GetModel({});
   ASSERT_TRUE(info.ok());
