@@ -134,7 +134,7 @@ int64_t MemoryGuard::Sample() {
 }
 
 Status MemoryGuard::Admit(std::string_view what) const {
-  if (!over_.load(std::memory_order_relaxed)) return Status::Ok();
+  if (!over()) return Status::Ok();
   return ResourceExhausted(fmt::format("{} refused: the server uses {} MiB of its {} ({}% high-water mark); "
                                        "open streams go on, retry new work later",
                                        what, usage_.load(std::memory_order_relaxed) >> 20, Describe(),

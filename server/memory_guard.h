@@ -30,6 +30,8 @@ class MemoryGuard {
   // OK, or RESOURCE_EXHAUSTED naming `what` was refused, the usage, limit and its source.
   Status Admit(std::string_view what) const;
 
+  // Above the high-water mark at the last Sample().
+  bool over() const { return over_.load(std::memory_order_relaxed); }
   int64_t limit_bytes() const { return limit_; }
   Source source() const { return source_; }
   // "cgroup /sys/fs/cgroup/memory/x/memory.limit_in_bytes: 512 MiB", or "none".

@@ -253,7 +253,7 @@ class LogicalStream {
           frames_in_ - 1, budget_->limit() >> 20));
     // Over the memory guard's mark, a frame that needs a new history chunk (every 256
     // frames) ends its stream too: open streams cannot grow the daemon into the OOM killer.
-    if (memory_ != nullptr && scorer_->history_next_frame_bytes() > 0)
+    if (memory_ != nullptr && memory_->over() && scorer_->history_next_frame_bytes() > 0)
       NATMO_RETURN_IF_ERROR(memory_->Admit(fmt::format("stream frame {} (its history needs another chunk)", frames_in_ - 1)));
     NATMO_ASSIGN_OR_RETURN(CanonicalFrame f, FrameFromProto(frame, *model_->ensemble, "stream frame", frames_in_ - 1));
     const Status pushed = scorer_->Push(f, ready, batch);

@@ -223,7 +223,6 @@ int main(int argc, char** argv) {
     return 2;
   }
   natmo::server::MemoryGuard memory(f.max_memory_mb << 20);
-  memory.Sample();
   natmo::server::Limits limits;
   limits.max_frames = f.max_frames;
   limits.max_streams = f.max_streams;
@@ -293,7 +292,7 @@ int main(int argc, char** argv) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
     if (tick % 2 == 0 && memory.limit_bytes() > 0) {
       memory.Sample();
-      const bool over = !memory.Admit("").ok();
+      const bool over = memory.over();
       if (over && !was_over) spdlog::warn("memory above its high-water mark ({}): refusing new streams and scoring", memory.Describe());
       if (!over && was_over) spdlog::warn("memory below its high-water mark again ({}): admitting new work", memory.Describe());
       was_over = over;

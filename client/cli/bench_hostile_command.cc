@@ -25,7 +25,6 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
 #include <functional>
 #include <iostream>
 #include <limits>
@@ -35,6 +34,7 @@
 #include <thread>
 
 #include "client/cli/commands.h"
+#include "client/cli/load_call.h"
 #include "client/cli/remote.h"
 #include "core/motion/motion_file.h"
 #include "core/motion/resample.h"
@@ -110,7 +110,7 @@ class Outcomes {
 // One StreamScore call that reads its answers, may send its StreamStart or not, and sends
 // frames when told (one write at a time: a frame that finds a write in flight is
 // dropped). Its end goes to `outcomes`.
-class ScriptedStream final : public grpc::ClientBidiReactor<v1::StreamScoreRequest, v1::StreamScoreResponse> {
+class ScriptedStream final : public LoadCall<v1::StreamScoreRequest, v1::StreamScoreResponse> {
  public:
   ScriptedStream(v1::Naturalness::Stub* stub, const v1::StreamStart& start, const std::vector<v1::Frame>* frames,
                  bool send_start, Outcomes* outcomes)
@@ -130,41 +130,16 @@ class ScriptedStream final : public grpc::ClientBidiReactor<v1::StreamScoreReque
       std::lock_guard<std::mutex> lock(mu_);
       if (writing_ || done_ || closing_) return;
       writing_ = true;
-      NextFrameLocked();
+      request_.mutable_frame()->CopyFrom((*frames_)[sent_++ % frames_->size()]);
     }
     StartWrite(&request_);
-  }
-  void Close() {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      closing_ = true;
-      if (writing_ || done_ || closed_) return;
-      closed_ = true;
-    }
-    StartWritesDone();
-  }
-  void OnWriteDone(bool ok) override {
-    bool close = false;
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      writing_ = false;
-      if (!ok) return;
-      if (closing_ && !closed_) closed_ = close = true;
-    }
-    if (close) StartWritesDone();
   }
   void OnReadDone(bool ok) override {
     if (ok) StartRead(&response_);
   }
   void OnDone(const grpc::Status& s) override {
     if (!ended_by_us_) outcomes_->Add(s, SecondsSince(t0_));
-    std::lock_guard<std::mutex> lock(mu_);
-    done_ = true;
-    cv_.notify_all();
-  }
-  bool WaitUntil(Clock::time_point deadline) {
-    std::unique_lock<std::mutex> lock(mu_);
-    return cv_.wait_until(lock, deadline, [&] { return done_; });
+    LoadCall::OnDone(s);
   }
   size_t frames_sent() {
     std::lock_guard<std::mutex> lock(mu_);
@@ -173,22 +148,20 @@ class ScriptedStream final : public grpc::ClientBidiReactor<v1::StreamScoreReque
   // At the end of the run: a call the server did not end is cancelled and counted apart.
   void CancelUncounted() {
     ended_by_us_ = true;
-    ctx_.TryCancel();
+    Cancel();
   }
 
  private:
-  void NextFrameLocked() { request_.mutable_frame()->CopyFrom((*frames_)[sent_++ % frames_->size()]); }
+  // Nothing waits for a write: frames go out only from SendNext.
+  bool TakeNextLocked() override { return false; }
+  v1::StreamScoreRequest* InFlight() override { return &request_; }
 
-  grpc::ClientContext ctx_;
   const std::vector<v1::Frame>* frames_;
   Outcomes* outcomes_;
   const Clock::time_point t0_;
   v1::StreamScoreRequest request_;
   v1::StreamScoreResponse response_;
-  std::mutex mu_;
-  std::condition_variable cv_;
   size_t sent_ = 0;
-  bool writing_ = false, closing_ = false, closed_ = false, done_ = false;
   std::atomic<bool> ended_by_us_{false};
 };
 
@@ -801,28 +774,16 @@ int RunHostile(const HostileOptions& o) {
   auto target = Connect(o, stream_mode ? std::max(1, o.clients / 100) : std::max(1, std::min(o.clients, 8)));
   if (!target.ok()) return fail(target.status());
   Target& t = *target;
-  json result;
-  if (o.mode == "idle") {
-    result = RunScripted(o, t, /*send_start=*/false, 0);
-  } else if (o.mode == "no-read") {
-    auto r = RunNoRead(o, t);
-    if (!r.ok()) return fail(r.status());
-    result = *r;
-  } else if (o.mode == "over-limit") {
-    result = RunScripted(o, t, /*send_start=*/true, 1.0);
-  } else if (o.mode == "slow-bytes") {
-    auto r = RunSlowBytes(o, t);
-    if (!r.ok()) return fail(r.status());
-    result = *r;
-  } else if (o.mode == "cancel-storm") {
-    result = RunCancelStorm(o, t);
-  } else if (o.mode == "bad-frames") {
-    result = RunBadFrames(o, t);
-  } else if (o.mode == "max-messages") {
-    result = RunMaxMessages(o, t);
-  } else {
-    return fail(InvalidArgument("unknown --mode '" + o.mode + "'"));
-  }
+  Result<json> run = InvalidArgument("unknown --mode '" + o.mode + "'");
+  if (o.mode == "idle") run = RunScripted(o, t, /*send_start=*/false, 0);
+  if (o.mode == "no-read") run = RunNoRead(o, t);
+  if (o.mode == "over-limit") run = RunScripted(o, t, /*send_start=*/true, 1.0);
+  if (o.mode == "slow-bytes") run = RunSlowBytes(o, t);
+  if (o.mode == "cancel-storm") run = RunCancelStorm(o, t);
+  if (o.mode == "bad-frames") run = RunBadFrames(o, t);
+  if (o.mode == "max-messages") run = RunMaxMessages(o, t);
+  if (!run.ok()) return fail(run.status());
+  json result = std::move(run).value();
   result["mode"] = o.mode;
   result["seconds"] = o.seconds;
   if (o.json) {
