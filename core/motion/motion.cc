@@ -48,13 +48,16 @@ Status Motion::Validate() const {
     return InvalidArgument("frame data holds " + std::to_string(rotations.size()) + " rotations and " +
                            std::to_string(translations.size()) + " translations; expected " +
                            std::to_string(expected));
+  // Where a bad value is, named only once one is found: this loop sees every value of
+  // every reader's output, and building the message per value was most of its cost.
+  const auto where = [&](size_t i) {
+    return "frame " + std::to_string(i / nj) + ", joint '" + skeleton.joints[i % nj].name + "'";
+  };
   for (size_t i = 0; i < expected; ++i) {
     const auto& q = rotations[i];
-    const int frame = static_cast<int>(i / nj);
-    const std::string where = "frame " + std::to_string(frame) + ", joint '" + skeleton.joints[i % nj].name + "'";
     if (!q.coeffs().allFinite() || std::abs(q.squaredNorm() - 1.0) > 1e-6)
-      return InvalidArgument(where + ": rotation is not a finite unit quaternion");
-    if (!translations[i].allFinite()) return InvalidArgument(where + ": translation is not finite");
+      return InvalidArgument(where(i) + ": rotation is not a finite unit quaternion");
+    if (!translations[i].allFinite()) return InvalidArgument(where(i) + ": translation is not finite");
   }
   return Status::Ok();
 }

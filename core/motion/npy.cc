@@ -13,6 +13,21 @@ size_t NpyArray::size() const {
   return n;
 }
 
+size_t NpyArray::FortranOffset(size_t c_index) const {
+  // C order's last index runs fastest, Fortran order's first.
+  size_t offset = 0, stride = 1, rest = c_index;
+  std::vector<size_t> idx(shape.size());
+  for (size_t k = shape.size(); k-- > 0;) {
+    idx[k] = rest % shape[k];
+    rest /= shape[k];
+  }
+  for (size_t k = 0; k < shape.size(); ++k) {
+    offset += idx[k] * stride;
+    stride *= shape[k];
+  }
+  return offset;
+}
+
 namespace {
 
 // The header dict: {'descr': '<f8', 'fortran_order': False, 'shape': (3, 4), }
@@ -104,35 +119,10 @@ Result<NpyArray> ParseNpy(std::string_view b, const std::string& what) {
     if (n > (size_t{1} << 31) || data.size() < n * width)
       return InvalidArgument(fmt::format("{}: truncated: {} values of {} bytes need {} bytes, the array holds {}", what, n, width,
                                          n * width, data.size()));
-    const bool swap = order == '>';
-    out.values.resize(n);
-    for (size_t i = 0; i < n; ++i) {
-      unsigned char bytes[8];
-      std::memcpy(bytes, data.data() + i * width, width);
-      if (swap) std::reverse(bytes, bytes + width);
-      if (width == 4) {
-        float f;
-        std::memcpy(&f, bytes, 4);
-        out.values[i] = f;
-      } else {
-        std::memcpy(&out.values[i], bytes, 8);
-      }
-    }
-    if (h.fortran && out.shape.size() >= 2) {  // column-major -> row-major
-      std::vector<double> c(n);
-      std::vector<size_t> idx(out.shape.size(), 0);
-      for (size_t i = 0; i < n; ++i) {
-        // i walks Fortran order: the first index fastest.
-        size_t c_index = 0;
-        for (size_t k = 0; k < out.shape.size(); ++k) c_index = c_index * out.shape[k] + idx[k];
-        c[c_index] = out.values[i];
-        for (size_t k = 0; k < out.shape.size(); ++k) {
-          if (++idx[k] < out.shape[k]) break;
-          idx[k] = 0;
-        }
-      }
-      out.values = std::move(c);
-    }
+    out.data_ = data.data();
+    out.width_ = width;
+    out.swap_ = order == '>';  // natmo runs on little-endian machines ('=' is native)
+    out.fortran_ = h.fortran && out.shape.size() >= 2;
     return out;
   }
   if ((kind == 'U' || kind == 'S') && width > 0) {

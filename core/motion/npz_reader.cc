@@ -81,6 +81,13 @@ void AddExtraJoints(int total, Skeleton* sk) {
   }
 }
 
+// One archive member's bytes, and the array parsed from them (which views them).
+struct Member {
+  std::unique_ptr<char[]> bytes;
+  size_t size = 0;
+  NpyArray array;
+};
+
 class ZipArchive {
  public:
   static Result<std::unique_ptr<ZipArchive>> Open(std::string_view bytes, const std::string& source) {
@@ -100,8 +107,10 @@ class ZipArchive {
   }
   ~ZipArchive() { zip_discard(z_); }
   bool Has(const std::string& name) const { return zip_name_locate(z_, name.c_str(), 0) >= 0; }
-  // The member's inflated bytes; RESOURCE_EXHAUSTED if its size is over `max_bytes`.
-  Result<std::string> Read(const std::string& name, size_t max_bytes, const std::string& source) const {
+  // The member's inflated bytes (left uninitialised until inflated into: a motion's
+  // arrays are megabytes, and zeroing them first cost a sixth of the read);
+  // RESOURCE_EXHAUSTED if its size is over `max_bytes`.
+  Result<Member> Read(const std::string& name, size_t max_bytes, const std::string& source) const {
     const zip_int64_t i = zip_name_locate(z_, name.c_str(), 0);
     if (i < 0) return NotFound(source + ": the archive has no " + name);
     zip_stat_t st;
@@ -112,8 +121,8 @@ class ZipArchive {
                                            st.size, max_bytes));
     zip_file_t* f = zip_fopen_index(z_, static_cast<zip_uint64_t>(i), 0);
     if (!f) return InvalidArgument(source + ": cannot open " + name + ": " + zip_strerror(z_));
-    std::string out(st.size, '\0');
-    const zip_int64_t got = zip_fread(f, out.data(), st.size);
+    Member out{std::unique_ptr<char[]>(new char[st.size]), static_cast<size_t>(st.size), NpyArray()};
+    const zip_int64_t got = zip_fread(f, out.bytes.get(), st.size);
     zip_fclose(f);
     if (got < 0 || static_cast<zip_uint64_t>(got) != st.size)
       return InvalidArgument(source + ": " + name + " is truncated or corrupt in the archive");
@@ -134,25 +143,30 @@ class Npz final : public MotionReader {
     NATMO_ASSIGN_OR_RETURN(auto zip, ZipArchive::Open(bytes, source));
     // Arrays are read whole, so their sizes are checked against what the motion can be
     // before they are inflated (a small .npz can hold gigabytes of zeros).
-    const auto array = [&](const std::string& name, size_t max_bytes) -> Result<NpyArray> {
-      NATMO_ASSIGN_OR_RETURN(std::string data, zip->Read(name + ".npy", max_bytes, source));
-      return ParseNpy(data, source + ": " + name);
+    const auto array = [&](const std::string& name, size_t max_bytes) -> Result<Member> {
+      NATMO_ASSIGN_OR_RETURN(Member m, zip->Read(name + ".npy", max_bytes, source));
+      NATMO_ASSIGN_OR_RETURN(m.array, ParseNpy(std::string_view(m.bytes.get(), m.size), source + ": " + name));
+      return m;
     };
     constexpr size_t kSmallArray = 1 << 20;
     if (!zip->Has("poses.npy") || !zip->Has("trans.npy"))
       return InvalidArgument(source + ": not an AMASS motion: it needs poses.npy and trans.npy");
     const std::string rate_name = zip->Has("mocap_framerate.npy") ? "mocap_framerate" : "mocap_frame_rate";
     if (!zip->Has(rate_name + ".npy")) return InvalidArgument(source + ": no mocap_framerate or mocap_frame_rate array");
-    NATMO_ASSIGN_OR_RETURN(NpyArray rate, array(rate_name, kSmallArray));
-    if (rate.is_string || rate.size() != 1 || !(rate.values[0] > 0) || !(rate.values[0] <= 10000))
+    NATMO_ASSIGN_OR_RETURN(Member rate_member, array(rate_name, kSmallArray));
+    const NpyArray& rate_array = rate_member.array;
+    if (rate_array.is_string || rate_array.size() != 1 || !(rate_array.at(0) > 0) || !(rate_array.at(0) <= 10000))
       return InvalidArgument(source + ": " + rate_name + " must be one rate in Hz (above 0, at most 10000)");
     // At most kMaxJoints x frames transforms, and no longer than options.max_seconds.
     constexpr size_t kMaxJoints = 55, kMaxTransforms = 40'000'000;
     size_t max_frames = kMaxTransforms / kMaxJoints;
     if (options.max_seconds > 0)
-      max_frames = std::min(max_frames, static_cast<size_t>(options.max_seconds * rate.values[0]) + 1);
-    NATMO_ASSIGN_OR_RETURN(NpyArray poses, array("poses", max_frames * kMaxJoints * 3 * 8 + 4096));
-    NATMO_ASSIGN_OR_RETURN(NpyArray trans, array("trans", max_frames * 3 * 8 + 4096));
+      max_frames = std::min(max_frames, static_cast<size_t>(options.max_seconds * rate_array.at(0)) + 1);
+    NATMO_ASSIGN_OR_RETURN(Member poses_member, array("poses", max_frames * kMaxJoints * 3 * 8 + 4096));
+    NATMO_ASSIGN_OR_RETURN(Member trans_member, array("trans", max_frames * 3 * 8 + 4096));
+    const NpyArray& poses = poses_member.array;
+    const NpyArray& trans = trans_member.array;
+    const double rate = rate_array.at(0);
     if (poses.is_string || poses.shape.size() != 2 || poses.shape[1] % 3 != 0)
       return InvalidArgument(source + ": poses must be a frames x (3 x joints) float array");
     const int joints = static_cast<int>(poses.shape[1] / 3);
@@ -164,7 +178,7 @@ class Npz final : public MotionReader {
     if (frames == 0) return InvalidArgument(source + ": the motion has no frames");
     if (frames > max_frames)
       return ResourceExhausted(fmt::format("{}: {} frames at {:g} Hz, more than the limit of {}", source, frames,
-                                           rate.values[0], max_frames));
+                                           rate, max_frames));
     Motion m;
     m.skeleton.name = joints == 24 ? "smpl" : joints == 52 ? "smplh" : "smplx";
     m.skeleton.source_format = SourceFormat::kBvh;
@@ -180,19 +194,20 @@ class Npz final : public MotionReader {
       m.skeleton.joints.push_back(jt);
     }
     AddExtraJoints(joints, &m.skeleton);
-    m.frame_rate = rate.values[0];
+    m.frame_rate = rate;
     m.num_frames = static_cast<int>(frames);
     m.rotations.resize(frames * joints);
     m.translations.resize(frames * joints);
     if (zip->Has("gender.npy")) {
-      NATMO_ASSIGN_OR_RETURN(NpyArray gender, array("gender", kSmallArray));
+      NATMO_ASSIGN_OR_RETURN(Member gender_member, array("gender", kSmallArray));
+      const NpyArray& gender = gender_member.array;
       if (!gender.is_string) return InvalidArgument(source + ": gender must be a string");
       if (!gender.text.empty()) m.skeleton.name += " (" + gender.text + ")";  // shown by natmo inspect
     }
     for (size_t f = 0; f < frames; ++f)
       for (int j = 0; j < joints; ++j) {
-        const double* v = &poses.values[f * joints * 3 + j * 3];
-        const Eigen::Vector3d aa(v[0], v[1], v[2]);
+        const size_t at = (f * joints + j) * 3;
+        const Eigen::Vector3d aa(poses.at(at), poses.at(at + 1), poses.at(at + 2));
         const double angle = aa.norm();
         if (!aa.allFinite() || angle > 1e3) {
           // Recorded like a reader's NaN: refused where it reaches the canonical body.
@@ -205,7 +220,7 @@ class Npz final : public MotionReader {
         m.translation(static_cast<int>(f), j) = m.skeleton.joints[j].offset;
       }
     for (size_t f = 0; f < frames; ++f) {
-      const Eigen::Vector3d t(trans.values[f * 3], trans.values[f * 3 + 1], trans.values[f * 3 + 2]);
+      const Eigen::Vector3d t(trans.at(f * 3), trans.at(f * 3 + 1), trans.at(f * 3 + 2));
       if (!t.allFinite()) return InvalidArgument(fmt::format("{}: trans of frame {} is not finite", source, f));
       m.translation(static_cast<int>(f), 0) = t;
     }

@@ -105,17 +105,18 @@ std::string PerformerDigest(const Skeleton& sk) {
   return Sha256Hex(key).substr(0, 16);
 }
 
-// Which clips to hold out of fitting for calibration: whole performers (in the order of
-// their digests' hashes, each taken unless it would overshoot the target by half again)
-// when there are enough of them, else single files by the hash of their names. The target
-// is a fraction of the frames, not of the files: a performer with many short takes (CMU
-// subject 13's 62 jumps, 2.8 minutes) is a small share of what was captured.
-std::vector<bool> ChooseCalibrationClips(const std::vector<TrainingClip>& clips, double fraction, TrainingData* data) {
-  std::vector<bool> held_out(clips.size(), false);
-  if (!(fraction > 0) || static_cast<int>(clips.size()) < kMinClipsToHoldOut) return held_out;
+// Which of `group`'s clips to hold out of fitting for calibration: whole performers (in
+// the order of their digests' hashes, each taken unless it would overshoot the target by
+// half again) when there are enough of them, else single files by the hash of their names.
+// The target is a fraction of the frames, not of the files: a performer with many short
+// takes (CMU subject 13's 62 jumps, 2.8 minutes) is a small share of what was captured.
+// Returns whether whole performers were held out.
+bool ChooseCalibrationWithin(const std::vector<TrainingClip>& clips, const std::vector<size_t>& group, double fraction,
+                             std::vector<bool>* held_out) {
+  if (static_cast<int>(group.size()) < kMinClipsToHoldOutOfDatabase) return false;
   std::map<std::string, std::vector<size_t>> by_performer;
   int64_t all_frames = 0;
-  for (size_t i = 0; i < clips.size(); ++i) {
+  for (size_t i : group) {
     by_performer[clips[i].performer].push_back(i);
     all_frames += clips[i].features.num_frames;
   }
@@ -127,29 +128,43 @@ std::vector<bool> ChooseCalibrationClips(const std::vector<TrainingClip>& clips,
     std::sort(order.begin(), order.end());
     int64_t taken = 0;
     size_t performers_taken = 0;
+    std::vector<size_t> chosen;
     for (const auto& [hash, members] : order) {
       if (taken >= target) break;
       if (performers_taken + 1 >= by_performer.size()) break;  // keep someone to fit
       int64_t frames = 0;
       for (size_t i : *members) frames += clips[i].features.num_frames;
       if (taken + frames > target + target / 2) continue;
-      for (size_t i : *members) held_out[i] = true;
+      chosen.insert(chosen.end(), members->begin(), members->end());
       taken += frames;
       ++performers_taken;
     }
     if (taken * 2 >= target && performers_taken >= 2) {  // else too unequal: fall back to files
-      data->calibration_by_performer = true;
-      return held_out;
+      for (size_t i : chosen) (*held_out)[i] = true;
+      return true;
     }
-    held_out.assign(clips.size(), false);
   }
-  const size_t target = std::min(clips.size() - 1,
-                                 static_cast<size_t>(std::lround(fraction * static_cast<double>(clips.size()))));
+  const size_t target = std::min(group.size() - 1,
+                                 static_cast<size_t>(std::lround(fraction * static_cast<double>(group.size()))));
   std::vector<std::pair<std::string, size_t>> by_hash;
-  for (size_t i = 0; i < clips.size(); ++i)
-    by_hash.emplace_back(Sha256Hex("calibration\n" + fs::path(clips[i].path).filename().string()), i);
+  for (size_t i : group) by_hash.emplace_back(Sha256Hex("calibration\n" + fs::path(clips[i].path).filename().string()), i);
   std::sort(by_hash.begin(), by_hash.end());
-  for (size_t k = 0; k < target; ++k) held_out[by_hash[k].second] = true;
+  for (size_t k = 0; k < target; ++k) (*held_out)[by_hash[k].second] = true;
+  return false;
+}
+
+// The calibration clips of every database (rig convention) chosen within it, so that each
+// is both fitted and calibrated on: chosen across databases, CMU's many small subjects
+// filled the whole calibration share and no CMU take was fitted in a CMU + Bandai-Namco model.
+std::vector<bool> ChooseCalibrationClips(const std::vector<TrainingClip>& clips, double fraction, TrainingData* data) {
+  std::vector<bool> held_out(clips.size(), false);
+  if (!(fraction > 0) || static_cast<int>(clips.size()) < kMinClipsToHoldOut) return held_out;
+  std::map<std::string, std::vector<size_t>> by_database;
+  for (size_t i = 0; i < clips.size(); ++i) by_database[clips[i].database].push_back(i);
+  bool all_by_performer = true;
+  for (const auto& [database, group] : by_database)
+    all_by_performer = ChooseCalibrationWithin(clips, group, fraction, &held_out) && all_by_performer;
+  data->calibration_by_performer = all_by_performer;
   return held_out;
 }
 
@@ -201,7 +216,7 @@ Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, con
       loaded[i] = feats.status().WithContext(path);
       return Status::Ok();
     }
-    loaded[i] = TrainingClip{path, std::move(feats).value(), PerformerDigest(motion->skeleton)};
+    loaded[i] = TrainingClip{path, std::move(feats).value(), PerformerDigest(motion->skeleton), conventions[i]};
     const int d = ++done;
     if (d % 200 == 0 || d == static_cast<int>(files.size())) {
       const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

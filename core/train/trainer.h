@@ -22,6 +22,9 @@ struct TrainingClip {
   // bone geometry. A capture studio calibrates one skeleton per performer, so clips on the
   // same skeleton are one performer's (CMU: one subject's .asf, whatever its folder).
   std::string performer;
+  // Which database it comes from, as far as its rig tells (the mapping's convention or
+  // profile: "cmu-asf", "bandai-namco"): calibration clips are chosen within each.
+  std::string database;
 };
 
 struct TrainingData {
@@ -65,10 +68,13 @@ struct LoadOptions {
   // takes of a performer whose other takes train sets it from scores that flatter the
   // model). Else single files. Chosen by a hash of the performer digest or the file name
   // (the same choice whatever the roots' location or thread count). Applies only from
-  // kMinClipsToHoldOut clips; 0 = none.
+  // kMinClipsToHoldOut clips; 0 = none. Chosen within each database (rig convention) of at
+  // least kMinClipsToHoldOutOfDatabase clips, so that a model of several databases fits and
+  // calibrates on each.
   double calibration_fraction = 0.2;
 };
 constexpr int kMinClipsToHoldOut = 100;  // so that at least 20 are held out
+constexpr int kMinClipsToHoldOutOfDatabase = 20;  // one database of several (CMU's 62 takes)
 constexpr int kMinPerformersToHoldOut = 5;
 
 // Reads every motion file under `roots` (recursive, sorted), each retargeted onto the
