@@ -139,6 +139,10 @@ set_tests_properties(default_model_reproducible PROPERTIES LABELS "real_data;slo
 # HTML reports (issue 8): the page builder on fixtures, and real pages in headless Chromium
 # (skipped, exit 77, when Chromium or ../shared/data is absent; .ci/run installs Chromium).
 natmo_test(clip_report_test report/clip_report_test.cc LIBS natmo_offline natmo_report natmo_service OpenSSL::Crypto ZLIB::ZLIB)
+# The second test-set generator (scripts/testset2: Python, numpy, SciPy; issue 29) on real clips.
+add_test(NAME testset2_generator COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/eval/testset2_test.py
+  ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+set_tests_properties(testset2_generator PROPERTIES SKIP_RETURN_CODE 77 LABELS real_data TIMEOUT 300)
 add_test(NAME report_browser COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/report/report_browser_test.py
          ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
 set_tests_properties(report_browser PROPERTIES SKIP_RETURN_CODE 77 LABELS "real_data;browser")

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <set>
 
 #include "core/common/file_util.h"
 #include "core/common/text_scanner.h"
@@ -96,24 +97,30 @@ Result<std::vector<AnimationInfo>> ListAnimations(const std::string& path, const
 }
 
 Result<std::vector<std::string>> FindMotionFiles(const std::vector<std::string>& paths) {
+  // Each root's files sorted, the roots in the order given: the order (which training
+  // follows) is then the same wherever the roots lie. Sorted across roots, a copy of the
+  // same data under another path trained another model.
   std::vector<std::string> out;
+  std::set<std::string> seen;
   for (const auto& p : paths) {
     std::error_code ec;
+    std::vector<std::string> found;
     if (fs::is_directory(p, ec)) {
       for (auto it = fs::recursive_directory_iterator(p, fs::directory_options::follow_directory_symlink, ec);
            it != fs::recursive_directory_iterator(); it.increment(ec)) {
         if (ec) break;
-        if (it->is_regular_file() && IsMotionFile(it->path().string())) out.push_back(it->path().string());
+        if (it->is_regular_file() && IsMotionFile(it->path().string())) found.push_back(it->path().string());
       }
       if (ec) return Unavailable(p + ": " + ec.message());
     } else if (fs::exists(p, ec)) {
-      out.push_back(p);
+      found.push_back(p);
     } else {
       return NotFound(p + ": no such file or directory");
     }
+    std::sort(found.begin(), found.end());
+    for (auto& f : found)
+      if (seen.insert(f).second) out.push_back(std::move(f));
   }
-  std::sort(out.begin(), out.end());
-  out.erase(std::unique(out.begin(), out.end()), out.end());
   return out;
 }
 

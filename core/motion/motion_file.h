@@ -35,7 +35,9 @@ Result<Motion> ParseMotionBytes(std::string_view format, std::string_view bytes,
 // True for extensions LoadMotionFile reads (every reader's; case-insensitive).
 bool IsMotionFile(const std::string& path);
 
-// Every motion file under `dirs` (recursive), sorted; files are returned as given.
+// Every motion file under `paths` (directories recursively, or files), each root's sorted
+// and the roots in the order given (so the order is the same wherever the roots lie); a
+// file reached twice is listed once.
 Result<std::vector<std::string>> FindMotionFiles(const std::vector<std::string>& paths);
 
 }  // namespace natmo

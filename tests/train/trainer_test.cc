@@ -9,6 +9,7 @@
 
 #include "core/bundle/bundle_io.h"
 #include "core/features/groups.h"
+#include "core/motion/motion_file.h"
 #include "tests/fixtures.h"
 
 namespace natmo {
@@ -57,6 +58,25 @@ TEST_F(TrainerTest, LoadsClipsWithTheirProfileAndDigest) {
   dir_.Write("natural/walk_0.bvh", WriteBvh(natmo::testing::SyntheticWalk(999, 90)));
   auto changed = LoadTrainingData({root_}, LoadOptions{});
   EXPECT_NE(changed->digest, data_.digest);
+}
+
+// Roots keep the order given, each sorted within: the same data under other paths is read in
+// the same order (and so trains the same model), and a file reached twice is read once.
+TEST_F(TrainerTest, RootsAreReadInTheOrderGivenWhereverTheyLie) {
+  const std::string z = WriteSyntheticClips(dir_, "z_first", 2, 30, 50);
+  const std::string a = WriteSyntheticClips(dir_, "a_second", 2, 30, 60);
+  auto files = FindMotionFiles({z, a, a + "/walk_0.bvh"});
+  ASSERT_TRUE(files.ok()) << files.status().ToString();
+  ASSERT_EQ(files->size(), 4u);
+  EXPECT_NE((*files)[0].find("z_first/walk_0"), std::string::npos) << (*files)[0];
+  EXPECT_NE((*files)[1].find("z_first/walk_1"), std::string::npos) << (*files)[1];
+  EXPECT_NE((*files)[2].find("a_second/walk_0"), std::string::npos) << (*files)[2];
+  const std::string z2 = WriteSyntheticClips(dir_, "moved/b", 2, 30, 50);
+  const std::string a2 = WriteSyntheticClips(dir_, "moved/y", 2, 30, 60);
+  auto here = LoadTrainingData({z, a}, LoadOptions{});
+  auto there = LoadTrainingData({z2, a2}, LoadOptions{});
+  ASSERT_TRUE(here.ok() && there.ok());
+  EXPECT_EQ(here->digest, there->digest);
 }
 
 TEST_F(TrainerTest, EveryFamilyTrainsLoadsAndScoresTheTrainingClipsNearZero) {
