@@ -64,9 +64,12 @@ struct GltfAnimation {
 
 // A glTF document of the skeleton of `animations[0].motion` (one node per joint, named as
 // the joint, translation = offset; an End Site becomes a child node "<joint>_end") and one
-// animation per entry: LINEAR rotation channels on every joint, translation on the root.
+// animation per entry: LINEAR rotation channels on every joint, translation channels on the
+// root and on every joint whose translation moves (Bandai-Namco's Hips under a static root).
 // `binary`: a .glb (JSON chunk + BIN chunk); else .gltf text with a base64 data: URI.
-inline std::string WriteGltf(const std::vector<GltfAnimation>& animations, bool binary) {
+// `meters_per_unit`: lengths are written times this (glTF's unit is the meter); rotations
+// and times are written as the 32-bit floats glTF holds, from the motion's doubles.
+inline std::string WriteGltf(const std::vector<GltfAnimation>& animations, bool binary, double meters_per_unit = 1.0) {
   const Skeleton& sk = animations.at(0).motion->skeleton;
   std::string bin;
   nlohmann::json views = nlohmann::json::array(), accessors = nlohmann::json::array();
@@ -83,13 +86,15 @@ inline std::string WriteGltf(const std::vector<GltfAnimation>& animations, bool 
   std::vector<std::vector<int>> children(sk.joints.size());
   for (size_t j = 0; j < sk.joints.size(); ++j) {
     const auto& joint = sk.joints[j];
-    nodes.push_back({{"name", joint.name}, {"translation", {joint.offset.x(), joint.offset.y(), joint.offset.z()}}});
+    const Eigen::Vector3d o = joint.offset * meters_per_unit;
+    nodes.push_back({{"name", joint.name}, {"translation", {o.x(), o.y(), o.z()}}});
     if (joint.parent >= 0) children[joint.parent].push_back(static_cast<int>(j));
   }
   for (size_t j = 0; j < sk.joints.size(); ++j) {
     const auto& e = sk.joints[j].end_offset;
     if (e && children[j].empty()) {
-      nodes.push_back({{"name", sk.joints[j].name + "_end"}, {"translation", {e->x(), e->y(), e->z()}}});
+      const Eigen::Vector3d o = *e * meters_per_unit;
+      nodes.push_back({{"name", sk.joints[j].name + "_end"}, {"translation", {o.x(), o.y(), o.z()}}});
       children[j].push_back(static_cast<int>(nodes.size()) - 1);
     }
   }
@@ -111,13 +116,18 @@ inline std::string WriteGltf(const std::vector<GltfAnimation>& animations, bool 
       samplers.push_back({{"input", input}, {"output", add_floats(q, "VEC4", m.num_frames)}, {"interpolation", "LINEAR"}});
       channels.push_back({{"sampler", samplers.size() - 1}, {"target", {{"node", j}, {"path", "rotation"}}}});
     }
-    std::vector<float> t;
-    for (int f = 0; f < m.num_frames; ++f) {
-      const auto& p = m.translation(f, 0);
-      t.insert(t.end(), {float(p.x()), float(p.y()), float(p.z())});
+    for (int j = 0; j < sk.num_joints(); ++j) {
+      bool moves = j == 0;
+      for (int f = 0; f < m.num_frames && !moves; ++f) moves = m.translation(f, j) != sk.joints[j].offset;
+      if (!moves) continue;
+      std::vector<float> t;
+      for (int f = 0; f < m.num_frames; ++f) {
+        const Eigen::Vector3d p = m.translation(f, j) * meters_per_unit;
+        t.insert(t.end(), {float(p.x()), float(p.y()), float(p.z())});
+      }
+      samplers.push_back({{"input", input}, {"output", add_floats(t, "VEC3", m.num_frames)}, {"interpolation", "LINEAR"}});
+      channels.push_back({{"sampler", samplers.size() - 1}, {"target", {{"node", j}, {"path", "translation"}}}});
     }
-    samplers.push_back({{"input", input}, {"output", add_floats(t, "VEC3", m.num_frames)}, {"interpolation", "LINEAR"}});
-    channels.push_back({{"sampler", samplers.size() - 1}, {"target", {{"node", 0}, {"path", "translation"}}}});
     anims.push_back({{"name", a.name}, {"samplers", samplers}, {"channels", channels}});
   }
   while (bin.size() % 4) bin += '\0';
