@@ -3,8 +3,11 @@
 // Collada and glTF exporters, scripts/blender-convert.py) and by assimp's exporter (glb),
 // then read back by natmo. Each conversion must give the same motion, world joint positions
 // within 1e-3 of the body's size once the exporter's change of axes and units is taken out
-// (one similarity transform per file; the formats' 32-bit floats put 1e-4 of a unit out of
-// reach, see below), and the same score from the default model within 0.05. Needs ../shared/data, `blender` and `assimp`; says SKIPPED otherwise.
+// (one similarity transform per file), and the same score from the default model within
+// 0.05. Not 1e-4 of a file unit: Blender's three files miss it alike (6.4e-4 of the body's
+// size), so it is Blender's import and export arithmetic, not the formats or natmo's readers;
+// assimp's glb is within 2e-6 of the body, and gltf_precision_test holds natmo's glTF reader
+// to 1e-4 of a unit on a writer that keeps the motion's doubles until glTF's floats. Needs ../shared/data, `blender` and `assimp`; says SKIPPED otherwise.
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
@@ -148,7 +151,7 @@ TEST(ExporterRoundTripTest, TwentyClipsOfEachSetThroughBlenderAndAssimpKeepTheir
   auto ensemble = BuildEnsemble(*bundle, "default");
   ASSERT_TRUE(ensemble.ok());
   double worst_position = 0, worst_relative = 0, worst_score = 0;
-  std::map<std::string, double> worst_by_format;
+  std::map<std::string, double> worst_by_format, worst_relative_by_format;
   for (const auto& s : sources) {
     auto bvh = LoadMotionFile(dir.File("bvh/" + s.name + ".bvh"));
     ASSERT_TRUE(bvh.ok());
@@ -162,14 +165,13 @@ TEST(ExporterRoundTripTest, TwentyClipsOfEachSetThroughBlenderAndAssimpKeepTheir
       const Fit fit = CompareMotion(s.motion, *m);
       // Blender's Collada drops a static root above the hips (Bandai-Namco's joint_Root).
       EXPECT_GE(fit.joints, s.motion.skeleton.num_joints() - (ext == "dae" ? 1 : 0)) << path << ": joints lost";
-      // Relative to the body's size: FBX, glTF and Collada store 32-bit floats (7 digits),
-      // and a Bandai-Namco hip 450 cm from the origin moves in steps of 3e-5 cm there, so
-      // 1e-4 of a unit is below what the formats hold (the largest errors are reported).
+      // Relative to the body's size (see the top of the file; the largest errors are reported).
       const double error = fit.max_error / fit.scale;
       const double relative = fit.max_error / fit.body;
       EXPECT_LT(relative, 1e-3) << path << " (" << fit.max_error << " source units, body " << fit.body << "; "
                                 << fit.scale << " source units per file unit)";
       worst_relative = std::max(worst_relative, relative);
+      worst_relative_by_format[ext] = std::max(worst_relative_by_format[ext], relative);
       auto score = ScoreMotion(**ensemble, *m);
       ASSERT_TRUE(score.ok()) << path << ": " << score.status().ToString();
       const double d = std::abs(score->score - reference->score);
@@ -181,7 +183,8 @@ TEST(ExporterRoundTripTest, TwentyClipsOfEachSetThroughBlenderAndAssimpKeepTheir
   }
   std::cout << "exporter round trip: 40 clips x 4 files; worst position error " << worst_position
             << " file units (" << worst_relative << " of the body's size); worst score change " << worst_score;
-  for (const auto& [ext, d] : worst_by_format) std::cout << "; " << ext << " " << d;
+  for (const auto& [ext, d] : worst_by_format)
+    std::cout << "; " << ext << " score " << d << ", position " << worst_relative_by_format[ext] << " of the body";
   std::cout << "\n";
 }
 
