@@ -97,6 +97,14 @@ Value Sample(const Key* keys, unsigned n, double ticks, Value rest, Lerp lerp) {
     (keys[mid].mTime <= ticks ? lo : hi) = mid;
   }
   const double span = keys[hi].mTime - keys[lo].mTime;
+  // A key a float's rounding (or a thousandth of the keys' spacing) from `ticks` is the
+  // sample: Collada's key times reach assimp as 32-bit floats, and a frame then landed
+  // between two keys and interpolated (as in core/motion/gltf_reader.cc).
+  for (const unsigned k : {lo, hi}) {
+    const auto t = static_cast<float>(std::abs(keys[k].mTime));
+    const double tolerance = std::max(static_cast<double>(std::nextafter(t, INFINITY) - t), 1e-3 * span);
+    if (std::abs(ticks - keys[k].mTime) <= tolerance) return keys[k].mValue;
+  }
   const double s = span > 0 ? (ticks - keys[lo].mTime) / span : 0.0;
   return lerp(keys[lo].mValue, keys[hi].mValue, s);
 }
@@ -182,6 +190,12 @@ class AssimpReader : public MotionReader {
     NATMO_ASSIGN_OR_RETURN(const std::vector<double> times,
                            SampleTimes((key_range.second - key_range.first) / tps, rate, static_cast<int>(anim->mNumChannels), o.max_seconds,
                                        fmt::format("{}: animation '{}'", source, anim->mName.C_Str())));
+    // At the keys' own rate, frame f is the first key plus f evenly spaced steps over the
+    // keys' whole span: f times a (median) interval accumulated the keys' float rounding,
+    // and a 40-s Collada take at 120 Hz drifted a whole frame off its keys by the end.
+    const double step = tick_step == key_interval && times.size() > 1
+                            ? (key_range.second - key_range.first) / static_cast<double>(times.size() - 1)
+                            : tick_step;
     for (unsigned c = 0; c < anim->mNumChannels; ++c) {
       const aiNodeAnim* ch = anim->mChannels[c];
       const auto it = by_name.find(ch->mNodeName.C_Str());
@@ -190,7 +204,7 @@ class AssimpReader : public MotionReader {
       joints.push_back(it->second);
       node.frames.resize(times.size(), node.rest);
       for (size_t f = 0; f < times.size(); ++f) {
-        const double ticks = std::min(key_range.first + static_cast<double>(f) * tick_step, key_range.second);
+        const double ticks = std::min(key_range.first + static_cast<double>(f) * step, key_range.second);
         const aiVector3D t = Sample(ch->mPositionKeys, ch->mNumPositionKeys, ticks,
                                     aiVector3D(static_cast<float>(node.rest.translation.x()), static_cast<float>(node.rest.translation.y()),
                                                static_cast<float>(node.rest.translation.z())),

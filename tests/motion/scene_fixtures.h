@@ -4,10 +4,12 @@
 // BVH-like skeleton), so that a reader's result can be compared with the source motion.
 #pragma once
 
+#include <fmt/format.h>
 #include <zip.h>
 
 #include <cstdint>
 #include <cstring>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -156,6 +158,65 @@ inline std::string WriteGltf(const std::vector<GltfAnimation>& animations, bool 
   u32(0x004E4942);  // BIN
   glb += bin;
   return glb;
+}
+
+// A Collada 1.4.1 document of `m`'s skeleton (one JOINT node per joint, named and id'd as
+// the joint, its rest matrix the offset; an End Site becomes a child "<joint>_end") and one
+// animation: a LINEAR float4x4 matrix channel per joint, every frame. Collada is text: the
+// numbers are written with 17 significant digits (the motion's doubles), in meters
+// (`meters_per_unit` times the motion's lengths).
+inline std::string WriteCollada(const Motion& m, double meters_per_unit) {
+  const Skeleton& sk = m.skeleton;
+  const auto matrix = [&](const Eigen::Vector3d& t, const Eigen::Quaterniond& q) {
+    Eigen::Matrix4d a = Eigen::Matrix4d::Identity();
+    a.block<3, 3>(0, 0) = q.normalized().toRotationMatrix();
+    a.block<3, 1>(0, 3) = t * meters_per_unit;
+    std::string out;
+    for (int r = 0; r < 4; ++r)
+      for (int c = 0; c < 4; ++c) out += fmt::format("{:.17g} ", a(r, c));
+    return out;
+  };
+  std::string anims;
+  std::string times;
+  for (int f = 0; f < m.num_frames; ++f) times += fmt::format("{:.17g} ", f / m.frame_rate);
+  for (int j = 0; j < sk.num_joints(); ++j) {
+    const std::string id = sk.joints[j].name;
+    std::string out, interp;
+    for (int f = 0; f < m.num_frames; ++f) out += matrix(m.translation(f, j), m.rotation(f, j)), interp += "LINEAR ";
+    anims += fmt::format(
+        "<animation id=\"{0}-anim\">"
+        "<source id=\"{0}-time\"><float_array id=\"{0}-time-array\" count=\"{1}\">{2}</float_array><technique_common>"
+        "<accessor source=\"#{0}-time-array\" count=\"{1}\" stride=\"1\"><param name=\"TIME\" type=\"float\"/></accessor>"
+        "</technique_common></source>"
+        "<source id=\"{0}-out\"><float_array id=\"{0}-out-array\" count=\"{3}\">{4}</float_array><technique_common>"
+        "<accessor source=\"#{0}-out-array\" count=\"{1}\" stride=\"16\"><param name=\"TRANSFORM\" type=\"float4x4\"/>"
+        "</accessor></technique_common></source>"
+        "<source id=\"{0}-interp\"><Name_array id=\"{0}-interp-array\" count=\"{1}\">{5}</Name_array><technique_common>"
+        "<accessor source=\"#{0}-interp-array\" count=\"{1}\" stride=\"1\"><param name=\"INTERPOLATION\" type=\"name\"/>"
+        "</accessor></technique_common></source>"
+        "<sampler id=\"{0}-sampler\"><input semantic=\"INPUT\" source=\"#{0}-time\"/><input semantic=\"OUTPUT\" "
+        "source=\"#{0}-out\"/><input semantic=\"INTERPOLATION\" source=\"#{0}-interp\"/></sampler>"
+        "<channel source=\"#{0}-sampler\" target=\"{0}/transform\"/></animation>\n",
+        id, m.num_frames, times, 16 * m.num_frames, out, interp);
+  }
+  std::vector<std::vector<int>> children(sk.joints.size());
+  for (int j = 1; j < sk.num_joints(); ++j) children[sk.joints[j].parent].push_back(j);
+  std::function<std::string(int)> node = [&](int j) {
+    const auto& joint = sk.joints[j];
+    std::string s = fmt::format("<node id=\"{0}\" name=\"{0}\" sid=\"{0}\" type=\"JOINT\"><matrix sid=\"transform\">{1}</matrix>",
+                                joint.name, matrix(joint.offset, Eigen::Quaterniond::Identity()));
+    for (int c : children[j]) s += node(c);
+    if (joint.end_offset && children[j].empty())
+      s += fmt::format("<node id=\"{0}_end\" name=\"{0}_end\" sid=\"{0}_end\" type=\"JOINT\"><matrix sid=\"transform\">{1}</matrix></node>",
+                       joint.name, matrix(*joint.end_offset, Eigen::Quaterniond::Identity()));
+    return s + "</node>";
+  };
+  return "<?xml version=\"1.0\" encoding=\"utf-8\"?>\n"
+         "<COLLADA xmlns=\"http://www.collada.org/2005/11/COLLADASchema\" version=\"1.4.1\">"
+         "<asset><unit name=\"meter\" meter=\"1\"/><up_axis>Y_UP</up_axis></asset>\n"
+         "<library_animations>\n" + anims + "</library_animations>\n"
+         "<library_visual_scenes><visual_scene id=\"Scene\" name=\"Scene\">" + node(0) +
+         "</visual_scene></library_visual_scenes><scene><instance_visual_scene url=\"#Scene\"/></scene></COLLADA>\n";
 }
 
 // One .npy file: version 1.0 header, the dict padded to a 64-byte boundary.
