@@ -16,7 +16,7 @@ size_t NpyArray::size() const {
 size_t NpyArray::FortranOffset(size_t c_index) const {
   // C order's last index runs fastest, Fortran order's first.
   size_t offset = 0, stride = 1, rest = c_index;
-  std::vector<size_t> idx(shape.size());
+  size_t idx[8] = {};  // ParseNpy refuses more than 8 dimensions
   for (size_t k = shape.size(); k-- > 0;) {
     idx[k] = rest % shape[k];
     rest /= shape[k];
