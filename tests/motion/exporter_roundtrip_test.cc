@@ -6,8 +6,8 @@
 // (one similarity transform per file), and the same score from the default model within
 // 0.05. Not 1e-4 of a file unit: Blender's three files miss it alike (6.4e-4 of the body's
 // size), so it is Blender's import and export arithmetic, not the formats or natmo's readers;
-// assimp's glb is within 4e-7 of the body, and scene_precision_test holds natmo's glTF and
-// Collada readers to 1e-4 of a unit on writers that keep the motion's doubles. Needs ../shared/data, `blender` and `assimp`; says SKIPPED otherwise.
+// assimp's glb is within 4e-7 of the body, and scene_precision_test holds natmo's glTF,
+// Collada and FBX readers to 1e-4 of a unit on writers that keep the motion. Needs ../shared/data, `blender` and `assimp`; says SKIPPED otherwise.
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 

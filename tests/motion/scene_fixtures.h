@@ -8,10 +8,12 @@
 #include <zip.h>
 
 #include <cstdint>
+#include <cmath>
 #include <cstring>
 #include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "core/motion/motion.h"
@@ -217,6 +219,88 @@ inline std::string WriteCollada(const Motion& m, double meters_per_unit) {
          "<library_animations>\n" + anims + "</library_animations>\n"
          "<library_visual_scenes><visual_scene id=\"Scene\" name=\"Scene\">" + node(0) +
          "</visual_scene></library_visual_scenes><scene><instance_visual_scene url=\"#Scene\"/></scene></COLLADA>\n";
+}
+
+// An ASCII FBX 7.4 document of `m`: one LimbNode Model per joint (its Lcl Translation the
+// offset; an End Site becomes a static child "<joint>_end"), one animation stack whose layer has an Lcl Translation and an Lcl Rotation curve
+// node per joint (Euler XYZ in degrees, FBX's default order: R = Rz Ry Rx), a key every
+// frame. Key times are FBX's integer ticks (1/46186158000 s), values are written with 17
+// digits (FBX's KeyValueFloat holds them as floats), lengths in the motion's units with
+// UnitScaleFactor saying how many centimetres one is.
+inline std::string WriteFbxAscii(const Motion& m) {
+  const Skeleton& sk = m.skeleton;
+  constexpr long long kTicksPerSecond = 46186158000LL;
+  std::string objects, connections;
+  const auto model_id = [](int j) { return 1000000 + j; };
+  long long next_id = 2000000;
+  const long long stack = next_id++, layer = next_id++;
+  std::string times;
+  for (int f = 0; f < m.num_frames; ++f)
+    times += fmt::format("{}{}", f ? "," : "", static_cast<long long>(std::llround(f * kTicksPerSecond / m.frame_rate)));
+  const auto curve = [&](const std::vector<double>& v, long long node, const char* axis) {
+    const long long id = next_id++;
+    std::string values;
+    for (size_t i = 0; i < v.size(); ++i) values += fmt::format("{}{:.17g}", i ? "," : "", v[i]);
+    objects += fmt::format(
+        "\tAnimationCurve: {}, \"AnimCurve::\", \"\" {{\n\t\tDefault: 0\n\t\tKeyVer: 4008\n"
+        "\t\tKeyTime: *{} {{\n\t\t\ta: {}\n\t\t}}\n\t\tKeyValueFloat: *{} {{\n\t\t\ta: {}\n\t\t}}\n"
+        "\t\tKeyAttrFlags: *1 {{\n\t\t\ta: 260\n\t\t}}\n\t\tKeyAttrDataFloat: *4 {{\n\t\t\ta: 0,0,0,0\n\t\t}}\n"
+        "\t\tKeyAttrRefCount: *1 {{\n\t\t\ta: {}\n\t\t}}\n\t}}\n",
+        id, m.num_frames, times, v.size(), values, m.num_frames);
+    connections += fmt::format("\tC: \"OP\",{},{}, \"d|{}\"\n", id, node, axis);
+  };
+  for (int j = 0; j < sk.num_joints(); ++j) {
+    const auto& joint = sk.joints[j];
+    objects += fmt::format(
+        "\tModel: {}, \"Model::{}\", \"LimbNode\" {{\n\t\tVersion: 232\n\t\tProperties70:  {{\n"
+        "\t\t\tP: \"Lcl Translation\", \"Lcl Translation\", \"\", \"A\",{:.17g},{:.17g},{:.17g}\n\t\t}}\n\t}}\n",
+        model_id(j), joint.name, joint.offset.x(), joint.offset.y(), joint.offset.z());
+    connections += fmt::format("\tC: \"OO\",{},{}\n", model_id(j), joint.parent < 0 ? 0 : model_id(joint.parent));
+    bool has_children = false;
+    for (const auto& other : sk.joints) has_children = has_children || other.parent == j;
+    if (joint.end_offset && !has_children) {  // an End Site: a static child "<joint>_end"
+      const long long end = next_id++;
+      objects += fmt::format(
+          "\tModel: {}, \"Model::{}_end\", \"LimbNode\" {{\n\t\tVersion: 232\n\t\tProperties70:  {{\n"
+          "\t\t\tP: \"Lcl Translation\", \"Lcl Translation\", \"\", \"A\",{:.17g},{:.17g},{:.17g}\n\t\t}}\n\t}}\n",
+          end, joint.name, joint.end_offset->x(), joint.end_offset->y(), joint.end_offset->z());
+      connections += fmt::format("\tC: \"OO\",{},{}\n", end, model_id(j));
+    }
+    std::vector<double> tx, ty, tz, rx, ry, rz;
+    for (int f = 0; f < m.num_frames; ++f) {
+      const Eigen::Vector3d t = m.translation(f, j);
+      tx.push_back(t.x()), ty.push_back(t.y()), tz.push_back(t.z());
+      const Eigen::Vector3d zyx = m.rotation(f, j).normalized().toRotationMatrix().eulerAngles(2, 1, 0) * (180.0 / M_PI);
+      rz.push_back(zyx[0]), ry.push_back(zyx[1]), rx.push_back(zyx[2]);
+    }
+    for (const auto& [prop, name, x, y, z] :
+         {std::tuple{"Lcl Translation", "T", &tx, &ty, &tz}, std::tuple{"Lcl Rotation", "R", &rx, &ry, &rz}}) {
+      const long long node = next_id++;
+      objects += fmt::format("\tAnimationCurveNode: {}, \"AnimCurveNode::{}\", \"\" {{\n\t\tProperties70:  {{\n"
+                             "\t\t\tP: \"d|X\", \"Number\", \"\", \"A\",0\n\t\t\tP: \"d|Y\", \"Number\", \"\", \"A\",0\n"
+                             "\t\t\tP: \"d|Z\", \"Number\", \"\", \"A\",0\n\t\t}}\n\t}}\n",
+                             node, name);
+      connections += fmt::format("\tC: \"OO\",{},{}\n\tC: \"OP\",{},{}, \"{}\"\n", node, layer, node, model_id(j), prop);
+      curve(*x, node, "X");
+      curve(*y, node, "Y");
+      curve(*z, node, "Z");
+    }
+  }
+  const long long stop = static_cast<long long>(std::llround((m.num_frames - 1) * kTicksPerSecond / m.frame_rate));
+  objects += fmt::format("\tAnimationStack: {}, \"AnimStack::take\", \"\" {{\n\t\tProperties70:  {{\n"
+                         "\t\t\tP: \"LocalStop\", \"KTime\", \"Time\", \"\",{}\n\t\t\tP: \"ReferenceStop\", \"KTime\", "
+                         "\"Time\", \"\",{}\n\t\t}}\n\t}}\n\tAnimationLayer: {}, \"AnimLayer::BaseLayer\", \"\" {{\n\t}}\n",
+                         stack, stop, stop, layer);
+  connections += fmt::format("\tC: \"OO\",{},{}\n", layer, stack);
+  return fmt::format(
+      "; FBX 7.4.0 project file\nFBXHeaderExtension:  {{\n\tFBXHeaderVersion: 1003\n\tFBXVersion: 7400\n}}\n"
+      "GlobalSettings:  {{\n\tVersion: 1000\n\tProperties70:  {{\n"
+      "\t\tP: \"UpAxis\", \"int\", \"Integer\", \"\",1\n\t\tP: \"UpAxisSign\", \"int\", \"Integer\", \"\",1\n"
+      "\t\tP: \"FrontAxis\", \"int\", \"Integer\", \"\",2\n\t\tP: \"FrontAxisSign\", \"int\", \"Integer\", \"\",1\n"
+      "\t\tP: \"CoordAxis\", \"int\", \"Integer\", \"\",0\n\t\tP: \"CoordAxisSign\", \"int\", \"Integer\", \"\",1\n"
+      "\t\tP: \"UnitScaleFactor\", \"double\", \"Number\", \"\",{:.17g}\n\t}}\n}}\n"
+      "Objects:  {{\n{}}}\nConnections:  {{\n{}}}\n",
+      sk.meters_per_unit * 100.0, objects, connections);
 }
 
 // One .npy file: version 1.0 header, the dict padded to a 64-byte boundary.
