@@ -97,14 +97,8 @@ Value Sample(const Key* keys, unsigned n, double ticks, Value rest, Lerp lerp) {
     (keys[mid].mTime <= ticks ? lo : hi) = mid;
   }
   const double span = keys[hi].mTime - keys[lo].mTime;
-  // A key a float's rounding (or a thousandth of the keys' spacing) from `ticks` is the
-  // sample: Collada's key times reach assimp as 32-bit floats, and a frame then landed
-  // between two keys and interpolated (as in core/motion/gltf_reader.cc).
-  for (const unsigned k : {lo, hi}) {
-    const auto t = static_cast<float>(std::abs(keys[k].mTime));
-    const double tolerance = std::max(static_cast<double>(std::nextafter(t, INFINITY) - t), 1e-3 * span);
-    if (std::abs(ticks - keys[k].mTime) <= tolerance) return keys[k].mValue;
-  }
+  for (const unsigned k : {lo, hi})
+    if (KeyIsSample(ticks, keys[k].mTime, span)) return keys[k].mValue;  // Collada's float key times
   const double s = span > 0 ? (ticks - keys[lo].mTime) / span : 0.0;
   return lerp(keys[lo].mValue, keys[hi].mValue, s);
 }

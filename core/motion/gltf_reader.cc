@@ -190,15 +190,8 @@ Eigen::Vector4d Evaluate(const Track& t, double time, bool rotation) {
       std::upper_bound(t.times.begin(), t.times.end(), static_cast<float>(time)) - t.times.begin());
   const size_t k = std::min(std::max<size_t>(after, 1), n - 1) - 1;
   const double h = static_cast<double>(t.times[k + 1]) - t.times[k];
-  // A key within its float's rounding (or a thousandth of the keys' spacing) of `time` is
-  // the sample: glTF's 32-bit key times are 3.8 us apart at 37 s, and frame f at f/120 s
-  // then fell that far between two keys and interpolated (5e-4 rad across a real CMU
-  // thumb's flip).
-  for (const size_t key : {k, k + 1}) {
-    const float kt = std::abs(t.times[key]);
-    const double tolerance = std::max(static_cast<double>(std::nextafter(kt, INFINITY) - kt), 1e-3 * h);
-    if (std::abs(time - t.times[key]) <= tolerance) return Key(t, key, 1);
-  }
+  for (const size_t key : {k, k + 1})
+    if (KeyIsSample(time, t.times[key], h)) return Key(t, key, 1);
   const double s = h > 0 ? (time - t.times[k]) / h : 0.0;
   if (t.interpolation == Track::kStep) return Key(t, k, 1);
   if (t.interpolation == Track::kCubic) {

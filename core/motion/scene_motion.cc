@@ -53,6 +53,12 @@ double RateOfKeys(double interval) {
   return std::abs(rate - whole) < 0.01 * rate ? whole : rate;
 }
 
+bool KeyIsSample(double sample, double key, double spacing) {
+  const auto k = static_cast<float>(std::abs(key));
+  const double rounding = static_cast<double>(std::nextafter(k, INFINITY) - k);
+  return std::abs(sample - key) <= std::max(rounding, 1e-3 * spacing);
+}
+
 Result<SceneSkeleton> SelectSkeleton(const std::vector<SceneNode>& nodes, const std::vector<int>& joint_list,
                                      const std::string& source) {
   const int nn = static_cast<int>(nodes.size());

@@ -81,4 +81,11 @@ Result<std::vector<double>> SampleTimes(double duration, double rate, int animat
 // too dense to be frames (under 10 or over 1,000 per second).
 double RateOfKeys(double interval);
 
+// Whether a key at `key` (in any time unit) is the sample at `sample`: within the rounding of
+// a 32-bit float at that time, or a thousandth of `spacing` (the keys' spacing there). glTF
+// keeps key times as floats and assimp parses Collada's as floats, so a frame sampled at
+// f / rate lands a rounding step off its key and would otherwise interpolate (5e-4 rad
+// across a real CMU thumb's one-frame flip at 37 s).
+bool KeyIsSample(double sample, double key, double spacing);
+
 }  // namespace natmo

@@ -92,9 +92,7 @@ TEST_P(ScenePrecisionTest, RealClipsThroughADoublePrecisionWriterKeepTheirPositi
   const auto bn = FirstFiles(testing::SharedData("bandai-namco/dataset-1/data"), ".bvh", 20);
   clips.insert(clips.end(), bn.begin(), bn.end());
   ASSERT_EQ(clips.size(), 40u);
-  auto bundle = ReadBundleFile(std::string(NATMO_SOURCE_DIR) + "/server/default_model/cmu-hmm-ensemble.natmo");
-  ASSERT_TRUE(bundle.ok()) << bundle.status().ToString();
-  auto model = BuildEnsemble(*bundle, "default");
+  auto model = LoadEnsembleFile(std::string(NATMO_SOURCE_DIR) + "/server/default_model/cmu-hmm-ensemble.natmo");
   ASSERT_TRUE(model.ok()) << model.status().ToString();
   double worst = 0, worst_score = 0;
   std::string worst_clip;
