@@ -663,4 +663,55 @@ Result<std::vector<CanonicalFrame>> Retargeter::Frames(const Motion& motion, std
   return out;
 }
 
+Result<Motion> Retargeter::ToRig(const std::vector<CanonicalFrame>& frames, const Skeleton& sk, double frame_rate) const {
+  if (legacy_) return InvalidArgument("a layout-1 profile binding has no inverse: it reads joints' own rotations");
+  if (sk.num_joints() != static_cast<int>(slot_of_.size()))
+    return InvalidArgument(fmt::format("skeleton has {} joints; this retargeter was made for one of {}", sk.num_joints(),
+                                       slot_of_.size()));
+  const int n = sk.num_joints(), root = mapping_.root.joint;
+  // Which canonical joint's frame each rig joint carries: a shared run's last joint (the
+  // run's composite; Compose gives the last joint the rig joint's full frame).
+  std::vector<int> carries(n, -1), offset_of(n, -1);
+  for (int c = 0; c < kNumCanonicalJoints; ++c) {
+    const int k = share_count_[c];
+    if (k == 0) continue;
+    const auto at = std::find(kAxialChain.begin(), kAxialChain.end(), c);
+    carries[mapping_.source(c)] = k > 1 ? *(at + k - 1) : c;
+    offset_of[mapping_.source(c)] = c;
+  }
+  Motion m;
+  m.skeleton = sk;
+  m.frame_rate = frame_rate;
+  m.num_frames = static_cast<int>(frames.size());
+  m.rotations.assign(frames.size() * n, Quat::Identity());
+  m.translations.resize(frames.size() * n);
+  std::array<Quat, kNumCanonicalJoints> seg;
+  std::vector<Quat> world(n);
+  std::vector<Vec3> place(n);
+  for (size_t f = 0; f < frames.size(); ++f) {
+    const CanonicalFrame& cf = frames[f];
+    // Canonical segment frames, canonical world; then the rig joints' world rotations.
+    for (int c = 0; c < kNumCanonicalJoints; ++c) {
+      const int pc = CanonicalParent(c);
+      seg[c] = ((pc < 0 ? cf.root_rotation : seg[pc]) * cf.local[c]).normalized();
+    }
+    for (int j = 0; j < n; ++j) {
+      const int p = sk.joints[j].parent;
+      const Quat parent = p < 0 ? Quat::Identity() : world[p];
+      if (j == root) world[j] = body_.conjugate() * cf.root_rotation * root_offset_.conjugate();
+      else if (carries[j] >= 0) world[j] = body_.conjugate() * seg[carries[j]] * offset_[offset_of[j]].conjugate();
+      else world[j] = parent;
+      world[j].normalize();
+      m.rotation(static_cast<int>(f), j) = (parent.conjugate() * world[j]).normalized();
+      m.translation(static_cast<int>(f), j) = sk.joints[j].offset;
+      place[j] = p < 0 ? sk.joints[j].offset : Vec3(place[p] + world[p] * sk.joints[j].offset);
+    }
+    // The root's translation puts it where the canonical root is, whatever hangs above it.
+    const int p = sk.joints[root].parent;
+    const Vec3 target = body_.conjugate() * cf.root_position / meters_per_unit_;
+    m.translation(static_cast<int>(f), root) = p < 0 ? target : Vec3(world[p].conjugate() * (target - place[p]));
+  }
+  return m;
+}
+
 }  // namespace natmo

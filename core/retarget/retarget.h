@@ -78,6 +78,15 @@ class Retargeter {
   // joint; otherwise a warning appended to `warnings`.
   Result<std::vector<CanonicalFrame>> Frames(const Motion& motion, std::vector<std::string>* warnings = nullptr) const;
 
+  // The inverse: the motion on this rig that puts the canonical body in `frames`, for
+  // `skeleton` (the one this was created for) at `frame_rate`. Joints that carry a canonical
+  // segment (and the root) get the rotation that gives it; every other joint keeps its zero
+  // rotation (a clavicle, a toe, fingers), and translations their offsets, the root's
+  // excepted. A joint that carries a run of shared canonical joints takes the run's
+  // composite, so Frames() of the result splits it again in equal parts. INVALID_ARGUMENT
+  // for a skeleton of another joint count or a layout-1 binding.
+  Result<Motion> ToRig(const std::vector<CanonicalFrame>& frames, const Skeleton& skeleton, double frame_rate) const;
+
   const JointMapping& mapping() const { return mapping_; }
   // Canonical joints the rig has (its own or shared); members reading another go inactive.
   const std::array<bool, kNumCanonicalJoints>& present() const { return present_; }

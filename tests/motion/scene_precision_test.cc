@@ -5,7 +5,8 @@
 // give every joint's world position within 1e-4 of the source file's unit in every frame,
 // and the default model's score within 0.05. The exporter round trip (Blender) misses the
 // position bar by Blender's own single-precision arithmetic, not by the formats or the
-// readers. Needs ../shared/data; says SKIPPED otherwise.
+// readers. The same clips as AMASS .npz (SMPL-H poses: another rig, so the canonical motion
+// and the scores are what is compared). Needs ../shared/data; says SKIPPED otherwise.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -15,7 +16,9 @@
 
 #include "core/bundle/bundle_io.h"
 #include "core/ensemble/clip_scoring.h"
+#include "core/features/groups.h"
 #include "core/motion/motion_file.h"
+#include "core/retarget/retarget.h"
 #include "tests/motion/scene_fixtures.h"
 #include "tests/test_util.h"
 
@@ -82,22 +85,32 @@ RoundTrip RoundTripError(const TempDir& dir, const std::string& path, const std:
   return {error, std::abs(after->score - before->score)};
 }
 
-class ScenePrecisionTest : public ::testing::TestWithParam<std::string> {};
+// 20 CMU takes and 20 Bandai-Namco clips (spread over each set) and the default model.
+class RealClipsTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    NATMO_REQUIRE_SHARED_DATA("cmu");
+    NATMO_REQUIRE_SHARED_DATA("bandai-namco/dataset-1/data");
+    clips = FirstFiles(testing::SharedData("cmu"), ".amc", 20);
+    const auto bn = FirstFiles(testing::SharedData("bandai-namco/dataset-1/data"), ".bvh", 20);
+    clips.insert(clips.end(), bn.begin(), bn.end());
+    ASSERT_EQ(clips.size(), 40u);
+    auto loaded = LoadEnsembleFile(std::string(NATMO_SOURCE_DIR) + "/server/default_model/cmu-hmm-ensemble.natmo");
+    ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+    model = *loaded;
+  }
+  TempDir dir;
+  std::vector<std::string> clips;
+  std::shared_ptr<const Ensemble> model;
+};
+
+class ScenePrecisionTest : public RealClipsTest, public ::testing::WithParamInterface<std::string> {};
 
 TEST_P(ScenePrecisionTest, RealClipsThroughADoublePrecisionWriterKeepTheirPositions) {
-  NATMO_REQUIRE_SHARED_DATA("cmu");
-  NATMO_REQUIRE_SHARED_DATA("bandai-namco/dataset-1/data");
-  TempDir dir;
-  std::vector<std::string> clips = FirstFiles(testing::SharedData("cmu"), ".amc", 20);
-  const auto bn = FirstFiles(testing::SharedData("bandai-namco/dataset-1/data"), ".bvh", 20);
-  clips.insert(clips.end(), bn.begin(), bn.end());
-  ASSERT_EQ(clips.size(), 40u);
-  auto model = LoadEnsembleFile(std::string(NATMO_SOURCE_DIR) + "/server/default_model/cmu-hmm-ensemble.natmo");
-  ASSERT_TRUE(model.ok()) << model.status().ToString();
   double worst = 0, worst_score = 0;
   std::string worst_clip;
   for (const auto& path : clips) {
-    const RoundTrip r = RoundTripError(dir, path, GetParam(), **model);
+    const RoundTrip r = RoundTripError(dir, path, GetParam(), *model);
     EXPECT_TRUE(r.position < 1e-4) << path << ": a joint is " << r.position << " source units off through " << GetParam();
     EXPECT_TRUE(r.score < 0.05) << path << ": the default model's score moved " << r.score << " through " << GetParam();
     if (r.position > worst) worst = r.position, worst_clip = path;
@@ -105,6 +118,112 @@ TEST_P(ScenePrecisionTest, RealClipsThroughADoublePrecisionWriterKeepTheirPositi
   }
   std::cout << "40 clips through " << GetParam() << ": worst joint position error " << worst << " file units ("
             << worst_clip << "), worst score change " << worst_score << "\n";
+}
+
+// AMASS .npz from real clips: the rig changes (SMPL-H's 52 joints on natmo's template), so
+// what must survive is the motion on the canonical body. Each clip's canonical frames are
+// put on the SMPL-H rig (Retargeter::ToRig), written as AMASS arrays (`poses` axis-angle
+// float64, `trans` meters, the clip's rate), read back by natmo's .npz reader and mapped
+// like any file (SMPL names, zero-pose T-pose, the hinge rolls from the clip). SMPL has
+// one neck joint where CMU has two: those two are compared as their composite, and the
+// members reading them are left out of CMU's score comparison.
+TEST_F(RealClipsTest, AsSmplhNpzKeepTheirCanonicalMotionAndScores) {
+  // The SMPL-H rig as natmo's reader builds it, and its retargeter from the zero pose.
+  constexpr int kSmplh = 52;
+  auto rest_clip = LoadMotionFile(
+      testing::WriteAmassNpz(dir, "rest.npz", std::vector<double>(2 * kSmplh * 3, 0.0), kSmplh, {0, 0, 0, 0, 0, 0}, 120));
+  ASSERT_TRUE(rest_clip.ok()) << rest_clip.status().ToString();
+  const Skeleton& smplh = rest_clip->skeleton;
+  auto smplh_rig = Retargeter::Create(smplh);
+  ASSERT_TRUE(smplh_rig.ok()) << smplh_rig.status().ToString();
+  ASSERT_TRUE(smplh_rig->all_present());
+
+  double worst_position = 0, worst_angle = 0, worst_profile_angle = 0, worst_neck = 0, worst_root = 0, worst_member = 0, worst_verdict = 0;
+  for (const auto& path : clips) {
+    SCOPED_TRACE(path);
+    auto src = LoadMotionFile(path);
+    ASSERT_TRUE(src.ok()) << src.status().ToString();
+    auto src_rig = Retargeter::Create(src->skeleton, {}, &*src);
+    ASSERT_TRUE(src_rig.ok()) << src_rig.status().ToString();
+    auto canonical = src_rig->Frames(*src);
+    ASSERT_TRUE(canonical.ok()) << canonical.status().ToString();
+    auto on_smplh = smplh_rig->ToRig(*canonical, smplh, src->frame_rate);
+    ASSERT_TRUE(on_smplh.ok()) << on_smplh.status().ToString();
+    std::vector<double> poses, trans;
+    for (int f = 0; f < on_smplh->num_frames; ++f) {
+      for (int j = 0; j < kSmplh; ++j) {
+        const Eigen::AngleAxisd aa(on_smplh->rotation(f, j));
+        const Eigen::Vector3d v = aa.angle() * aa.axis();
+        poses.insert(poses.end(), {v.x(), v.y(), v.z()});
+      }
+      const Eigen::Vector3d t = on_smplh->translation(f, 0);
+      trans.insert(trans.end(), {t.x(), t.y(), t.z()});
+    }
+    auto read = LoadMotionFile(
+        testing::WriteAmassNpz(dir, fs::path(path).stem().string() + ".npz", poses, kSmplh, trans, src->frame_rate));
+    ASSERT_TRUE(read.ok()) << read.status().ToString();
+    ASSERT_EQ(read->num_frames, src->num_frames);
+    // The file gives the rig's motion: every SMPL-H joint where ToRig put it (meters).
+    std::vector<Eigen::Vector3d> p_written, p_read;
+    std::vector<Eigen::Quaterniond> r_written, r_read;
+    for (int f = 0; f < read->num_frames; ++f) {
+      ForwardKinematics(*on_smplh, f, &p_written, &r_written);
+      ForwardKinematics(*read, f, &p_read, &r_read);
+      for (int j = 0; j < kSmplh; ++j) {
+        const double d = (p_read[j] - p_written[j]).norm();
+        if (!(d <= worst_position)) worst_position = d;
+      }
+    }
+    auto read_rig = Retargeter::Create(read->skeleton, {}, &*read);
+    ASSERT_TRUE(read_rig.ok()) << read_rig.status().ToString();
+    EXPECT_EQ(read_rig->rest_source(), RestSource::kZeroPose) << read_rig->rest_detail();
+    // Which canonical joints the source has as SMPL-H has them: CMU's two neck joints are
+    // SMPL's one (shared), Bandai-Namco shares them as SMPL does.
+    const bool neck_merged = src_rig->mapping().source(kLowerNeck) != src_rig->mapping().source(kUpperNeck);
+    // A rig whose T-pose a profile gives (Bandai-Namco) keeps its upper arms' and thighs'
+    // rolls as the profile has them; SMPL's zero pose has them turned to the clip's hinges
+    // (retarget.h), a fraction of a degree away.
+    const bool profile_rest = src_rig->rest_source() == RestSource::kProfile;
+    for (int f = 0; f < read->num_frames; ++f) {
+      const CanonicalFrame x = src_rig->Frame(*src, f), y = read_rig->Frame(*read, f);
+      for (int c = 0; c < kNumCanonicalJoints; ++c) {
+        if (neck_merged && (c == kLowerNeck || c == kUpperNeck)) continue;
+        const double d = x.local[c].angularDistance(y.local[c]);
+        double& worst = profile_rest ? worst_profile_angle : worst_angle;
+        if (!(d <= worst)) worst = d;  // a NaN stays
+      }
+      if (neck_merged) {
+        const double d = (x.local[kLowerNeck] * x.local[kUpperNeck]).angularDistance(y.local[kLowerNeck] * y.local[kUpperNeck]);
+        if (!(d <= worst_neck)) worst_neck = d;
+      }
+      const double r = x.root_rotation.angularDistance(y.root_rotation) + (x.root_position - y.root_position).norm();
+      if (!(r <= worst_root)) worst_root = r;
+    }
+    auto before = ScoreMotion(*model, *src), after = ScoreMotion(*model, *read);
+    ASSERT_TRUE(before.ok() && after.ok());
+    for (size_t i = 0; i < model->members().size(); ++i) {
+      bool reads_neck = false;
+      for (int c : FeatureGroups()[model->members()[i].group_id].joints) reads_neck |= c == kLowerNeck || c == kUpperNeck;
+      if (neck_merged && reads_neck) continue;
+      const double d = std::abs(after->sequence.members[i].normalized - before->sequence.members[i].normalized);
+      EXPECT_LT(d, 0.05) << model->members()[i].name;
+      if (!(d <= worst_member)) worst_member = d;
+    }
+    if (!neck_merged) {
+      EXPECT_NEAR(after->score, before->score, 0.05);
+      worst_verdict = std::max(worst_verdict, std::abs(after->score - before->score));
+    }
+  }
+  EXPECT_LT(worst_position, 1e-4);
+  EXPECT_LT(worst_angle, 1e-6);
+  EXPECT_LT(worst_profile_angle, 0.5 * kDegToRad);
+  EXPECT_LT(worst_neck, 1e-6);
+  EXPECT_LT(worst_root, 1e-6);
+  std::cout << "40 clips as SMPL-H .npz: worst joint position " << worst_position << " m; worst canonical joint "
+            << worst_angle
+            << " rad (rest pose from the zero pose), " << worst_profile_angle
+            << " rad (from a profile: limb rolls from the hinges on SMPL), CMU neck composite " << worst_neck << " rad, root " << worst_root << " (rad + m); worst member score change " << worst_member
+            << ", Bandai-Namco verdict " << worst_verdict << "\n";
 }
 
 INSTANTIATE_TEST_SUITE_P(Formats, ScenePrecisionTest, ::testing::Values(".glb", ".dae", ".fbx"),

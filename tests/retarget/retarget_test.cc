@@ -106,6 +106,42 @@ TEST(RetargetTest, ARigProfileFixesAJointOrientedRigsTPoseOnce) {
   }
 }
 
+TEST(RetargetTest, ToRigPutsTheCanonicalMotionOnAnyRigAndFramesReadsItBack) {
+  // The CMU-style walk's canonical frames put on the other rigs by the inverse, written as
+  // BVH, read and mapped again: the same canonical motion, the root's place included. The
+  // Unreal rig's root joint hangs under a static "root": its translation is relative to it.
+  const Motion walk = CmuStyleWalk(3, 240);
+  const Retargeter original = *Retargeter::Create(walk.skeleton, {}, &walk);
+  auto canonical = original.Frames(walk);
+  ASSERT_TRUE(canonical.ok());
+  for (ForeignRig kind : kForeignRigs) {
+    SCOPED_TRACE(std::string(ForeignRigName(kind)));
+    const Motion template_clip = OnRig(walk, kind);
+    // Rigs whose zero pose is a T-pose are bound from it; the joint-oriented one from its clip.
+    auto target = Retargeter::Create(template_clip.skeleton, {}, &template_clip);
+    ASSERT_TRUE(target.ok()) << target.status().ToString();
+    auto moved = target->ToRig(*canonical, template_clip.skeleton, walk.frame_rate);
+    ASSERT_TRUE(moved.ok()) << moved.status().ToString();
+    auto read = ParseBvh(WriteBvh(*moved), "moved.bvh");
+    ASSERT_TRUE(read.ok()) << read.status().ToString();
+    const auto merged = MergedCanonicalJoints(kind);
+    for (int f = 0; f < read->num_frames; f += 5) {
+      // Read with the retargeter that wrote it: exact to the BVH text's digits.
+      const CanonicalFrame x = (*canonical)[f], y = target->Frame(*read, f);
+      for (int c = 0; c < kNumCanonicalJoints; ++c) {
+        if (std::find(merged.begin(), merged.end(), c) != merged.end()) continue;
+        EXPECT_LT(x.local[c].angularDistance(y.local[c]), 1e-7) << CanonicalJointName(c) << " frame " << f;
+      }
+      EXPECT_LT(x.root_rotation.angularDistance(y.root_rotation), 1e-7);
+      EXPECT_LT((x.root_position - y.root_position).norm(), 1e-6) << "frame " << f;
+    }
+  }
+  // Another skeleton than the retargeter's is refused.
+  Skeleton other = walk.skeleton;
+  other.joints.pop_back();
+  EXPECT_EQ(original.ToRig(*canonical, other, 120).status().code(), StatusCode::kInvalidArgument);
+}
+
 TEST(RetargetTest, NonFiniteValuesAreAnErrorOnlyWhereTheyReachTheBody) {
   // Keyframe tools write NaN where they SLERP two identical keys: in a finger it is a
   // warning naming the joint and frame; in an arm it is an error naming them.
