@@ -145,6 +145,9 @@ void FillResponse(const Ensemble& e, const ClipScore& s, const v1::ScoreOptions&
   out->set_coordination_frame(s.coordination_frame);
   out->set_smoothness(s.smoothness);
   out->set_smoothness_z(s.smoothness_z);
+  out->set_dip_z(s.dip_z);
+  if (s.dip_member >= 0) out->set_dip_member(e.members()[s.dip_member].name);
+  out->set_dip_frame(s.dip_frame);
   out->set_threshold(e.info().threshold);
   out->set_natural(s.natural(e));
   out->set_worst_member(s.sequence.worst_member >= 0 ? e.members()[s.sequence.worst_member].name : "");

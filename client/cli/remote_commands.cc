@@ -59,6 +59,10 @@ void PrintScoreTable(const std::string& file, const v1::ScoreSequenceResponse& r
              r.natural() ? "natural" : "UNNATURAL", r.score(), r.threshold(), r.model_name(), r.model_version(),
              r.frames_scored());
   fmt::print("  worst {}; windowed minimum {:.2f} over {} frames\n", r.worst_member(), r.window_score(), r.window_frames());
+  // Where the clip is least like itself: the member and time of its deepest dip.
+  if (!r.dip_member().empty())
+    fmt::print("  deepest dip {} at {:.2f} s (frame {}), z {:.2f}\n", r.dip_member(), r.dip_frame() / 30.0, r.dip_frame(),
+               r.dip_z());
   if (r.flagged_size()) {
     fmt::print("  flagged:");
     for (const auto& f : r.flagged()) fmt::print(" {}", f);

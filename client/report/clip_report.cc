@@ -235,6 +235,8 @@ json ScoreJson(const v1::ScoreSequenceResponse& r) {
           {"coordination_z", r.coordination_z()}, {"coordination_joint", r.coordination_joint()},
           {"coordination_frame", r.coordination_frame()}, {"smoothness", r.smoothness()},
           {"smoothness_z", r.smoothness_z()},
+          {"dip_z", r.dip_z()},           {"dip_member", r.dip_member()},
+          {"dip_frame", r.dip_frame()},
           {"flagged", flagged},           {"members", members},
           {"warnings", warnings}};
 }

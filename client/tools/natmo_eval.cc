@@ -86,7 +86,9 @@ natmo::Result<std::vector<Entry>> ReadManifest(const std::string& path) {
 struct ClipResult {
   bool ok = false;
   std::string error;
-  double score = 0, sequence = 0, window_z = 0, tempo_z = 0, coordination_z = 0, smoothness_z = 0;
+  double score = 0, sequence = 0, window_z = 0, tempo_z = 0, coordination_z = 0, smoothness_z = 0, dip_z = 0;
+  std::string dip_member;
+  int dip_frame = -1;
   std::string coordination_joint;
   int coordination_frame = -1;
   std::vector<double> members;
@@ -168,7 +170,7 @@ int main(int argc, char** argv) {
   report["categories"] = categories;
   nlohmann::json methods = nlohmann::json::array();
   std::ofstream csv(fs::path(out) / "scores.csv");
-  csv << "method,path,label,category,score,sequence_score,window_z,tempo_z,coordination_z,smoothness_z,coordination_joint,coordination_frame,natural_at_eer,flagged\n";
+  csv << "method,path,label,category,score,sequence_score,window_z,tempo_z,coordination_z,smoothness_z,dip_z,coordination_joint,coordination_frame,dip_member,dip_frame,natural_at_eer,flagged\n";
   nlohmann::json clips_json = nlohmann::json::array();
 
   for (const auto& model_path : models) {
@@ -198,6 +200,9 @@ int main(int argc, char** argv) {
           r.tempo_z = s->tempo_z;
           r.coordination_z = s->coordination_z;
           r.smoothness_z = s->smoothness_z;
+          r.dip_z = s->dip_z;
+          if (s->dip_member >= 0) r.dip_member = ens.members()[s->dip_member].name;
+          r.dip_frame = s->dip_frame;
           if (s->coordination_joint >= 0) r.coordination_joint = std::string(natmo::CanonicalJointName(s->coordination_joint));
           r.coordination_frame = s->coordination_frame;
           for (const auto& ms : s->sequence.members) r.members.push_back(ms.normalized);
@@ -314,17 +319,19 @@ int main(int argc, char** argv) {
         const size_t i = index[k];
         std::string flagged;
         for (const auto& f : results[i].flagged) flagged += (flagged.empty() ? "" : ";") + f;
-        csv << fmt::format("{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{},{},{},{}\n", name, entries[i].path,
-                           entries[i].natural ? "natural" : "unnatural", entries[i].category, scores[k],
+        csv << fmt::format("{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{},{},{},{},{},{}\n", name,
+                           entries[i].path, entries[i].natural ? "natural" : "unnatural", entries[i].category, scores[k],
                            results[i].sequence, results[i].window_z, results[i].tempo_z, results[i].coordination_z,
-                           results[i].smoothness_z, results[i].coordination_joint, results[i].coordination_frame,
+                           results[i].smoothness_z, results[i].dip_z, results[i].coordination_joint,
+                           results[i].coordination_frame, results[i].dip_member, results[i].dip_frame,
                            scores[k] >= roc.eer_threshold ? 1 : 0, variant == 0 ? flagged : "");
         if (variant == 0)
           clips_json.push_back({{"method", name}, {"path", entries[i].path}, {"label", entries[i].natural ? "natural" : "unnatural"},
                                 {"category", entries[i].category}, {"score", results[i].score},
                                 {"sequence_score", results[i].sequence}, {"window_z", results[i].window_z},
                                 {"tempo_z", results[i].tempo_z}, {"coordination_z", results[i].coordination_z},
-                                {"smoothness_z", results[i].smoothness_z},
+                                {"smoothness_z", results[i].smoothness_z}, {"dip_z", results[i].dip_z},
+                                {"dip_member", results[i].dip_member}, {"dip_frame", results[i].dip_frame},
                                 {"coordination_joint", results[i].coordination_joint},
                                 {"coordination_frame", results[i].coordination_frame},
                                 {"members", results[i].members},

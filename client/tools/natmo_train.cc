@@ -4,6 +4,7 @@
 //   natmo-train --data DIR... --method hmm --member 7 --out part-7.natmo   (one member)
 //   natmo-train merge --data DIR... --out model.natmo part-*.natmo
 //   natmo-train combine --data DIR... --out mixed.natmo slds-single.natmo hmm-ensemble.natmo
+//   natmo-train recalibrate --data DIR... --out new.natmo old.natmo   (the members kept)
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
@@ -124,6 +125,12 @@ int main(int argc, char** argv) {
       "combine", "One ensemble from whole model files of different families trained on the same data (min rule over all "
                  "their members), recalibrated on that data");
   combine->add_option("models", combined, "Model files to combine (two or more)")->required();
+  std::string recalibrated;
+  CLI::App* recalibrate = app.add_subcommand(
+      "recalibrate", "The same members with this natmo's clip statistics (window, tempo, coordination, smoothness, "
+                     "dip) and threshold, recalibrated on the data the model was trained on: older model files "
+                     "gain the tests added since, without refitting");
+  recalibrate->add_option("model", recalibrated, "Model file trained on --data")->required();
   CLI11_PARSE(app, argc, argv);
   spdlog::set_default_logger(spdlog::stderr_color_mt("natmo-train"));
   if (quiet) spdlog::set_level(spdlog::level::warn);
@@ -155,18 +162,20 @@ int main(int argc, char** argv) {
   }
 
   natmo::v1::ModelBundle bundle;
-  if (merge->parsed() || combine->parsed()) {
+  if (merge->parsed() || combine->parsed() || recalibrate->parsed()) {
     std::vector<natmo::v1::ModelBundle> loaded;
-    for (const auto& p : merge->parsed() ? parts : combined) {
+    for (const auto& p : merge->parsed() ? parts : combine->parsed() ? combined : std::vector<std::string>{recalibrated}) {
       auto b = natmo::ReadBundleFile(p);
       if (!b.ok()) return Fail(b.status());
       loaded.push_back(std::move(b).value());
     }
-    auto assembled = merge->parsed() ? natmo::MergeMemberBundles(loaded, td) : natmo::CombineBundles(loaded, td);
+    auto assembled = merge->parsed()     ? natmo::MergeMemberBundles(loaded, td)
+                     : combine->parsed() ? natmo::CombineBundles(loaded, td)
+                                         : natmo::RecalibrationBase(loaded[0], td);
     if (!assembled.ok()) return Fail(assembled.status());
     bundle = std::move(assembled).value();
     if (!train.name.empty()) bundle.set_name(train.name);
-    if (combine->parsed()) {  // a new model: its own version and the command that made it
+    if (!merge->parsed()) {  // a new model: its own version and the command that made it
       bundle.set_version(train.version > 0 ? train.version : static_cast<int64_t>(std::time(nullptr)));
       bundle.mutable_provenance()->set_command_line(train.command_line);
     }

@@ -1,5 +1,6 @@
 #include "core/bundle/bundle_io.h"
 
+#include <fmt/format.h>
 #include <openssl/sha.h>
 
 #include <cstring>
@@ -317,6 +318,21 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
       cal.smoothness_mean = c.smoothness_mean();
       cal.smoothness_stddev = c.smoothness_stddev();
     }
+    if (c.dip_mean_size() != 0 || c.dip_stddev_size() != 0) {
+      if (c.dip_mean_size() != b.members_size() || c.dip_stddev_size() != b.members_size())
+        return DataLoss(fmt::format("{}: dip calibration has {} means and {} spreads for {} members", source,
+                                    c.dip_mean_size(), c.dip_stddev_size(), b.members_size()));
+      for (int i = 0; i < b.members_size(); ++i)
+        if (!std::isfinite(c.dip_mean(i)) || !(c.dip_stddev(i) > 0) || !std::isfinite(c.dip_stddev(i)))
+          return DataLoss(fmt::format("{}: dip calibration of member {} ({}) is invalid", source, i,
+                                      b.members(i).group_name()));
+      if (!std::isfinite(c.dip_clip_mean()) || !(c.dip_clip_stddev() > 0) || !std::isfinite(c.dip_clip_stddev()))
+        return DataLoss(source + ": dip calibration's clip statistics are invalid");
+      cal.dip_clip_mean = c.dip_clip_mean();
+      cal.dip_clip_stddev = c.dip_clip_stddev();
+      cal.dip_mean.assign(c.dip_mean().begin(), c.dip_mean().end());
+      cal.dip_stddev.assign(c.dip_stddev().begin(), c.dip_stddev().end());
+    }
     if (c.has_tempo_model()) {
       TempoModel& t = info.calibration.tempo;
       NATMO_ASSIGN_OR_RETURN(t.centroids, FromProto(c.tempo_model().centroids(), source + ": tempo model centroids"));
@@ -336,7 +352,7 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
             source + ": its coordination test is calibrated for statistic " +
             std::to_string(c.coordination_model().statistic()) + " and this natmo computes statistic " +
             std::to_string(CoordinationModel::kStatistic) +
-            "; recalibrate it on its training data with `natmo-train --data DIR --out NEW merge FILE`");
+            "; recalibrate it on its training data with `natmo-train --data DIR --out NEW recalibrate FILE`");
       CoordinationModel& m = info.calibration.coordination;
       m.window_frames = c.coordination_model().window_frames();
       for (const auto& pj : c.coordination_model().joints()) {

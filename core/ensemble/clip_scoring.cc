@@ -54,6 +54,9 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
   out.frame_worst.assign(t_len, -1);
   out.running_score.assign(t_len, std::numeric_limits<double>::infinity());
   Eigen::VectorXd prefix(t_len + 1);
+  WindowMinima minima(LargestWindow(ensemble), members.size());
+  std::vector<int> piece_start(t_len);
+  for (Eigen::Index t = 0; t < t_len; ++t) piece_start[t] = PieceStart(splits, static_cast<int>(t));
   for (Eigen::Index i = 0; i < nm; ++i) {
     const Member& m = members[i];
     if (!m.active || !m.model) {
@@ -65,6 +68,7 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
     for (Eigen::Index t = 0; t < t_len; ++t) {
       const double w = TrailingWindowScore(m, prefix, t);
       out.windowed(t, i) = w;
+      minima.AddMember(static_cast<size_t>(i), static_cast<int>(t), piece_start[t], w);
       if (w < out.frame_score[t]) {
         out.frame_score[t] = w;
         out.frame_worst[t] = static_cast<int>(i);
@@ -72,10 +76,8 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
       out.running_score[t] = std::min(out.running_score[t], Normalize(m.norm, prefix[t + 1], static_cast<int>(t + 1)));
     }
   }
-  WindowScoreMinimum minimum(LargestWindow(ensemble));
-  for (int t = 0; t < static_cast<int>(t_len); ++t) minimum.Add(t, PieceStart(splits, t), out.frame_score[t]);
-  const double window_score = t_len ? minimum.Get() : 0.0;
-  ClipScore totals = SummarizeTotals(ensemble, std::move(sequence), std::move(splits), stats, window_score);
+  for (int t = 0; t < static_cast<int>(t_len); ++t) minima.AddFrame(t, piece_start[t], out.frame_score[t]);
+  ClipScore totals = SummarizeTotals(ensemble, std::move(sequence), std::move(splits), stats, minima);
   totals.windowed = std::move(out.windowed);
   totals.frame_score = std::move(out.frame_score);
   totals.frame_worst = std::move(out.frame_worst);
@@ -84,10 +86,19 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
 }
 
 ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits,
-                          const ClipStatistics& stats, double window_score) {
+                          const ClipStatistics& stats, const WindowMinima& windows) {
   ClipScore out;
   const auto& members = ensemble.members();
-  out.window_score = window_score;
+  out.window_score = std::isfinite(windows.window_score()) ? windows.window_score() : 0.0;  // 0: no frames
+  // Each member's dip: its worst window below the clip's level, both on its window scale.
+  out.member_dip.assign(members.size(), std::numeric_limits<double>::infinity());
+  for (size_t i = 0; i < members.size() && i < windows.members(); ++i) {
+    const MemberScore& ms = sequence.members[i];
+    const double worst = windows.member(i).Get();
+    if (!members[i].active || !std::isfinite(ms.normalized) || !std::isfinite(worst)) continue;
+    const double level = (ms.per_frame - members[i].norm.window_mean) / members[i].norm.window_stddev;
+    out.member_dip[i] = worst - level;
+  }
   for (size_t i = 0; i < members.size(); ++i)
     if (members[i].active && sequence.members[i].normalized < ensemble.info().threshold)
       out.flagged.push_back(static_cast<int>(i));
@@ -108,7 +119,24 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
     if (!cal.coordination.empty())
       out.coordination_z = -(stats.coordination - cal.coordination_mean) / cal.coordination_stddev;
     if (cal.smoothness) out.smoothness_z = -std::abs(stats.smoothness - cal.smoothness_mean) / cal.smoothness_stddev;
-    out.score = std::min({out.score, out.window_z, out.tempo_z, out.coordination_z, out.smoothness_z});
+    if (cal.dip()) {
+      out.dip_z = std::numeric_limits<double>::infinity();
+      for (size_t i = 0; i < members.size() && i < cal.dip_mean.size(); ++i) {
+        const double z = (out.member_dip[i] - cal.dip_mean[i]) / cal.dip_stddev[i];
+        if (z < out.dip_z) out.dip_z = z, out.dip_member = static_cast<int>(i);
+      }
+      if (out.dip_member >= 0) {
+        out.dip_z = (out.dip_z - cal.dip_clip_mean) / cal.dip_clip_stddev;
+        out.dip_frame = windows.member(static_cast<size_t>(out.dip_member)).frame();
+      } else {
+        out.dip_z = 0.0;  // every member off
+      }
+    }
+    out.score = std::min({out.score, out.window_z, out.tempo_z, out.coordination_z, out.smoothness_z, out.dip_z});
+    // A member that dips is localized like one whose sequence score is low.
+    if (out.dip_member >= 0 && out.dip_z < ensemble.info().threshold &&
+        std::find(out.flagged.begin(), out.flagged.end(), out.dip_member) == out.flagged.end())
+      out.flagged.push_back(out.dip_member);
     // A joint out of coordination is localized like a member: its joint group is flagged.
     if (out.coordination_z < ensemble.info().threshold && out.coordination_joint >= 0) {
       for (int i = 0; i < static_cast<int>(members.size()); ++i)
@@ -245,7 +273,7 @@ StreamScorer::StreamScorer(std::shared_ptr<const Ensemble> ensemble, double inpu
     projected_[i].resize(members[i].model->dims());
   }
   ll_rows_ = LargestWindow(*ensemble_);
-  window_score_ = WindowScoreMinimum(ll_rows_);
+  windows_ = WindowMinima(ll_rows_, members.size());
   recent_ll_.assign(static_cast<size_t>(ll_rows_) * members.size(), 0.0);
 }
 
@@ -329,6 +357,7 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
   const auto& members = ensemble_->members();
   const Eigen::Index nm = static_cast<Eigen::Index>(members.size());
   const int t = scored_;
+  const int piece_start = PieceStart(splits_, t);
   // The trailing windows need the last ll_rows_ frames' log-likelihoods, nothing older.
   const auto slot = [&](int frame) { return recent_ll_.data() + static_cast<size_t>(frame % ll_rows_) * members.size(); };
   double* const ll_t = slot(t);
@@ -351,13 +380,14 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
     const double mean = sum / (t + 1 - a);
     const double ws = (mean - m.norm.window_mean) / m.norm.window_stddev;
     if (keep_member_scores_) r.member_scores[i] = ws;
+    windows_.AddMember(static_cast<size_t>(i), t, piece_start, ws);
     if (ws < r.score) {
       r.score = ws;
       r.worst_member = static_cast<int>(i);
     }
     r.running_score = std::min(r.running_score, Normalize(m.norm, cumulative_[i], t + 1));
   }
-  window_score_.Add(t, PieceStart(splits_, t), r.score);
+  windows_.AddFrame(t, piece_start, r.score);
   ++scored_;
   p.ready->push_back(std::move(r));
 }
@@ -459,7 +489,7 @@ Result<ClipScore> StreamScorer::Summary() const {
       s.worst_member = static_cast<int>(i);
     }
   }
-  return SummarizeTotals(*ensemble_, std::move(s), splits_, stats_.Get(), window_score_.Get());
+  return SummarizeTotals(*ensemble_, std::move(s), splits_, stats_.Get(), windows_);
 }
 
 }  // namespace natmo

@@ -21,8 +21,8 @@
 namespace natmo {
 
 struct ClipScore {
-  // The verdict's score: min(sequence, window_z, tempo_z, coordination_z) when the
-  // ensemble is calibrated, else the paper's sequence score.
+  // The verdict's score: min(sequence, window_z, tempo_z, coordination_z, smoothness_z,
+  // dip_z) when the ensemble is calibrated, else the paper's sequence score.
   double score = 0.0;
   double window_z = 0.0;              // window_score as a z-score of training clips (calibrated only)
   double tempo = 0.0;                 // TempoAccumulator statistic (0 without a tempo model)
@@ -33,6 +33,17 @@ struct ClipScore {
   int coordination_frame = -1;        // its first frame (30 Hz)
   double smoothness = 0.0;            // TempoAccumulator::Smoothness
   double smoothness_z = 0.0;          // -|smoothness - mean| / stddev (calibrated models only)
+  // The dip test. A member's dip is how far its worst window falls below the clip's own
+  // level (the member's mean log-likelihood per frame over the whole clip), in units of its
+  // window spread: a glitch, a pop or a bad splice lowers a few windows of a clip that is
+  // otherwise likely; a performer or activity the model knows less lowers the whole clip,
+  // and the level with it. dip_z is the lowest z over members against the calibration
+  // clips' dips (models with the test only); its member is flagged when it is under the
+  // threshold, and dip_frame is where that member's worst window ends.
+  std::vector<double> member_dip;     // per member (+inf: member off)
+  double dip_z = 0.0;
+  int dip_member = -1;
+  int dip_frame = -1;
   SequenceScore sequence;             // the paper's min rule (sequence.score), per member, per frame
   Eigen::MatrixXd windowed;           // T x members trailing-window normalized scores
   std::vector<double> frame_score;    // per frame: min over members of `windowed`
@@ -75,15 +86,34 @@ class WindowScoreMinimum {
  public:
   explicit WindowScoreMinimum(int window) : window_(window) {}
   void Add(int t, int piece_start, double frame_score) {
-    any_ = std::min(any_, frame_score);
-    if (CountsTowardWindowScore(t, piece_start, window_)) counted_ = std::min(counted_, frame_score);
+    if (frame_score < any_) any_ = frame_score, any_frame_ = t;
+    if (CountsTowardWindowScore(t, piece_start, window_) && frame_score < counted_) counted_ = frame_score, counted_frame_ = t;
   }
   // Infinite before any frame.
   double Get() const { return std::isfinite(counted_) ? counted_ : any_; }
+  // The frame of that minimum (-1 before any frame).
+  int frame() const { return std::isfinite(counted_) ? counted_frame_ : any_frame_; }
 
  private:
   int window_;
   double counted_ = std::numeric_limits<double>::infinity(), any_ = std::numeric_limits<double>::infinity();
+  int counted_frame_ = -1, any_frame_ = -1;
+};
+
+// The window score (over frame scores) and each member's deepest window, as frames arrive:
+// what a clip's summary needs of its windows, offline and streamed alike.
+class WindowMinima {
+ public:
+  WindowMinima(int window, size_t members) : frame_(window), members_(members, WindowScoreMinimum(window)) {}
+  void AddFrame(int t, int piece_start, double frame_score) { frame_.Add(t, piece_start, frame_score); }
+  void AddMember(size_t i, int t, int piece_start, double window) { members_[i].Add(t, piece_start, window); }
+  double window_score() const { return frame_.Get(); }
+  const WindowScoreMinimum& member(size_t i) const { return members_[i]; }
+  size_t members() const { return members_.size(); }
+
+ private:
+  WindowScoreMinimum frame_;
+  std::vector<WindowScoreMinimum> members_;
 };
 
 // Optional cooperative cancellation: checked between members and pieces.
@@ -164,10 +194,10 @@ class ClipStatisticsAccumulator {
 ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits,
                     const ClipStatistics& stats);
 // The same without per-frame parts (windowed, frame_score, frame_worst, running_score
-// stay empty), from the clip's window score (the minimum over frames of frame_score),
-// which a stream keeps as it goes instead of every frame's log-likelihoods.
+// stay empty), from the clip's window minima, which a stream keeps as it goes instead of
+// every frame's log-likelihoods.
 ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits,
-                          const ClipStatistics& stats, double window_score);
+                          const ClipStatistics& stats, const WindowMinima& windows);
 
 class StreamBatch;
 
@@ -238,7 +268,7 @@ class StreamScorer {
   // the trailing windows read them, and the summary needs only their running minimum.
   int ll_rows_ = 1;
   std::vector<double> recent_ll_;
-  WindowScoreMinimum window_score_{1};  // set to the ensemble's largest window
+  WindowMinima windows_{1, 0};  // set to the ensemble's largest window and its members
   // Scratch, sized once.
   std::vector<Eigen::VectorXd> selected_, projected_;
   std::vector<double> member_ll_;

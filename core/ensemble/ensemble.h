@@ -52,6 +52,12 @@ struct Calibration {
   CoordinationModel coordination;  // empty: no coordination test
   bool smoothness = false;         // false: no smoothness test (files before it)
   double smoothness_mean = 0.0, smoothness_stddev = 1.0;
+  // The dip test (ClipScore::dip_z): each member's dip over the calibration clips, trimmed
+  // mean and spread, by member index, then the clip statistic's (the lowest member z).
+  // Empty: no dip test (files before it).
+  std::vector<double> dip_mean, dip_stddev;
+  double dip_clip_mean = 0.0, dip_clip_stddev = 1.0;
+  bool dip() const { return !dip_mean.empty(); }
 };
 
 struct EnsembleInfo {

@@ -593,6 +593,8 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   // Each calibration clip is scored once; only the summary depends on the calibration.
   std::vector<SequenceScore> sequences;
   std::vector<double> windows, tempos, smoothness;
+  std::vector<std::vector<double>> dips(plain->members().size());  // per member, over the clips
+  std::vector<std::vector<double>> member_dips;                      // per clip, per member
   // Per calibration clip, each joint's worst window: the joints' spreads come from all
   // clips, then each clip's statistic from its own windows (no second pass).
   std::vector<CoordinationAccumulator::Worst> worst_windows;
@@ -603,7 +605,11 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
     accumulated.Add(clip.features);
     worst_windows.push_back(accumulated.coordination().WorstWindows());
     sequences.push_back(s);
-    windows.push_back(Summarize(*plain, std::move(s), clip.features.splits, {}).window_score);
+    const ClipScore summary = Summarize(*plain, std::move(s), clip.features.splits, {});
+    windows.push_back(summary.window_score);
+    for (size_t i = 0; i < dips.size(); ++i)
+      if (std::isfinite(summary.member_dip[i])) dips[i].push_back(summary.member_dip[i]);
+    member_dips.push_back(summary.member_dip);
     tempos.push_back(accumulated.tempo().Statistic());
     smoothness.push_back(accumulated.tempo().Smoothness());
   }
@@ -636,6 +642,25 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   cal->set_tempo_stddev(std::max(tsd, 1e-6));
   cal->set_smoothness_mean(TrimmedMeanStd(smoothness, 0.05, &ssd));
   cal->set_smoothness_stddev(std::max(ssd, 1e-6));
+  // Dips are in units of a member's window spread: a spread under a tenth of that, from a
+  // handful of calibration clips, would make any clip's dip a verdict. A member no
+  // calibration clip scored (inactive) keeps a neutral entry; it never dips.
+  for (const auto& d : dips) {
+    double dsd = 1.0;
+    cal->add_dip_mean(d.empty() ? 0.0 : TrimmedMeanStd(d, 0.05, &dsd));
+    cal->add_dip_stddev(d.empty() ? 1.0 : std::max(dsd, 0.1));
+  }
+  // Then the clip statistic, the lowest member z, on the scale of the other tests: the
+  // lowest of 26 z-scores sits near -2 on a natural clip, not 0.
+  std::vector<double> lowest(calibration.size(), std::numeric_limits<double>::infinity());
+  for (size_t i = 0; i < dips.size(); ++i)
+    for (size_t k = 0; k < calibration.size(); ++k)
+      if (std::isfinite(member_dips[k][i]))
+        lowest[k] = std::min(lowest[k], (member_dips[k][i] - cal->dip_mean(static_cast<int>(i))) / cal->dip_stddev(static_cast<int>(i)));
+  lowest.erase(std::remove_if(lowest.begin(), lowest.end(), [](double v) { return !std::isfinite(v); }), lowest.end());
+  double csd_dip = 1.0;
+  cal->set_dip_clip_mean(lowest.empty() ? 0.0 : TrimmedMeanStd(lowest, 0.05, &csd_dip));
+  cal->set_dip_clip_stddev(lowest.empty() ? 1.0 : std::max(csd_dip, 0.1));
   TempoModelToProto(tempo_model, cal->mutable_tempo_model());
   if (!coordination.empty()) {
     cal->set_coordination_mean(TrimmedMeanStd(coordinations, 0.05, &csd));
@@ -668,6 +693,19 @@ Status CheckTrainedOn(const std::vector<v1::ModelBundle>& bundles, const Trainin
                                 " (give the same --calibration-fraction)");
   }
   return Status::Ok();
+}
+
+Result<v1::ModelBundle> RecalibrationBase(const v1::ModelBundle& model, const TrainingData& data) {
+  NATMO_RETURN_IF_ERROR(CheckTrainedOn({model}, data, "model file"));
+  if (model.threshold_source().find("refit:") != std::string::npos)
+    return FailedPrecondition("model file (" + model.name() +
+                              ") was refit on every clip, its calibration clips included: none is left unseen to "
+                              "recalibrate on; retrain it");
+  v1::ModelBundle out = model;
+  out.clear_calibration();
+  out.clear_threshold();
+  out.clear_threshold_source();
+  return out;
 }
 
 Result<v1::ModelBundle> CombineBundles(const std::vector<v1::ModelBundle>& bundles, const TrainingData& data) {

@@ -140,6 +140,12 @@ Result<v1::ModelBundle> MergeMemberBundles(const std::vector<v1::ModelBundle>& p
 // the threshold belong to the combination. method is the families joined by "+".
 Result<v1::ModelBundle> CombineBundles(const std::vector<v1::ModelBundle>& bundles, const TrainingData& data);
 
+// A model's members ready to be recalibrated on `data` (SetTrainingThreshold) by this
+// natmo's clip statistics: it was trained on `data` (CheckTrainedOn), and its calibration
+// clips were held out of its members (a model refit on all clips has none left unseen:
+// FAILED_PRECONDITION). The calibration and threshold are cleared.
+Result<v1::ModelBundle> RecalibrationBase(const v1::ModelBundle& model, const TrainingData& data);
+
 // The members refit on every clip, the held-out calibration clips included, each
 // normalized on its own fitted clips' scores, and `calibrated`'s threshold and extra-score
 // calibration kept: `calibrated` was trained with normalize_members_on_training on

@@ -214,6 +214,12 @@ TEST(StreamSummaryTest, EqualsOfflineScoreWithoutPerFrameHistory) {
   ASSERT_EQ(offline->frame_score.size(), answers.size());
   ExpectNear(streamed->window_score, offline->window_score);
   ExpectNear(streamed->window_z, offline->window_z);
+  ASSERT_TRUE(ensemble->info().calibration.dip());
+  ExpectNear(streamed->dip_z, offline->dip_z);
+  EXPECT_EQ(streamed->dip_member, offline->dip_member);
+  EXPECT_EQ(streamed->dip_frame, offline->dip_frame);
+  ASSERT_EQ(streamed->member_dip.size(), offline->member_dip.size());
+  for (size_t i = 0; i < offline->member_dip.size(); ++i) ExpectNear(streamed->member_dip[i], offline->member_dip[i]);
   ExpectNear(streamed->score, offline->score);
   EXPECT_EQ(streamed->flagged, offline->flagged);
   EXPECT_EQ(streamed->splits, offline->splits);

@@ -52,6 +52,7 @@
     'score ' + fmt(R.score) + ' (threshold ' + fmt(threshold) + '); sequence ' + fmt(R.sequence_score) +
     ', windowed minimum ' + fmt(R.window_score) + ' (z ' + fmt(R.window_z) + '), tempo z ' + fmt(R.tempo_z) +
     ', smoothness z ' + fmt(R.smoothness_z) +
+    (R.dip_member ? ', dip z ' + fmt(R.dip_z) + ' (' + R.dip_member + ' at ' + fmt(R.dip_frame / 30) + ' s)' : '') +
     ', coordination z ' + fmt(R.coordination_z) +
     (R.coordination_joint ? ' (' + R.coordination_joint + ' from ' + fmt(R.coordination_frame / 30) + ' s)' : '') +
     '; worst member ' + R.worst_member + '; ' + T + ' frames at ' + D.fps + ' Hz';
