@@ -332,6 +332,8 @@ int main(int argc, char** argv) {
                                 {"tempo_z", results[i].tempo_z}, {"coordination_z", results[i].coordination_z},
                                 {"smoothness_z", results[i].smoothness_z}, {"dip_z", results[i].dip_z},
                                 {"dip_member", results[i].dip_member}, {"dip_frame", results[i].dip_frame},
+                                {"worst_frame", results[i].worst_frame},
+                                {"worst_frame_member", results[i].worst_frame_member},
                                 {"coordination_joint", results[i].coordination_joint},
                                 {"coordination_frame", results[i].coordination_frame},
                                 {"members", results[i].members},

@@ -120,11 +120,20 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
       out.coordination_z = -(stats.coordination - cal.coordination_mean) / cal.coordination_stddev;
     if (cal.smoothness) out.smoothness_z = -std::abs(stats.smoothness - cal.smoothness_mean) / cal.smoothness_stddev;
     if (cal.dip()) {
+      // The verdict takes the lowest z of all members; the place named is the lowest of the
+      // members that read a joint or a limb (a full-body member reads every joint), unless
+      // only full-body members scored.
       out.dip_z = std::numeric_limits<double>::infinity();
+      double place_z = std::numeric_limits<double>::infinity();
+      int any_member = -1;
       for (size_t i = 0; i < members.size() && i < cal.dip_mean.size(); ++i) {
         const double z = (out.member_dip[i] - cal.dip_mean[i]) / cal.dip_stddev[i];
-        if (z < out.dip_z) out.dip_z = z, out.dip_member = static_cast<int>(i);
+        if (z < out.dip_z) out.dip_z = z, any_member = static_cast<int>(i);
+        const int g = members[i].group_id;  // -1: the single full-feature model
+        if (z < place_z && g >= 0 && FeatureGroups()[g].kind != GroupKind::kFullBody)
+          place_z = z, out.dip_member = static_cast<int>(i);
       }
+      if (out.dip_member < 0) out.dip_member = any_member;
       if (out.dip_member >= 0) {
         out.dip_z = (out.dip_z - cal.dip_clip_mean) / cal.dip_clip_stddev;
         out.dip_frame = windows.member(static_cast<size_t>(out.dip_member)).frame();
