@@ -145,6 +145,10 @@ natmo_test(clip_report_test report/clip_report_test.cc LIBS natmo_offline natmo_
 add_test(NAME testset2_generator COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/eval/testset2_test.py
   ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
 set_tests_properties(testset2_generator PROPERTIES SKIP_RETURN_CODE 77 LABELS real_data TIMEOUT 300)
+# The localization hit rates (scripts/localization; issue 29) on files the test writes.
+add_test(NAME localization_hit_rates COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/eval/localization_test.py
+         ${PROJECT_SOURCE_DIR})
+set_tests_properties(localization_hit_rates PROPERTIES LABELS python TIMEOUT 60)
 add_test(NAME report_browser COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/report/report_browser_test.py
          ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
 set_tests_properties(report_browser PROPERTIES SKIP_RETURN_CODE 77 LABELS "real_data;browser")
