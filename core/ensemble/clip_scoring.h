@@ -38,8 +38,9 @@ struct ClipScore {
   // window spread: a glitch, a pop or a bad splice lowers a few windows of a clip that is
   // otherwise likely; a performer or activity the model knows less lowers the whole clip,
   // and the level with it. dip_z is the lowest z over members against the calibration
-  // clips' dips (models with the test only); its member is flagged when it is under the
-  // threshold, and dip_frame is where that member's worst window ends.
+  // clips' dips (models with the test only). dip_member names the place: the joint or
+  // limb member that dips deepest (a full-body member reads every joint), flagged when
+  // dip_z is under the threshold; dip_frame is where its worst window ends.
   std::vector<double> member_dip;     // per member (+inf: member off)
   double dip_z = 0.0;
   int dip_member = -1;
