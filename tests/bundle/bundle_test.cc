@@ -158,7 +158,7 @@ TEST_F(BundleTest, TempoAndCoordinationModelsRoundTripAndInconsistentOnesAreData
   EXPECT_NE(old.status().message().find("old.natmo: its coordination test is calibrated for statistic 0"),
             std::string::npos)
       << old.status().message();
-  EXPECT_NE(old.status().message().find("merge"), std::string::npos);
+  EXPECT_NE(old.status().message().find("natmo-train --data DIR --out NEW recalibrate FILE"), std::string::npos);
   v1::ModelBundle twice = *bundle_;
   *twice.mutable_calibration()->mutable_coordination_model()->add_joints() =
       twice.calibration().coordination_model().joints(0);
