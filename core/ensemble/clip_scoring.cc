@@ -55,8 +55,9 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
   out.running_score.assign(t_len, std::numeric_limits<double>::infinity());
   Eigen::VectorXd prefix(t_len + 1);
   WindowMinima minima(LargestWindow(ensemble), members.size());
-  std::vector<int> piece_start(t_len);
-  for (Eigen::Index t = 0; t < t_len; ++t) piece_start[t] = PieceStart(splits, static_cast<int>(t));
+  std::vector<char> counts(t_len);
+  for (Eigen::Index t = 0; t < t_len; ++t)
+    counts[t] = minima.Counts(static_cast<int>(t), PieceStart(splits, static_cast<int>(t)));
   for (Eigen::Index i = 0; i < nm; ++i) {
     const Member& m = members[i];
     if (!m.active || !m.model) {
@@ -68,7 +69,7 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
     for (Eigen::Index t = 0; t < t_len; ++t) {
       const double w = TrailingWindowScore(m, prefix, t);
       out.windowed(t, i) = w;
-      minima.AddMember(static_cast<size_t>(i), static_cast<int>(t), piece_start[t], w);
+      minima.AddMember(static_cast<size_t>(i), static_cast<int>(t), counts[t], w);
       if (w < out.frame_score[t]) {
         out.frame_score[t] = w;
         out.frame_worst[t] = static_cast<int>(i);
@@ -76,7 +77,7 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
       out.running_score[t] = std::min(out.running_score[t], Normalize(m.norm, prefix[t + 1], static_cast<int>(t + 1)));
     }
   }
-  for (int t = 0; t < static_cast<int>(t_len); ++t) minima.AddFrame(t, piece_start[t], out.frame_score[t]);
+  for (int t = 0; t < static_cast<int>(t_len); ++t) minima.AddFrame(t, counts[t], out.frame_score[t]);
   ClipScore totals = SummarizeTotals(ensemble, std::move(sequence), std::move(splits), stats, minima);
   totals.windowed = std::move(out.windowed);
   totals.frame_score = std::move(out.frame_score);
@@ -366,7 +367,7 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
   const auto& members = ensemble_->members();
   const Eigen::Index nm = static_cast<Eigen::Index>(members.size());
   const int t = scored_;
-  const int piece_start = PieceStart(splits_, t);
+  const bool counts = windows_.Counts(t, PieceStart(splits_, t));
   // The trailing windows need the last ll_rows_ frames' log-likelihoods, nothing older.
   const auto slot = [&](int frame) { return recent_ll_.data() + static_cast<size_t>(frame % ll_rows_) * members.size(); };
   double* const ll_t = slot(t);
@@ -389,14 +390,14 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
     const double mean = sum / (t + 1 - a);
     const double ws = (mean - m.norm.window_mean) / m.norm.window_stddev;
     if (keep_member_scores_) r.member_scores[i] = ws;
-    windows_.AddMember(static_cast<size_t>(i), t, piece_start, ws);
+    windows_.AddMember(static_cast<size_t>(i), t, counts, ws);
     if (ws < r.score) {
       r.score = ws;
       r.worst_member = static_cast<int>(i);
     }
     r.running_score = std::min(r.running_score, Normalize(m.norm, cumulative_[i], t + 1));
   }
-  windows_.AddFrame(t, piece_start, r.score);
+  windows_.AddFrame(t, counts, r.score);
   ++scored_;
   p.ready->push_back(std::move(r));
 }

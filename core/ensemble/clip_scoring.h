@@ -87,8 +87,12 @@ class WindowScoreMinimum {
  public:
   explicit WindowScoreMinimum(int window) : window_(window) {}
   void Add(int t, int piece_start, double frame_score) {
+    Add(t, CountsTowardWindowScore(t, piece_start, window_), frame_score);
+  }
+  // `counts`: CountsTowardWindowScore for frame t (one test serves every member's minimum).
+  void Add(int t, bool counts, double frame_score) {
     if (frame_score < any_) any_ = frame_score, any_frame_ = t;
-    if (CountsTowardWindowScore(t, piece_start, window_) && frame_score < counted_) counted_ = frame_score, counted_frame_ = t;
+    if (counts && frame_score < counted_) counted_ = frame_score, counted_frame_ = t;
   }
   // Infinite before any frame.
   double Get() const { return std::isfinite(counted_) ? counted_ : any_; }
@@ -105,14 +109,18 @@ class WindowScoreMinimum {
 // what a clip's summary needs of its windows, offline and streamed alike.
 class WindowMinima {
  public:
-  WindowMinima(int window, size_t members) : frame_(window), members_(members, WindowScoreMinimum(window)) {}
-  void AddFrame(int t, int piece_start, double frame_score) { frame_.Add(t, piece_start, frame_score); }
-  void AddMember(size_t i, int t, int piece_start, double window) { members_[i].Add(t, piece_start, window); }
+  WindowMinima(int window, size_t members)
+      : window_(window), frame_(window), members_(members, WindowScoreMinimum(window)) {}
+  // Whether frame t counts (CountsTowardWindowScore): asked once a frame, for every member.
+  bool Counts(int t, int piece_start) const { return CountsTowardWindowScore(t, piece_start, window_); }
+  void AddFrame(int t, bool counts, double frame_score) { frame_.Add(t, counts, frame_score); }
+  void AddMember(size_t i, int t, bool counts, double window) { members_[i].Add(t, counts, window); }
   double window_score() const { return frame_.Get(); }
   const WindowScoreMinimum& member(size_t i) const { return members_[i]; }
   size_t members() const { return members_.size(); }
 
  private:
+  int window_;
   WindowScoreMinimum frame_;
   std::vector<WindowScoreMinimum> members_;
 };
