@@ -45,6 +45,9 @@ class TempDir {
   std::filesystem::path path_;
 };
 
+// The model natmo-server embeds, as the repository holds it (scripts/train-default-model).
+inline std::string DefaultModelPath() { return std::string(NATMO_SOURCE_DIR) + "/server/default_model/cmu-hmm-ensemble.natmo"; }
+
 inline std::string SharedData(const std::string& rel) { return std::string(NATMO_SHARED_DATA_DIR) + "/" + rel; }
 inline bool HaveSharedData(const std::string& rel) { return std::filesystem::exists(SharedData(rel)); }
 

@@ -146,7 +146,7 @@ TEST(ExporterRoundTripTest, TwentyClipsOfEachSetThroughBlenderAndAssimpKeepTheir
                                            "/scripts/blender-convert.py -- " + dir.File("out") + args);
   ASSERT_EQ(blender.exit_code, 0) << blender.output.substr(blender.output.size() > 4000 ? blender.output.size() - 4000 : 0);
 
-  auto bundle = ReadBundleFile(std::string(NATMO_SOURCE_DIR) + "/server/default_model/cmu-hmm-ensemble.natmo");
+  auto bundle = ReadBundleFile(natmo::testing::DefaultModelPath());
   ASSERT_TRUE(bundle.ok()) << bundle.status().ToString();
   auto ensemble = BuildEnsemble(*bundle, "default");
   ASSERT_TRUE(ensemble.ok());

@@ -22,7 +22,7 @@ namespace fs = std::filesystem;
 
 TEST(RealWorldFilesTest, EveryThirdPartyFileIsReadMappedScoredAndInspected) {
   NATMO_REQUIRE_SHARED_DATA("real-world/SOURCES.tsv");
-  auto bundle = ReadBundleFile(std::string(NATMO_SOURCE_DIR) + "/server/default_model/cmu-hmm-ensemble.natmo");
+  auto bundle = ReadBundleFile(natmo::testing::DefaultModelPath());
   ASSERT_TRUE(bundle.ok()) << bundle.status().ToString();
   auto ensemble = BuildEnsemble(*bundle, "default");
   ASSERT_TRUE(ensemble.ok());

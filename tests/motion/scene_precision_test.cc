@@ -95,7 +95,7 @@ class RealClipsTest : public ::testing::Test {
     const auto bn = FirstFiles(testing::SharedData("bandai-namco/dataset-1/data"), ".bvh", 20);
     clips.insert(clips.end(), bn.begin(), bn.end());
     ASSERT_EQ(clips.size(), 40u);
-    auto loaded = LoadEnsembleFile(std::string(NATMO_SOURCE_DIR) + "/server/default_model/cmu-hmm-ensemble.natmo");
+    auto loaded = LoadEnsembleFile(natmo::testing::DefaultModelPath());
     ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
     model = *loaded;
   }

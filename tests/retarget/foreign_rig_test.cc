@@ -26,7 +26,7 @@ const char* const kClips[] = {"cmu/07/07_04-walk.amc", "cmu/09/09_06-run.amc", "
                               "cmu/135/135_02.amc", "cmu/49/49_08_cartwheel.amc", "cmu/01/01_01.amc"};
 
 std::shared_ptr<const Ensemble> DefaultModel() {
-  static auto model = *LoadEnsembleFile(std::string(NATMO_SOURCE_DIR) + "/server/default_model/cmu-hmm-ensemble.natmo");
+  static auto model = *LoadEnsembleFile(natmo::testing::DefaultModelPath());
   return model;
 }
 

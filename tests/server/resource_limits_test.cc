@@ -26,7 +26,7 @@ using natmo::testing::RunCommand;
 using natmo::testing::ServerProcess;
 using natmo::testing::TempDir;
 
-const std::string kDefaultModel = std::string(NATMO_SOURCE_DIR) + "/server/default_model/cmu-hmm-ensemble.natmo";
+const std::string kDefaultModel = natmo::testing::DefaultModelPath();
 
 std::string Slurp(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
