@@ -464,12 +464,16 @@ std::string Retargeter::RefineRolls(const std::vector<std::vector<Quat>>& sample
   return out;
 }
 
-std::vector<Quat> Retargeter::TPose(const Skeleton& sk, const std::vector<const Motion*>& clips) const {
-  const int n = sk.num_joints();
-  // Which canonical segment frame each rig joint carries (a shared run: its first joint's).
-  std::vector<int> carries(n, -1);
+std::vector<int> Retargeter::CarriedSegments(int joints) const {
+  std::vector<int> carries(joints, -1);
   for (int c = 0; c < kNumCanonicalJoints; ++c)
     if (share_count_[c] > 0) carries[mapping_.source(c)] = c;
+  return carries;
+}
+
+std::vector<Quat> Retargeter::TPose(const Skeleton& sk, const std::vector<const Motion*>& clips) const {
+  const int n = sk.num_joints();
+  const std::vector<int> carries = CarriedSegments(n);
   std::vector<std::vector<Quat>> locals(n);
   for (const auto& [clip, f] : SpreadFrames(clips, 2000))
     for (int j = 0; j < n; ++j) locals[j].push_back(clip->rotation(f, j));
@@ -669,16 +673,12 @@ Result<Motion> Retargeter::ToRig(const std::vector<CanonicalFrame>& frames, cons
     return InvalidArgument(fmt::format("skeleton has {} joints; this retargeter was made for one of {}", sk.num_joints(),
                                        slot_of_.size()));
   const int n = sk.num_joints(), root = mapping_.root.joint;
-  // Which canonical joint's frame each rig joint carries: a shared run's last joint (the
-  // run's composite; Compose gives the last joint the rig joint's full frame).
-  std::vector<int> carries(n, -1), offset_of(n, -1);
-  for (int c = 0; c < kNumCanonicalJoints; ++c) {
-    const int k = share_count_[c];
-    if (k == 0) continue;
-    const auto at = std::find(kAxialChain.begin(), kAxialChain.end(), c);
-    carries[mapping_.source(c)] = k > 1 ? *(at + k - 1) : c;
-    offset_of[mapping_.source(c)] = c;
-  }
+  // Each rig joint's segment offset is its run's first joint's; the frame it must give is
+  // the run's last joint's (Compose gives that one the rig joint's full frame).
+  const std::vector<int> offset_of = CarriedSegments(n);
+  std::vector<int> frame_of(offset_of);
+  for (int& c : frame_of)
+    if (c >= 0 && share_count_[c] > 1) c = *(std::find(kAxialChain.begin(), kAxialChain.end(), c) + share_count_[c] - 1);
   Motion m;
   m.skeleton = sk;
   m.frame_rate = frame_rate;
@@ -699,7 +699,7 @@ Result<Motion> Retargeter::ToRig(const std::vector<CanonicalFrame>& frames, cons
       const int p = sk.joints[j].parent;
       const Quat parent = p < 0 ? Quat::Identity() : world[p];
       if (j == root) world[j] = body_.conjugate() * cf.root_rotation * root_offset_.conjugate();
-      else if (carries[j] >= 0) world[j] = body_.conjugate() * seg[carries[j]] * offset_[offset_of[j]].conjugate();
+      else if (frame_of[j] >= 0) world[j] = body_.conjugate() * seg[frame_of[j]] * offset_[offset_of[j]].conjugate();
       else world[j] = parent;
       world[j].normalize();
       m.rotation(static_cast<int>(f), j) = (parent.conjugate() * world[j]).normalized();

@@ -119,6 +119,9 @@ class Retargeter {
   // on average (`untwist`, for estimated rest poses), then the upper arms' and thighs'
   // rolls turned so the elbows and knees flex about the canonical hinges. Returns notes.
   std::string RefineRolls(const std::vector<std::vector<Eigen::Quaterniond>>& samples, bool untwist);
+  // For each of `joints` rig joints, the canonical joint whose segment offset it carries: a
+  // shared run's first joint (where Compose keeps the run's offset); -1 for none.
+  std::vector<int> CarriedSegments(int joints) const;
 
   JointMapping mapping_;
   std::array<bool, kNumCanonicalJoints> present_{};

@@ -593,8 +593,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   // Each calibration clip is scored once; only the summary depends on the calibration.
   std::vector<SequenceScore> sequences;
   std::vector<double> windows, tempos, smoothness;
-  std::vector<std::vector<double>> dips(plain->members().size());  // per member, over the clips
-  std::vector<std::vector<double>> member_dips;                      // per clip, per member
+  std::vector<std::vector<double>> member_dips;  // per clip, per member (+inf: member off)
   // Per calibration clip, each joint's worst window: the joints' spreads come from all
   // clips, then each clip's statistic from its own windows (no second pass).
   std::vector<CoordinationAccumulator::Worst> worst_windows;
@@ -607,8 +606,6 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
     sequences.push_back(s);
     const ClipScore summary = Summarize(*plain, std::move(s), clip.features.splits, {});
     windows.push_back(summary.window_score);
-    for (size_t i = 0; i < dips.size(); ++i)
-      if (std::isfinite(summary.member_dip[i])) dips[i].push_back(summary.member_dip[i]);
     member_dips.push_back(summary.member_dip);
     tempos.push_back(accumulated.tempo().Statistic());
     smoothness.push_back(accumulated.tempo().Smoothness());
@@ -645,7 +642,11 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   // Dips are in units of a member's window spread: a spread under a tenth of that, from a
   // handful of calibration clips, would make any clip's dip a verdict. A member no
   // calibration clip scored (inactive) keeps a neutral entry; it never dips.
-  for (const auto& d : dips) {
+  const size_t members = plain->members().size();
+  for (size_t i = 0; i < members; ++i) {
+    std::vector<double> d;
+    for (const auto& clip : member_dips)
+      if (std::isfinite(clip[i])) d.push_back(clip[i]);
     double dsd = 1.0;
     cal->add_dip_mean(d.empty() ? 0.0 : TrimmedMeanStd(d, 0.05, &dsd));
     cal->add_dip_stddev(d.empty() ? 1.0 : std::max(dsd, 0.1));
@@ -653,7 +654,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   // Then the clip statistic, the lowest member z, on the scale of the other tests: the
   // lowest of 26 z-scores sits near -2 on a natural clip, not 0.
   std::vector<double> lowest(calibration.size(), std::numeric_limits<double>::infinity());
-  for (size_t i = 0; i < dips.size(); ++i)
+  for (size_t i = 0; i < members; ++i)
     for (size_t k = 0; k < calibration.size(); ++k)
       if (std::isfinite(member_dips[k][i]))
         lowest[k] = std::min(lowest[k], (member_dips[k][i] - cal->dip_mean(static_cast<int>(i))) / cal->dip_stddev(static_cast<int>(i)));
