@@ -14,20 +14,11 @@ import tempfile
 
 SRC = sys.argv[1]
 SCRIPT = os.path.join(SRC, "scripts", "localization")
-sys.dont_write_bytecode = True
-import importlib.machinery  # noqa: E402
-import importlib.util  # noqa: E402
-loader = importlib.machinery.SourceFileLoader("localization", SCRIPT)
-spec = importlib.util.spec_from_loader("localization", loader)
-loc = importlib.util.module_from_spec(spec)
-loader.exec_module(loc)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from script_checks import Checks, load_script  # noqa: E402
 
-failures = []
-
-
-def check(cond, what):
-    if not cond:
-        failures.append(what)
+loc = load_script(SCRIPT, "localization")
+check = Checks()
 
 
 # Where the corruption is.
@@ -95,7 +86,4 @@ with tempfile.TemporaryDirectory() as d:
         check(c["joint_hit"] == 2 and c["joint_checked"] == 4, f"joint hits {c}")  # a and c
         check(c["time_hit"] == 3 and c["both_hit"] == 1, f"time hits {c}")  # a, b, f; both: a
 
-for f in failures:
-    print("FAIL:", f)
-print(f"localization: {len(failures)} failure(s)")
-sys.exit(1 if failures else 0)
+check.exit("localization")

@@ -18,21 +18,11 @@ if not os.path.isdir(DATA):
     print(f"SKIPPED: shared data {DATA} is absent")
     sys.exit(77)
 
-sys.dont_write_bytecode = True
-import importlib.machinery  # noqa: E402
-import importlib.util  # noqa: E402
-loader = importlib.machinery.SourceFileLoader("testset2", os.path.join(SRC, "scripts", "testset2"))
-spec = importlib.util.spec_from_loader("testset2", loader)
-ts2 = importlib.util.module_from_spec(spec)
-loader.exec_module(ts2)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from script_checks import Checks, load_script  # noqa: E402
 
-failures = []
-
-
-def check(ok, what):
-    if not ok:
-        failures.append(what)
-        print("FAIL:", what)
+ts2 = load_script(os.path.join(SRC, "scripts", "testset2"), "testset2")
+check = Checks()
 
 
 sources = [os.path.join(DATA, f) for f in ("dataset-1_walk_normal_001.bvh", "dataset-1_run_normal_001.bvh",
@@ -98,5 +88,4 @@ with tempfile.TemporaryDirectory() as out:
     if "natural" in by and "unnatural" in by:
         check(np.median(by["unnatural"]) < np.median(by["natural"]),
               f"median unnatural {np.median(by['unnatural']):.2f} not below natural {np.median(by['natural']):.2f}")
-print(f"testset2: {len(rows)} clips checked, {len(failures)} failure(s)")
-sys.exit(1 if failures else 0)
+check.exit(f"testset2: {len(rows)} clips checked")
