@@ -36,6 +36,7 @@ add_library(natmo_runtime
   features/groups.cc
   features/tempo.cc
   features/coordination.cc
+  features/burst.cc
   models/model.cc
   models/gaussian.cc
   models/param_checks.cc

@@ -148,6 +148,11 @@ void FillResponse(const Ensemble& e, const ClipScore& s, const v1::ScoreOptions&
   out->set_dip_z(s.dip_z);
   if (s.dip_member >= 0) out->set_dip_member(e.members()[s.dip_member].name);
   out->set_dip_frame(s.dip_frame);
+  out->set_burst(s.burst);
+  out->set_burst_z(s.burst_z);
+  out->set_splice_z(s.splice_z);
+  out->set_burst_frame(s.burst_frame);
+  if (s.burst_joint >= 0) out->set_burst_joint(std::string(CanonicalJointName(s.burst_joint)));
   out->set_threshold(e.info().threshold);
   out->set_natural(s.natural(e));
   out->set_worst_member(s.sequence.worst_member >= 0 ? e.members()[s.sequence.worst_member].name : "");

@@ -63,6 +63,10 @@ void PrintScoreTable(const std::string& file, const v1::ScoreSequenceResponse& r
   if (!r.dip_member().empty())
     fmt::print("  deepest dip {} at {:.2f} s (frame {}), z {:.2f}\n", r.dip_member(), r.dip_frame() / 30.0, r.dip_frame(),
                r.dip_z());
+  // Where most of the body snaps at once (the splice test; z of the burst and of it joined with the dip).
+  if (!r.burst_joint().empty())
+    fmt::print("  largest burst at {:.2f} s (frame {}, most in {}), burst z {:.2f}, splice z {:.2f}\n", r.burst_frame() / 30.0,
+               r.burst_frame(), r.burst_joint(), r.burst_z(), r.splice_z());
   if (r.flagged_size()) {
     fmt::print("  flagged:");
     for (const auto& f : r.flagged()) fmt::print(" {}", f);

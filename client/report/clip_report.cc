@@ -237,6 +237,9 @@ json ScoreJson(const v1::ScoreSequenceResponse& r) {
           {"smoothness_z", r.smoothness_z()},
           {"dip_z", r.dip_z()},           {"dip_member", r.dip_member()},
           {"dip_frame", r.dip_frame()},
+          {"burst", r.burst()},           {"burst_z", r.burst_z()},
+          {"splice_z", r.splice_z()},     {"burst_joint", r.burst_joint()},
+          {"burst_frame", r.burst_frame()},
           {"flagged", flagged},           {"members", members},
           {"warnings", warnings}};
 }

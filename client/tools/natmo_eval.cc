@@ -87,8 +87,9 @@ struct ClipResult {
   bool ok = false;
   std::string error;
   double score = 0, sequence = 0, window_z = 0, tempo_z = 0, coordination_z = 0, smoothness_z = 0, dip_z = 0;
-  std::string dip_member;
-  int dip_frame = -1;
+  double burst_z = 0, splice_z = 0;
+  std::string dip_member, burst_joint;
+  int dip_frame = -1, burst_frame = -1;
   std::string coordination_joint;
   int coordination_frame = -1;
   std::vector<double> members;
@@ -170,7 +171,7 @@ int main(int argc, char** argv) {
   report["categories"] = categories;
   nlohmann::json methods = nlohmann::json::array();
   std::ofstream csv(fs::path(out) / "scores.csv");
-  csv << "method,path,label,category,score,sequence_score,window_z,tempo_z,coordination_z,smoothness_z,dip_z,coordination_joint,coordination_frame,dip_member,dip_frame,natural_at_eer,flagged\n";
+  csv << "method,path,label,category,score,sequence_score,window_z,tempo_z,coordination_z,smoothness_z,dip_z,burst_z,splice_z,coordination_joint,coordination_frame,dip_member,dip_frame,burst_joint,burst_frame,natural_at_eer,flagged\n";
   nlohmann::json clips_json = nlohmann::json::array();
 
   for (const auto& model_path : models) {
@@ -203,6 +204,10 @@ int main(int argc, char** argv) {
           r.dip_z = s->dip_z;
           if (s->dip_member >= 0) r.dip_member = ens.members()[s->dip_member].name;
           r.dip_frame = s->dip_frame;
+          r.burst_z = s->burst_z;
+          r.splice_z = s->splice_z;
+          if (s->burst_joint >= 0) r.burst_joint = std::string(natmo::CanonicalJointName(s->burst_joint));
+          r.burst_frame = s->burst_frame;
           if (s->coordination_joint >= 0) r.coordination_joint = std::string(natmo::CanonicalJointName(s->coordination_joint));
           r.coordination_frame = s->coordination_frame;
           for (const auto& ms : s->sequence.members) r.members.push_back(ms.normalized);
@@ -319,11 +324,12 @@ int main(int argc, char** argv) {
         const size_t i = index[k];
         std::string flagged;
         for (const auto& f : results[i].flagged) flagged += (flagged.empty() ? "" : ";") + f;
-        csv << fmt::format("{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{},{},{},{},{},{}\n", name,
-                           entries[i].path, entries[i].natural ? "natural" : "unnatural", entries[i].category, scores[k],
-                           results[i].sequence, results[i].window_z, results[i].tempo_z, results[i].coordination_z,
-                           results[i].smoothness_z, results[i].dip_z, results[i].coordination_joint,
-                           results[i].coordination_frame, results[i].dip_member, results[i].dip_frame,
+        csv << fmt::format("{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{},{},{},{},{},{},{},{}\n",
+                           name, entries[i].path, entries[i].natural ? "natural" : "unnatural", entries[i].category,
+                           scores[k], results[i].sequence, results[i].window_z, results[i].tempo_z,
+                           results[i].coordination_z, results[i].smoothness_z, results[i].dip_z, results[i].burst_z,
+                           results[i].splice_z, results[i].coordination_joint, results[i].coordination_frame,
+                           results[i].dip_member, results[i].dip_frame, results[i].burst_joint, results[i].burst_frame,
                            scores[k] >= roc.eer_threshold ? 1 : 0, variant == 0 ? flagged : "");
         if (variant == 0)
           clips_json.push_back({{"method", name}, {"path", entries[i].path}, {"label", entries[i].natural ? "natural" : "unnatural"},
@@ -332,6 +338,8 @@ int main(int argc, char** argv) {
                                 {"tempo_z", results[i].tempo_z}, {"coordination_z", results[i].coordination_z},
                                 {"smoothness_z", results[i].smoothness_z}, {"dip_z", results[i].dip_z},
                                 {"dip_member", results[i].dip_member}, {"dip_frame", results[i].dip_frame},
+                                {"burst_z", results[i].burst_z}, {"splice_z", results[i].splice_z},
+                                {"burst_joint", results[i].burst_joint}, {"burst_frame", results[i].burst_frame},
                                 {"worst_frame", results[i].worst_frame},
                                 {"worst_frame_member", results[i].worst_frame_member},
                                 {"coordination_joint", results[i].coordination_joint},

@@ -128,7 +128,7 @@ int main(int argc, char** argv) {
   std::string recalibrated;
   CLI::App* recalibrate = app.add_subcommand(
       "recalibrate", "The same members with this natmo's clip statistics (window, tempo, coordination, smoothness, "
-                     "dip) and threshold, recalibrated on the data the model was trained on: older model files "
+                     "dip, splice) and threshold, recalibrated on the data the model was trained on: older model files "
                      "gain the tests added since, without refitting");
   recalibrate->add_option("model", recalibrated, "Model file trained on --data")->required();
   CLI11_PARSE(app, argc, argv);

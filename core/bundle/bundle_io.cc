@@ -333,6 +333,14 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
       cal.dip_mean.assign(c.dip_mean().begin(), c.dip_mean().end());
       cal.dip_stddev.assign(c.dip_stddev().begin(), c.dip_stddev().end());
     }
+    if (c.burst_stddev() != 0) {
+      if (!(c.burst_stddev() > 0) || !std::isfinite(c.burst_stddev()) || !std::isfinite(c.burst_mean()))
+        return DataLoss(source + ": burst calibration statistics are invalid");
+      if (!cal.dip()) return DataLoss(source + ": burst calibration without the dip test's (the splice test needs both)");
+      cal.burst = true;
+      cal.burst_mean = c.burst_mean();
+      cal.burst_stddev = c.burst_stddev();
+    }
     if (c.has_tempo_model()) {
       TempoModel& t = info.calibration.tempo;
       NATMO_ASSIGN_OR_RETURN(t.centroids, FromProto(c.tempo_model().centroids(), source + ": tempo model centroids"));

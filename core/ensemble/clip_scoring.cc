@@ -40,6 +40,7 @@ ClipStatistics ClipStatisticsAccumulator::Get() const {
   s.tempo = tempo_.Statistic();
   s.smoothness = tempo_.Smoothness();
   s.coordination = coordination_.Statistic(&s.coordination_joint, &s.coordination_frame);
+  s.burst = burst_.Get();
   return s;
 }
 
@@ -110,6 +111,7 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
   out.coordination_joint = stats.coordination_joint;
   out.coordination_frame = stats.coordination_frame;
   out.smoothness = stats.smoothness;
+  out.burst = stats.burst.statistic;
   out.score = sequence.score;
   const Calibration& cal = ensemble.info().calibration;
   out.frame_threshold = ensemble.info().threshold;
@@ -141,19 +143,29 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
       } else {
         out.dip_z = 0.0;  // every member off
       }
+      if (cal.burst) {
+        out.burst_z = -(stats.burst.statistic - cal.burst_mean) / cal.burst_stddev;
+        out.splice_z = (out.burst_z + out.dip_z) / std::sqrt(2.0);
+        out.burst_frame = stats.burst.frame;
+        out.burst_joint = stats.burst.joint;
+      }
     }
-    out.score = std::min({out.score, out.window_z, out.tempo_z, out.coordination_z, out.smoothness_z, out.dip_z});
+    out.score = std::min(
+        {out.score, out.window_z, out.tempo_z, out.coordination_z, out.smoothness_z, out.dip_z, out.splice_z});
     // A member that dips is localized like one whose sequence score is low.
     if (out.dip_member >= 0 && out.dip_z < ensemble.info().threshold &&
         std::find(out.flagged.begin(), out.flagged.end(), out.dip_member) == out.flagged.end())
       out.flagged.push_back(out.dip_member);
-    // A joint out of coordination is localized like a member: its joint group is flagged.
-    if (out.coordination_z < ensemble.info().threshold && out.coordination_joint >= 0) {
+    // A joint out of coordination, or the joint that bursts most in a splice, is localized
+    // like a member: its joint group is flagged.
+    const auto flag_joint = [&](int joint) {
       for (int i = 0; i < static_cast<int>(members.size()); ++i)
-        if (members[i].active && members[i].group_id == out.coordination_joint &&  // groups 0..17: the joints
+        if (members[i].active && members[i].group_id == joint &&  // groups 0..17: the joints
             std::find(out.flagged.begin(), out.flagged.end(), i) == out.flagged.end())
           out.flagged.push_back(i);
-    }
+    };
+    if (out.coordination_z < ensemble.info().threshold && out.coordination_joint >= 0) flag_joint(out.coordination_joint);
+    if (out.splice_z < ensemble.info().threshold && out.burst_joint >= 0) flag_joint(out.burst_joint);
   }
   out.sequence = std::move(sequence);
   out.splits = std::move(splits);
@@ -237,9 +249,10 @@ std::unique_ptr<Ensemble> ForAbsentJoints(const Ensemble& ensemble, const std::a
   info.calibration.tempo = TempoModel();
   info.calibration.coordination = CoordinationModel();
   info.calibration.smoothness = false;
+  info.calibration.burst = false;
   if (warnings)
     warnings->push_back("the rig has no " + absent + ": members off (" + (off.empty() ? "none" : off) +
-                        "), and the tempo, smoothness and coordination statistics, which read every joint");
+                        "), and the tempo, smoothness, coordination and burst statistics, which read every joint");
   return std::make_unique<Ensemble>(std::move(info), ensemble.profile(), std::move(members));
 }
 

@@ -15,6 +15,7 @@
 #include "core/common/status.h"
 #include "core/ensemble/ensemble.h"
 #include "core/features/features.h"
+#include "core/features/burst.h"
 #include "core/features/tempo.h"
 #include "core/motion/motion.h"
 
@@ -22,7 +23,7 @@ namespace natmo {
 
 struct ClipScore {
   // The verdict's score: min(sequence, window_z, tempo_z, coordination_z, smoothness_z,
-  // dip_z) when the ensemble is calibrated, else the paper's sequence score.
+  // dip_z, splice_z) when the ensemble is calibrated, else the paper's sequence score.
   double score = 0.0;
   double window_z = 0.0;              // window_score as a z-score of training clips (calibrated only)
   double tempo = 0.0;                 // TempoAccumulator statistic (0 without a tempo model)
@@ -45,6 +46,17 @@ struct ClipScore {
   double dip_z = 0.0;
   int dip_member = -1;
   int dip_frame = -1;
+  // The splice test. burst is BurstAccumulator's statistic (how much of the body
+  // accelerates at once, against the clip's own levels), burst_z its z-score against the
+  // calibration clips; splice_z = (burst_z + dip_z) / sqrt(2) joins the verdict: a burst the
+  // models also find unlikely. Alone, a kick's or a landing's burst would read as a splice
+  // (the CMU test set's natural martial arts), and a dip as one too often on a performer
+  // the models know less. burst_frame and burst_joint say where (models with the test only).
+  double burst = 0.0;
+  double burst_z = 0.0;
+  double splice_z = 0.0;
+  int burst_frame = -1;
+  int burst_joint = -1;
   SequenceScore sequence;             // the paper's min rule (sequence.score), per member, per frame
   Eigen::MatrixXd windowed;           // T x members trailing-window normalized scores
   std::vector<double> frame_score;    // per frame: min over members of `windowed`
@@ -173,6 +185,7 @@ struct ClipStatistics {
   int coordination_joint = -1;
   int coordination_frame = -1;
   double smoothness = 0.0;
+  Burst burst;
 };
 class ClipStatisticsAccumulator {
  public:
@@ -186,16 +199,25 @@ class ClipStatisticsAccumulator {
     const int k = clusters_->empty() ? 0 : clusters_->Nearest(row);
     tempo_.Add(row, k);
     coordination_.Add(row, k);
+    burst_.Add(row);
   }
   void Add(const FeatureSequence& seq);
   ClipStatistics Get() const;
   const TempoAccumulator& tempo() const { return tempo_; }
   const CoordinationAccumulator& coordination() const { return coordination_; }
+  const BurstAccumulator& burst() const { return burst_; }
+  // What the clip statistics keep for every frame (the medians need them), in bytes, and
+  // what the next frame adds.
+  size_t history_bytes() const { return coordination_.history_bytes() + burst_.history_bytes(); }
+  size_t history_next_frame_bytes() const {
+    return coordination_.history_next_frame_bytes() + burst_.history_next_frame_bytes();
+  }
 
  private:
   const TempoModel* clusters_;
   TempoAccumulator tempo_;
   CoordinationAccumulator coordination_;
+  BurstAccumulator burst_;
 };
 
 // Derives the per-frame, running, flagged and combined parts from a SequenceScore (with
@@ -235,10 +257,11 @@ class StreamScorer {
   Result<ClipScore> Summary() const;
   int frames_scored() const { return scored_; }
   const Ensemble& ensemble() const { return *ensemble_; }
-  // What the stream keeps for every frame until its summary (the coordination residuals,
-  // which the clip's median needs), in bytes, and what its next 30 Hz frame adds.
-  size_t history_bytes() const { return stats_.coordination().history_bytes(); }
-  size_t history_next_frame_bytes() const { return stats_.coordination().history_next_frame_bytes(); }
+  // What the stream keeps for every frame until its summary (the coordination residuals
+  // and joint accelerations, which the clip's medians need), in bytes, and what its next
+  // 30 Hz frame adds.
+  size_t history_bytes() const { return stats_.history_bytes(); }
+  size_t history_next_frame_bytes() const { return stats_.history_next_frame_bytes(); }
 
  private:
   friend class StreamBatch;

@@ -58,6 +58,10 @@ struct Calibration {
   std::vector<double> dip_mean, dip_stddev;
   double dip_clip_mean = 0.0, dip_clip_stddev = 1.0;
   bool dip() const { return !dip_mean.empty(); }
+  // The splice test (ClipScore::splice_z): the calibration clips' burst statistic, trimmed
+  // mean and spread. Needs the dip test. Off in files before it.
+  bool burst = false;
+  double burst_mean = 0.0, burst_stddev = 1.0;
 };
 
 struct EnsembleInfo {

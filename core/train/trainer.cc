@@ -593,6 +593,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   // Each calibration clip is scored once; only the summary depends on the calibration.
   std::vector<SequenceScore> sequences;
   std::vector<double> windows, tempos, smoothness;
+  std::vector<Burst> bursts;
   std::vector<std::vector<double>> member_dips;  // per clip, per member (+inf: member off)
   // Per calibration clip, each joint's worst window: the joints' spreads come from all
   // clips, then each clip's statistic from its own windows (no second pass).
@@ -609,6 +610,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
     member_dips.push_back(summary.member_dip);
     tempos.push_back(accumulated.tempo().Statistic());
     smoothness.push_back(accumulated.tempo().Smoothness());
+    bursts.push_back(accumulated.burst().Get());
   }
   for (size_t j = 0; j < joints.size(); ++j) {
     std::vector<double> offsets, energies;
@@ -625,6 +627,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   for (size_t i = 0; i < calibration.size(); ++i) {
     stats[i].tempo = tempos[i];
     stats[i].smoothness = smoothness[i];
+    stats[i].burst = bursts[i];
     if (coordination.empty() || worst_windows[i].offset.empty()) continue;
     int slot = -1;
     stats[i].coordination = coordination.ClipStatistic(worst_windows[i], &slot, &stats[i].coordination_frame);
@@ -662,6 +665,13 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   double csd_dip = 1.0;
   cal->set_dip_clip_mean(lowest.empty() ? 0.0 : TrimmedMeanStd(lowest, 0.05, &csd_dip));
   cal->set_dip_clip_stddev(lowest.empty() ? 1.0 : std::max(csd_dip, 0.1));
+  // A share of joints: a spread under 0.05 (one joint in 18 is 0.056) would make one more
+  // joint over its level a verdict.
+  std::vector<double> burst_statistics;
+  for (const Burst& b : bursts) burst_statistics.push_back(b.statistic);
+  double bsd = 0;
+  cal->set_burst_mean(TrimmedMeanStd(burst_statistics, 0.05, &bsd));
+  cal->set_burst_stddev(std::max(bsd, 0.05));
   TempoModelToProto(tempo_model, cal->mutable_tempo_model());
   if (!coordination.empty()) {
     cal->set_coordination_mean(TrimmedMeanStd(coordinations, 0.05, &csd));

@@ -14,6 +14,7 @@
 #include "core/features/groups.h"
 #include "core/train/trainer.h"
 #include "tests/fixtures.h"
+#include "tests/tiny_models.h"
 
 namespace natmo {
 namespace {
@@ -28,12 +29,7 @@ class DipTest : public ::testing::Test {
     auto d = LoadTrainingData({natmo::testing::WriteSyntheticClips(dir_, "t", 6, 150, 5)}, LoadOptions{});
     ASSERT_TRUE(d.ok()) << d.status().ToString();
     data_ = std::move(d).value();
-    TrainOptions o;
-    o.method = "hmm";
-    o.states = 4;
-    o.fit.max_iterations = 3;
-    o.version = 1;
-    auto b = TrainBundle(data_, o);
+    auto b = natmo::testing::TrainSmallHmmEnsemble(data_);
     ASSERT_TRUE(b.ok()) << b.status().ToString();
     bundle_ = std::move(b).value();
     auto e = BuildEnsemble(bundle_, "dip");
@@ -133,6 +129,8 @@ TEST_F(DipTest, FilesFromBeforeItScoreAsTheyDid) {
   old.mutable_calibration()->clear_dip_stddev();
   old.mutable_calibration()->clear_dip_clip_mean();
   old.mutable_calibration()->clear_dip_clip_stddev();
+  old.mutable_calibration()->clear_burst_mean();  // the splice test came after, and needs the dip
+  old.mutable_calibration()->clear_burst_stddev();
   auto e = BuildEnsemble(old, "old.natmo");
   ASSERT_TRUE(e.ok()) << e.status().ToString();
   EXPECT_FALSE((*e)->info().calibration.dip());

@@ -218,6 +218,11 @@ TEST(StreamSummaryTest, EqualsOfflineScoreWithoutPerFrameHistory) {
   ExpectNear(streamed->dip_z, offline->dip_z);
   EXPECT_EQ(streamed->dip_member, offline->dip_member);
   EXPECT_EQ(streamed->dip_frame, offline->dip_frame);
+  ASSERT_TRUE(ensemble->info().calibration.burst);
+  ExpectNear(streamed->burst, offline->burst);
+  ExpectNear(streamed->splice_z, offline->splice_z);
+  EXPECT_EQ(streamed->burst_frame, offline->burst_frame);
+  EXPECT_EQ(streamed->burst_joint, offline->burst_joint);
   ASSERT_EQ(streamed->member_dip.size(), offline->member_dip.size());
   for (size_t i = 0; i < offline->member_dip.size(); ++i) ExpectNear(streamed->member_dip[i], offline->member_dip[i]);
   ExpectNear(streamed->score, offline->score);

@@ -326,7 +326,7 @@ TEST_F(ServerTest, StreamProtocolErrors) {
   EXPECT_EQ((*first)->Finish().code(), StatusCode::kInvalidArgument);  // no frames at all
 }
 
-// Every open stream keeps its frames' coordination residuals until its summary, and all
+// Every open stream keeps its frames' coordination residuals and joint accelerations until its summary, and all
 // of them share one budget (--max-stream-history-mb): the stream that finds it full fails
 // with RESOURCE_EXHAUSTED naming the flag, the daemon keeps serving, and the memory of a
 // stream that has ended counts as free again.
@@ -353,23 +353,24 @@ TEST_F(ServerTest, StreamHistoriesShareOneBudget) {
     while ((*stream)->Read(&resp)) answers += resp.has_frame();
     return {answers, (*stream)->Finish()};
   };
-  // 18 joints x 4 floats a frame in chunks of 256 frames (73,728 B): 14 chunks fit in
-  // 1 MiB, 3,584 frames, and the frame that needs the 15th is refused.
+  // A frame keeps 18 joints x 4 floats of coordination residuals and 18 floats of joint
+  // accelerations (the burst statistic), each in chunks of 256 frames (73,728 + 18,432 B):
+  // 11 of each fit in 1 MiB, 2,816 frames, and the frame that needs the 12th is refused.
   const auto [answers, status] = run(frames->size());
   EXPECT_EQ(status.code(), StatusCode::kResourceExhausted) << status.ToString();
   EXPECT_NE(status.message().find("--max-stream-history-mb"), std::string::npos) << status.message();
-  EXPECT_EQ(answers, 3584);
+  EXPECT_EQ(answers, 2816);
   // That stream has ended: its history is freed (once the server has let the call go,
-  // which may be a moment after the client saw its status), and a stream of 3,000
+  // which may be a moment after the client saw its status), and a stream of 2,500
   // frames is scored in full.
   std::pair<int, Status> after{0, Status::Ok()};
   for (int attempt = 0; attempt < 50; ++attempt) {
-    after = run(3000);
+    after = run(2500);
     if (after.second.code() != StatusCode::kResourceExhausted) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   EXPECT_TRUE(after.second.ok()) << after.second.ToString();
-  EXPECT_EQ(after.first, 3000);
+  EXPECT_EQ(after.first, 2500);
   // Both streams' shares given back (the gauge falls to 0 once the server lets them go).
   double held = -1;
   for (int attempt = 0; attempt < 50 && held != 0; ++attempt) {
@@ -377,7 +378,7 @@ TEST_F(ServerTest, StreamHistoriesShareOneBudget) {
     held = server.Metric("natmo_stream_history_bytes");
   }
   EXPECT_EQ(held, 0.0);
-  // While a stream is open, the gauge holds its whole chunks: 100 frames, one chunk.
+  // While a stream is open, the gauge holds its whole chunks: 100 frames, one of each.
   v1::StreamStart start;
   start.set_frame_rate(30);
   auto open = c->OpenStream(start);
@@ -385,7 +386,7 @@ TEST_F(ServerTest, StreamHistoriesShareOneBudget) {
   for (size_t i = 0; i < 100; ++i) ASSERT_TRUE((*open)->Send((*frames)[i]));
   v1::StreamScoreResponse resp;
   for (int i = 0; i < 99; ++i) ASSERT_TRUE((*open)->Read(&resp));  // frame 99 waits for frame 100
-  EXPECT_EQ(server.Metric("natmo_stream_history_bytes"), 73728.0);
+  EXPECT_EQ(server.Metric("natmo_stream_history_bytes"), 73728.0 + 18432.0);
   (*open)->CloseSend();
   while ((*open)->Read(&resp)) {
   }

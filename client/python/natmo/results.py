@@ -75,6 +75,10 @@ class ScoreResult:
     dip_z: float
     dip_member: str
     dip_frame: int
+    burst_z: float
+    splice_z: float
+    burst_joint: str
+    burst_frame: int
     raw: pb.ScoreSequenceResponse = field(repr=False)
 
     @property
@@ -166,7 +170,8 @@ def score_result(r: pb.ScoreSequenceResponse) -> ScoreResult:
         warnings=list(r.warnings), sequence_score=r.sequence_score, window_score=r.window_score,
         window_frames=r.window_frames, tempo_z=r.tempo_z, coordination_z=r.coordination_z,
         coordination_joint=r.coordination_joint, coordination_frame=r.coordination_frame,
-        smoothness_z=r.smoothness_z, dip_z=r.dip_z, dip_member=r.dip_member, dip_frame=r.dip_frame, raw=r)
+        smoothness_z=r.smoothness_z, dip_z=r.dip_z, dip_member=r.dip_member, dip_frame=r.dip_frame,
+        burst_z=r.burst_z, splice_z=r.splice_z, burst_joint=r.burst_joint, burst_frame=r.burst_frame, raw=r)
 
 
 def frame_result(f: pb.FrameScore) -> FrameResult:

@@ -53,6 +53,8 @@
     ', windowed minimum ' + fmt(R.window_score) + ' (z ' + fmt(R.window_z) + '), tempo z ' + fmt(R.tempo_z) +
     ', smoothness z ' + fmt(R.smoothness_z) +
     (R.dip_member ? ', dip z ' + fmt(R.dip_z) + ' (' + R.dip_member + ' at ' + fmt(R.dip_frame / 30) + ' s)' : '') +
+    (R.burst_joint ? ', splice z ' + fmt(R.splice_z) + ' (burst z ' + fmt(R.burst_z) + ', ' + R.burst_joint + ' at ' +
+                     fmt(R.burst_frame / 30) + ' s)' : '') +
     ', coordination z ' + fmt(R.coordination_z) +
     (R.coordination_joint ? ' (' + R.coordination_joint + ' from ' + fmt(R.coordination_frame / 30) + ' s)' : '') +
     '; worst member ' + R.worst_member + '; ' + T + ' frames at ' + D.fps + ' Hz';

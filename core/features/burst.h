@@ -1,0 +1,55 @@
+// The burst statistic: a snap between poses makes most of the body accelerate at once.
+// Per 30 Hz frame, each canonical joint's angular acceleration (the change of its
+// frame-to-frame rotation step, rad/s^2) is compared with that joint's own typical level in
+// the same clip (median + kFloor); the frame's share is the fraction of joints above
+// kRatio times it. The clip statistic is the largest share less the median share. A
+// splice blended over a few frames, a pop or a whole-body glitch lifts one frame's share
+// towards 1; a performer or activity unlike the training data does not, because every
+// joint is measured against the clip itself (no model). Natural motion has such frames
+// too (a landing, a kick), so the ensemble does not judge on it alone: ClipScore::splice_z
+// joins it with the dip test, which asks whether the models found the same clip unlikely
+// somewhere (docs/DESIGN.md, "splice").
+//
+// Forward steps between successive rotations, not the features' central velocities: the
+// central difference spreads a one-frame change over two frames and halves it (on the
+// second judge's bad transitions, cross-generator AUC gain 0.008 against 0.018).
+#pragma once
+
+#include <array>
+
+#include "core/common/chunked_rows.h"
+#include "core/features/features.h"
+
+namespace natmo {
+
+struct Burst {
+  double statistic = 0.0;  // max share - median share; 0 before three frames
+  int frame = -1;          // 30 Hz frame of the largest share (where the acceleration is centred)
+  int joint = -1;          // canonical joint most above its own level there
+};
+
+class BurstAccumulator {
+ public:
+  static constexpr double kRatio = 4.0;   // a joint bursts above 4x its typical acceleration
+  static constexpr double kFloor = 3.0;   // rad/s^2 added to the median: still joints do not burst on noise
+  explicit BurstAccumulator(double frame_rate = kFeatureRate) : rate_(frame_rate), accelerations_(kNumCanonicalJoints) {}
+  // Feature rows in frame order (pieces concatenated in time).
+  void Add(const FeatureRow& row);
+  void Add(const FeatureSequence& seq);
+  // O(frames x joints) per call: the medians need every frame.
+  Burst Get() const;
+  // The acceleration history's memory (one float per joint and frame, a chunk at a time),
+  // and what the next frame adds to it.
+  size_t history_bytes() const { return accelerations_.allocated_bytes(); }
+  size_t history_next_frame_bytes() const { return accelerations_.next_append_bytes(); }
+
+ private:
+  double rate_;
+  int seen_ = 0;
+  std::array<Eigen::Quaterniond, kNumCanonicalJoints> previous_rotation_;
+  std::array<Eigen::Vector3d, kNumCanonicalJoints> previous_step_;
+  // frames x joints |acceleration|, rad/s^2; row r is centred on frame r + 1.
+  ChunkedRows<float> accelerations_;
+};
+
+}  // namespace natmo

@@ -1,0 +1,141 @@
+// The splice test (ClipScore::splice_z, core/ensemble/clip_scoring.h) on synthetic walks
+// the test writes: the trainer calibrates the burst statistic; a walk cut into another walk
+// falls under the threshold by it, at the cut; model files carry it and refuse a torn one;
+// files from before it score as they did; a rig without every joint turns it off.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/bundle/bundle_io.h"
+#include "core/ensemble/clip_scoring.h"
+#include "core/train/trainer.h"
+#include "tests/fixtures.h"
+#include "tests/tiny_models.h"
+
+namespace natmo {
+namespace {
+
+using natmo::testing::CanonicalFramesOf;
+using natmo::testing::SyntheticWalk;
+using natmo::testing::TempDir;
+
+class SpliceTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir();
+    auto d = LoadTrainingData({natmo::testing::WriteSyntheticClips(*dir_, "t", 6, 150, 5)}, LoadOptions{});
+    ASSERT_TRUE(d.ok()) << d.status().ToString();
+    auto b = natmo::testing::TrainSmallHmmEnsemble(*d);
+    ASSERT_TRUE(b.ok()) << b.status().ToString();
+    bundle_ = new v1::ModelBundle(std::move(b).value());
+  }
+  static void TearDownTestSuite() {
+    delete bundle_;
+    delete dir_;
+  }
+  static std::shared_ptr<const Ensemble> Build(const v1::ModelBundle& b) {
+    auto e = BuildEnsemble(b, "splice");
+    EXPECT_TRUE(e.ok()) << e.status().ToString();
+    return e.ok() ? *e : nullptr;
+  }
+  static ClipScore Score(const Ensemble& e, const std::vector<CanonicalFrame>& frames) {
+    auto s = ScoreCanonicalFrames(e, frames);
+    EXPECT_TRUE(s.ok()) << s.status().ToString();
+    return s.ok() ? *s : ClipScore{};
+  }
+  // Two of the training walks (seeds 5 and 6, as WriteSyntheticClips wrote them), the first
+  // cut into the second at frame `at`: motion the model knows on both sides of the cut.
+  static std::vector<CanonicalFrame> Walk() { return CanonicalFramesOf(SyntheticWalk(5, 150)); }
+  static std::vector<CanonicalFrame> Spliced(int at) {
+    auto a = Walk();
+    const auto b = CanonicalFramesOf(SyntheticWalk(6, 157));
+    std::copy(b.begin() + at, b.begin() + static_cast<std::ptrdiff_t>(a.size()), a.begin() + at);
+    return a;
+  }
+  static TempDir* dir_;
+  static v1::ModelBundle* bundle_;
+};
+TempDir* SpliceTest::dir_ = nullptr;
+v1::ModelBundle* SpliceTest::bundle_ = nullptr;
+
+TEST_F(SpliceTest, ACutBetweenWalksFallsUnderTheThresholdAtTheCut) {
+  const auto e = Build(*bundle_);
+  ASSERT_TRUE(e);
+  const Calibration& cal = e->info().calibration;
+  ASSERT_TRUE(cal.burst);
+  EXPECT_GE(cal.burst_stddev, 0.05);
+  const ClipScore clean = Score(*e, Walk());
+  const ClipScore cut = Score(*e, Spliced(80));
+  std::printf("splice z: walk %.2f (burst z %.2f, dip z %.2f), cut %.2f (burst z %.2f, dip z %.2f); threshold %.2f\n",
+              clean.splice_z, clean.burst_z, clean.dip_z, cut.splice_z, cut.burst_z, cut.dip_z, e->info().threshold);
+  EXPECT_GT(clean.splice_z, e->info().threshold);
+  EXPECT_LT(cut.splice_z, e->info().threshold);
+  EXPECT_LT(cut.burst_z, clean.burst_z - 3.0);
+  EXPECT_DOUBLE_EQ(cut.splice_z, (cut.burst_z + cut.dip_z) / std::sqrt(2.0));
+  EXPECT_LE(cut.score, cut.splice_z);
+  EXPECT_GE(cut.burst_frame, 78);
+  EXPECT_LE(cut.burst_frame, 81);
+  // The bursting joint's member is named among the flagged.
+  ASSERT_GE(cut.burst_joint, 0);
+  const bool named = std::any_of(cut.flagged.begin(), cut.flagged.end(),
+                                 [&](int i) { return e->members()[i].group_id == cut.burst_joint; });
+  EXPECT_TRUE(named);
+}
+
+TEST_F(SpliceTest, ModelFilesCarryItAndRefuseATornOne) {
+  const std::string path = dir_->File("splice.natmo");
+  ASSERT_TRUE(WriteBundleFile(*bundle_, path).ok());
+  auto read = LoadEnsembleFile(path);
+  ASSERT_TRUE(read.ok()) << read.status().ToString();
+  EXPECT_EQ((*read)->info().calibration.burst_mean, bundle_->calibration().burst_mean());
+  EXPECT_EQ((*read)->info().calibration.burst_stddev, bundle_->calibration().burst_stddev());
+
+  v1::ModelBundle negative = *bundle_;
+  negative.mutable_calibration()->set_burst_stddev(-0.5);
+  auto e = BuildEnsemble(negative, "negative.natmo");
+  ASSERT_FALSE(e.ok());
+  EXPECT_EQ(e.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(e.status().message().find("negative.natmo: burst calibration statistics are invalid"), std::string::npos)
+      << e.status().message();
+  v1::ModelBundle no_dip = *bundle_;
+  no_dip.mutable_calibration()->clear_dip_mean();
+  no_dip.mutable_calibration()->clear_dip_stddev();
+  e = BuildEnsemble(no_dip, "no-dip.natmo");
+  ASSERT_FALSE(e.ok());
+  EXPECT_EQ(e.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(e.status().message().find("needs both"), std::string::npos) << e.status().message();
+}
+
+TEST_F(SpliceTest, FilesFromBeforeItScoreAsTheyDid) {
+  v1::ModelBundle old = *bundle_;
+  old.mutable_calibration()->clear_burst_mean();
+  old.mutable_calibration()->clear_burst_stddev();
+  const auto e = Build(old);
+  ASSERT_TRUE(e);
+  EXPECT_FALSE(e->info().calibration.burst);
+  const ClipScore s = Score(*e, Spliced(80));
+  EXPECT_EQ(s.splice_z, 0.0);
+  EXPECT_EQ(s.burst_z, 0.0);
+  EXPECT_EQ(s.burst_frame, -1);
+  EXPECT_GT(s.burst, 0.0);  // the statistic is measured; only the test is off
+  EXPECT_EQ(s.score, std::min({s.sequence.score, s.window_z, s.tempo_z, s.coordination_z, s.smoothness_z, s.dip_z}));
+}
+
+TEST_F(SpliceTest, ARigWithoutEveryJointTurnsItOff) {
+  const auto e = Build(*bundle_);
+  ASSERT_TRUE(e);
+  std::array<bool, kNumCanonicalJoints> present;
+  present.fill(true);
+  present[kLWrist] = false;
+  std::vector<std::string> warnings;
+  const auto masked = ForAbsentJoints(*e, present, &warnings);
+  ASSERT_TRUE(masked);
+  EXPECT_FALSE(masked->info().calibration.burst);
+  ASSERT_EQ(warnings.size(), 1u);
+  EXPECT_NE(warnings[0].find("burst"), std::string::npos) << warnings[0];
+  EXPECT_EQ(Score(*masked, Spliced(80)).splice_z, 0.0);
+}
+
+}  // namespace
+}  // namespace natmo

@@ -1,0 +1,87 @@
+// The burst statistic (core/features/burst.h) on synthetic walks the test writes: a splice
+// between two walks makes most joints accelerate in one frame and the statistic names that
+// frame; a pop on one joint moves one joint in eighteen; the same walk unspliced has no
+// such frame; rows fed one at a time give what the whole sequence gives.
+#include <gtest/gtest.h>
+
+#include "core/features/burst.h"
+#include "core/features/features.h"
+#include "tests/fixtures.h"
+
+namespace natmo {
+namespace {
+
+using natmo::testing::CanonicalFramesOf;
+using natmo::testing::SyntheticWalk;
+
+Burst BurstOf(const std::vector<CanonicalFrame>& frames) {
+  auto seq = ExtractFeaturesFromFrames(frames, kFeatureRate);
+  EXPECT_TRUE(seq.ok()) << seq.status().ToString();
+  BurstAccumulator b;
+  if (seq.ok()) b.Add(*seq);
+  return b.Get();
+}
+
+// Walk a's frames up to `at`, then walk b's from `at` on.
+std::vector<CanonicalFrame> Spliced(const std::vector<CanonicalFrame>& a, const std::vector<CanonicalFrame>& b, int at) {
+  std::vector<CanonicalFrame> out(a.begin(), a.begin() + at);
+  out.insert(out.end(), b.begin() + at, b.end());
+  return out;
+}
+
+TEST(BurstTest, ASpliceBurstsAtItsFrameAndTheWalkItCameFromDoesNot) {
+  const auto a = CanonicalFramesOf(SyntheticWalk(77, 150));
+  const auto b = CanonicalFramesOf(SyntheticWalk(99, 150));
+  ASSERT_EQ(a.size(), 150u);
+  const Burst clean = BurstOf(a);
+  const Burst splice = BurstOf(Spliced(a, b, 80));
+  std::printf("burst: walk %.3f (frame %d), spliced %.3f (frame %d, joint %d)\n", clean.statistic, clean.frame,
+              splice.statistic, splice.frame, splice.joint);
+  EXPECT_LT(clean.statistic, 0.3);
+  EXPECT_GT(splice.statistic, 0.6);  // most of the 18 joints at once
+  // The acceleration of the step into frame 80 is centred on frame 79 or 80.
+  EXPECT_GE(splice.frame, 78);
+  EXPECT_LE(splice.frame, 81);
+  EXPECT_GE(splice.joint, 0);
+  EXPECT_LT(splice.joint, kNumCanonicalJoints);
+}
+
+TEST(BurstTest, APopOnOneJointIsOneJointInEighteen) {
+  auto popped = CanonicalFramesOf(SyntheticWalk(77, 150));
+  popped[60].local[kLRadius] =
+      (popped[60].local[kLRadius] * Eigen::Quaterniond(Eigen::AngleAxisd(40 * kDegToRad, Eigen::Vector3d::UnitY())))
+          .normalized();
+  const Burst pop = BurstOf(popped);
+  EXPECT_EQ(pop.joint, kLRadius);
+  EXPECT_GE(pop.frame, 59);
+  EXPECT_LE(pop.frame, 61);
+  // Share of joints: the elbow, and at most its noise-level neighbours.
+  EXPECT_LT(pop.statistic, 3.0 / kNumCanonicalJoints);
+  EXPECT_GE(pop.statistic, 1.0 / kNumCanonicalJoints - 1e-9);
+}
+
+TEST(BurstTest, RowsOneAtATimeGiveWhatTheSequenceGives) {
+  const auto frames = CanonicalFramesOf(SyntheticWalk(5, 90));
+  auto seq = ExtractFeaturesFromFrames(frames, kFeatureRate);
+  ASSERT_TRUE(seq.ok());
+  BurstAccumulator whole, rows;
+  whole.Add(*seq);
+  size_t before = rows.history_bytes();
+  EXPECT_EQ(before, 0u);
+  ForEachRow(*seq, [&](const FeatureRow& r) { rows.Add(r); });
+  EXPECT_GT(rows.history_bytes(), before);
+  EXPECT_EQ(whole.Get().statistic, rows.Get().statistic);
+  EXPECT_EQ(whole.Get().frame, rows.Get().frame);
+  EXPECT_EQ(whole.Get().joint, rows.Get().joint);
+}
+
+TEST(BurstTest, FewerThanThreeFramesHaveNoBurst) {
+  const auto frames = CanonicalFramesOf(SyntheticWalk(5, 2));
+  const Burst b = BurstOf(frames);
+  EXPECT_EQ(b.statistic, 0.0);
+  EXPECT_EQ(b.frame, -1);
+  EXPECT_EQ(b.joint, -1);
+}
+
+}  // namespace
+}  // namespace natmo
