@@ -101,9 +101,6 @@ int main(int argc, char** argv) {
   app.add_flag("--normalize-on-training", train.normalize_members_on_training,
                "Normalize each member on the fitted clips' scores (the paper); held-out clips then set only the "
                "threshold and natmo's extra scores");
-  app.add_flag("--calibrate-on-training", train.calibrate_on_training,
-               "Calibrate natmo's clip statistics on the fitted clips too, as the members (implies "
-               "--normalize-on-training); held-out clips set only the threshold");
   bool refit_on_all = false;
   app.add_flag("--refit-on-all", refit_on_all,
                "After calibrating on the held-out performers, refit the members on every clip (they included) and "
@@ -182,9 +179,7 @@ int main(int argc, char** argv) {
       bundle.set_version(train.version > 0 ? train.version : static_cast<int64_t>(std::time(nullptr)));
       bundle.mutable_provenance()->set_command_line(train.command_line);
     }
-    // A model whose statistics were calibrated on its fitted clips keeps that rule.
-    const bool on_fitted = std::any_of(loaded.begin(), loaded.end(), natmo::StatisticsOnFitted);
-    if (auto s = natmo::SetTrainingThreshold(td, 0.05, &bundle, on_fitted); !s.ok()) return Fail(s);
+    if (auto s = natmo::SetTrainingThreshold(td, 0.05, &bundle); !s.ok()) return Fail(s);
   } else if (member != -2) {
     const auto ids = natmo::MemberIds(train);
     if (std::find(ids.begin(), ids.end(), member) == ids.end())
@@ -198,7 +193,7 @@ int main(int argc, char** argv) {
     bundle.mutable_provenance()->set_wall_seconds(
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   } else {
-    if (refit_on_all || train.calibrate_on_training) train.normalize_members_on_training = true;
+    if (refit_on_all) train.normalize_members_on_training = true;
     auto b = natmo::TrainBundle(td, train);
     if (!b.ok()) return Fail(b.status());
     bundle = std::move(b).value();

@@ -42,9 +42,6 @@ std::vector<const FeaturePiece*> TrainingData::AllPieces() const {
 
 namespace {
 
-// In a model's threshold source: TrainOptions::calibrate_on_training.
-constexpr const char* kStatisticsOnFitted = "statistics on fitted clips";
-
 std::string FormatDuration(double seconds) {
   if (!(seconds >= 0) || seconds > 1e7) return "?";
   const int s = static_cast<int>(seconds + 0.5);
@@ -530,7 +527,7 @@ Result<v1::ModelBundle> TrainMembers(const TrainingData& data, const TrainOption
 
 Result<v1::ModelBundle> TrainBundle(const TrainingData& data, const TrainOptions& o) {
   NATMO_ASSIGN_OR_RETURN(v1::ModelBundle bundle, TrainMembers(data, o));
-  NATMO_RETURN_IF_ERROR(SetTrainingThreshold(data, 0.05, &bundle, o.calibrate_on_training));
+  NATMO_RETURN_IF_ERROR(SetTrainingThreshold(data, 0.05, &bundle));
   return bundle;
 }
 
@@ -556,17 +553,11 @@ Result<v1::ModelBundle> RefitOnAllClips(TrainingData data, const TrainOptions& o
   data.calibration_by_performer = false;
   TrainOptions all = o;
   all.normalize_members_on_training = true;
-  all.calibrate_on_training = false;  // the threshold stays the first fit's
   if (!o.checkpoint_dir.empty()) all.checkpoint_dir = (fs::path(o.checkpoint_dir) / "refit").string();
   spdlog::info("refitting the members on all {} clips ({:.1f} min); threshold and calibration from the first fit",
                data.clips.size(), data.frames / kFeatureRate / 60.0);
   NATMO_ASSIGN_OR_RETURN(v1::ModelBundle refit, TrainMembers(data, all));
-  if (o.calibrate_on_training) {
-    // The statistics on the refit members' own clips, as the first fit's were on its.
-    NATMO_RETURN_IF_ERROR(SetTrainingThreshold(data, 0.05, &refit, true));
-  } else {
-    *refit.mutable_calibration() = calibrated.calibration();
-  }
+  *refit.mutable_calibration() = calibrated.calibration();
   refit.set_threshold(calibrated.threshold());
   refit.set_threshold_source(fmt::format("{}, refit:{}", calibrated.threshold_source(), data.clips.size()));
   auto* p = refit.mutable_provenance();
@@ -578,12 +569,7 @@ Result<v1::ModelBundle> RefitOnAllClips(TrainingData data, const TrainOptions& o
   return refit;
 }
 
-bool StatisticsOnFitted(const v1::ModelBundle& bundle) {
-  return bundle.threshold_source().find(kStatisticsOnFitted) != std::string::npos;
-}
-
-Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::ModelBundle* bundle,
-                            bool statistics_on_fitted) {
+Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::ModelBundle* bundle) {
   // First fit the tempo model and calibrate natmo's extra scores on the training clips,
   // then set the threshold on the combined score they produce.
   bundle->clear_calibration();
@@ -612,7 +598,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   // Per calibration clip, each joint's worst window: the joints' spreads come from all
   // clips, then each clip's statistic from its own windows (no second pass).
   std::vector<CoordinationAccumulator::Worst> worst_windows;
-  const auto& calibration = statistics_on_fitted ? data.clips : data.CalibrationClips();
+  const auto& calibration = data.CalibrationClips();
   for (const auto& clip : calibration) {
     NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(*plain, clip.features));
     ClipStatisticsAccumulator accumulated(&tempo_model, &coordination);  // one pose-cluster search serves both
@@ -694,20 +680,12 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   }
   NATMO_ASSIGN_OR_RETURN(auto ensemble, BuildEnsemble(*bundle, bundle->name()));
   std::vector<double> scores;
-  if (statistics_on_fitted && !data.calibration.empty()) {
-    for (const auto& clip : data.calibration) {
-      NATMO_ASSIGN_OR_RETURN(const ClipScore s, ScoreCanonicalFramesFromFeatures(*ensemble, clip.features));
-      scores.push_back(s.score);
-    }
-  } else {
-    for (size_t i = 0; i < calibration.size(); ++i)
-      scores.push_back(Summarize(*ensemble, std::move(sequences[i]), calibration[i].features.splits, stats[i]).score);
-  }
+  for (size_t i = 0; i < calibration.size(); ++i)
+    scores.push_back(Summarize(*ensemble, std::move(sequences[i]), calibration[i].features.splits, stats[i]).score);
   std::sort(scores.begin(), scores.end());
   const size_t at = std::min(scores.size() - 1, static_cast<size_t>(quantile * static_cast<double>(scores.size())));
   bundle->set_threshold(scores[at]);
-  bundle->set_threshold_source(
-      fmt::format("training-quantile:{}{}", quantile, statistics_on_fitted ? std::string(", ") + kStatisticsOnFitted : ""));
+  bundle->set_threshold_source(fmt::format("training-quantile:{}", quantile));
   return Status::Ok();
 }
 

@@ -109,13 +109,6 @@ struct TrainOptions {
   // Each member's normalization from the fitted clips' scores (the paper's way) even when
   // calibration clips are held out; those then set only the threshold and the extra scores.
   bool normalize_members_on_training = false;  // what the data is, for the provenance ("all shared CMU takes: ...")
-  // natmo's clip statistics (window, tempo, coordination, smoothness, dip, splice) calibrated
-  // on the fitted clips as well, as the members are (implies normalize_members_on_training):
-  // the held-out clips set only the threshold. Calibrated on performers the models never
-  // saw, the statistics' spreads are those of people, not of artifacts, and the min rule's
-  // ranking loses what the models know (all-CMU model, own test set: AUC 0.72 against 0.84);
-  // the threshold still comes from those performers.
-  bool calibrate_on_training = false;
 };
 
 // Member ids: 0..25 are FeatureGroups(); -1 is the single full-feature model.
@@ -177,13 +170,7 @@ constexpr int kCoordinationWindowFrames = 15;
 // Fits the tempo model, calibrates the windowed and tempo scores, and sets the decision
 // threshold from a quantile of the training clips' ensemble scores (used until an
 // evaluation sets the EER threshold).
-// `statistics_on_fitted` (TrainOptions::calibrate_on_training): the statistics are
-// calibrated on the fitted clips and the threshold is the quantile of the held-out clips'
-// verdicts (of the fitted clips' when none is held out); the threshold source says so.
-Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::ModelBundle* bundle,
-                            bool statistics_on_fitted = false);
-// Whether a model file's statistics were calibrated on its fitted clips (its threshold source).
-bool StatisticsOnFitted(const v1::ModelBundle& bundle);
+Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::ModelBundle* bundle);
 
 // Eigen sizes its matrix products' blocks from the host's cache sizes, and the blocks
 // decide the order of each product's sums: the same data and seed gave a default model
