@@ -88,6 +88,7 @@ struct ClipResult {
   std::string error;
   double score = 0, sequence = 0, window_z = 0, tempo_z = 0, coordination_z = 0, smoothness_z = 0, dip_z = 0;
   double burst_z = 0, splice_z = 0;
+  double tempo = 0, smoothness = 0, burst = 0;  // the raw statistics behind tempo_z, smoothness_z, burst_z
   std::string dip_member, burst_joint;
   int dip_frame = -1, burst_frame = -1;
   std::string coordination_joint;
@@ -204,6 +205,9 @@ int main(int argc, char** argv) {
           r.dip_z = s->dip_z;
           if (s->dip_member >= 0) r.dip_member = ens.members()[s->dip_member].name;
           r.dip_frame = s->dip_frame;
+          r.tempo = s->tempo;
+          r.smoothness = s->smoothness;
+          r.burst = s->burst;
           r.burst_z = s->burst_z;
           r.splice_z = s->splice_z;
           if (s->burst_joint >= 0) r.burst_joint = std::string(natmo::CanonicalJointName(s->burst_joint));
@@ -338,6 +342,8 @@ int main(int argc, char** argv) {
                                 {"tempo_z", results[i].tempo_z}, {"coordination_z", results[i].coordination_z},
                                 {"smoothness_z", results[i].smoothness_z}, {"dip_z", results[i].dip_z},
                                 {"dip_member", results[i].dip_member}, {"dip_frame", results[i].dip_frame},
+                                {"tempo", results[i].tempo}, {"smoothness", results[i].smoothness},
+                                {"burst", results[i].burst},
                                 {"burst_z", results[i].burst_z}, {"splice_z", results[i].splice_z},
                                 {"burst_joint", results[i].burst_joint}, {"burst_frame", results[i].burst_frame},
                                 {"worst_frame", results[i].worst_frame},
