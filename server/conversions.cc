@@ -153,6 +153,9 @@ void FillResponse(const Ensemble& e, const ClipScore& s, const v1::ScoreOptions&
   out->set_splice_z(s.splice_z);
   out->set_burst_frame(s.burst_frame);
   if (s.burst_joint >= 0) out->set_burst_joint(std::string(CanonicalJointName(s.burst_joint)));
+  out->set_decided_by(s.decided_by);
+  out->set_place(s.place);
+  out->set_place_frame(s.place_frame);
   out->set_threshold(e.info().threshold);
   out->set_natural(s.natural(e));
   out->set_worst_member(s.sequence.worst_member >= 0 ? e.members()[s.sequence.worst_member].name : "");

@@ -21,11 +21,13 @@ inline Result<v1::ModelBundle> TrainTinyBundle(const TrainingData& data, const s
   return TrainBundle(data, o);
 }
 
-// The HMM ensemble the clip-statistic tests (dip, splice) judge synthetic walks with:
-// 4 states, 3 EM iterations, version 1; enough to know a walk from a cut between walks.
-inline Result<v1::ModelBundle> TrainSmallHmmEnsemble(const TrainingData& data) {
+// The HMM ensemble (or single full-feature HMM) the clip-statistic tests (dip, splice)
+// judge synthetic walks with: 4 states, 3 EM iterations, version 1; enough to know a walk
+// from a cut between walks.
+inline Result<v1::ModelBundle> TrainSmallHmmEnsemble(const TrainingData& data, bool ensemble = true) {
   TrainOptions o;
   o.method = "hmm";
+  o.ensemble = ensemble;
   o.states = 4;
   o.fit.max_iterations = 3;
   o.version = 1;

@@ -59,6 +59,13 @@ void PrintScoreTable(const std::string& file, const v1::ScoreSequenceResponse& r
              r.natural() ? "natural" : "UNNATURAL", r.score(), r.threshold(), r.model_name(), r.model_version(),
              r.frames_scored());
   fmt::print("  worst {}; windowed minimum {:.2f} over {} frames\n", r.worst_member(), r.window_score(), r.window_frames());
+  // What decided the verdict, and where it points.
+  if (!r.decided_by().empty())
+    fmt::print("  decided by the {} test{}\n", r.decided_by(),
+               r.place().empty() ? std::string()
+               : r.place_frame() >= 0
+                   ? fmt::format(": {} at {:.2f} s (frame {})", r.place(), r.place_frame() / 30.0, r.place_frame())
+                   : fmt::format(": {} (the whole clip)", r.place()));
   // Where the clip is least like itself: the member and time of its deepest dip.
   if (!r.dip_member().empty())
     fmt::print("  deepest dip {} at {:.2f} s (frame {}), z {:.2f}\n", r.dip_member(), r.dip_frame() / 30.0, r.dip_frame(),

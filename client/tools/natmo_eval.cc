@@ -89,7 +89,8 @@ struct ClipResult {
   double score = 0, sequence = 0, window_z = 0, tempo_z = 0, coordination_z = 0, smoothness_z = 0, dip_z = 0;
   double burst_z = 0, splice_z = 0;
   double tempo = 0, smoothness = 0, burst = 0;  // the raw statistics behind tempo_z, smoothness_z, burst_z
-  std::string dip_member, burst_joint;
+  std::string dip_member, burst_joint, decided_by, place;
+  int place_frame = -1;
   int dip_frame = -1, burst_frame = -1;
   std::string coordination_joint;
   int coordination_frame = -1;
@@ -212,6 +213,9 @@ int main(int argc, char** argv) {
           r.splice_z = s->splice_z;
           if (s->burst_joint >= 0) r.burst_joint = std::string(natmo::CanonicalJointName(s->burst_joint));
           r.burst_frame = s->burst_frame;
+          r.decided_by = s->decided_by;
+          r.place = s->place;
+          r.place_frame = s->place_frame;
           if (s->coordination_joint >= 0) r.coordination_joint = std::string(natmo::CanonicalJointName(s->coordination_joint));
           r.coordination_frame = s->coordination_frame;
           for (const auto& ms : s->sequence.members) r.members.push_back(ms.normalized);
@@ -346,6 +350,8 @@ int main(int argc, char** argv) {
                                 {"burst", results[i].burst},
                                 {"burst_z", results[i].burst_z}, {"splice_z", results[i].splice_z},
                                 {"burst_joint", results[i].burst_joint}, {"burst_frame", results[i].burst_frame},
+                                {"decided_by", results[i].decided_by}, {"place", results[i].place},
+                                {"place_frame", results[i].place_frame},
                                 {"worst_frame", results[i].worst_frame},
                                 {"worst_frame_member", results[i].worst_frame_member},
                                 {"coordination_joint", results[i].coordination_joint},

@@ -87,6 +87,71 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
   return totals;
 }
 
+namespace {
+// A member a user can act on: it reads one joint, the root or a limb, not the whole body.
+bool ReadsAPlace(const Member& m) {
+  return m.group_id >= 0 && FeatureGroups()[m.group_id].kind != GroupKind::kFullBody;
+}
+
+// ClipScore::decided_by, place and place_frame (the statistics' z-scores already set).
+void NamePlace(const Ensemble& ensemble, const SequenceScore& sequence, const WindowMinima& windows, const Burst& burst,
+               ClipScore* out) {
+  const auto& members = ensemble.members();
+  const auto scored = [&](size_t i) { return members[i].active && std::isfinite(sequence.members[i].normalized); };
+  // The scored member of the lowest `value`, members that read a place first.
+  const auto lowest = [&](auto value) {
+    int best = -1, best_place = -1;
+    for (size_t i = 0; i < members.size(); ++i) {
+      if (!scored(i)) continue;
+      const double v = value(i);
+      if (best < 0 || v < value(static_cast<size_t>(best))) best = static_cast<int>(i);
+      if (ReadsAPlace(members[i]) && (best_place < 0 || v < value(static_cast<size_t>(best_place))))
+        best_place = static_cast<int>(i);
+    }
+    return best_place >= 0 ? best_place : best;
+  };
+  const auto member_window = [&](size_t i) { return i < windows.members() ? windows.member(i).Get() : std::numeric_limits<double>::infinity();
+  };
+  const auto member_of_joint = [&](int joint) {
+    for (size_t i = 0; i < members.size(); ++i)
+      if (scored(i) && members[i].group_id == joint) return static_cast<int>(i);
+    return -1;
+  };
+  const std::pair<const char*, double> tests[] = {
+      {"sequence", sequence.score}, {"window", out->window_z},        {"tempo", out->tempo_z},
+      {"coordination", out->coordination_z}, {"smoothness", out->smoothness_z}, {"dip", out->dip_z},
+      {"splice", out->splice_z}};
+  const auto* decider = &tests[0];
+  for (const auto& t : tests)
+    if (t.second < decider->second) decider = &t;
+  out->decided_by = decider->first;
+  const std::string d = decider->first;
+  int member = -1, joint = -1, frame = -1;
+  if (d == "dip") {
+    member = out->dip_member, frame = out->dip_frame;
+  } else if (d == "splice") {
+    joint = out->burst_joint, frame = out->burst_frame;
+  } else if (d == "coordination") {
+    joint = out->coordination_joint, frame = out->coordination_frame;
+  } else if (d == "window") {
+    member = lowest(member_window);
+  } else {  // sequence, tempo, smoothness: the member the clip is least like
+    member = lowest([&](size_t i) { return sequence.members[i].normalized; });
+  }
+  if (member >= 0 && frame < 0 && (d == "window" || d == "sequence") && static_cast<size_t>(member) < windows.members())
+    frame = windows.member(static_cast<size_t>(member)).frame();
+  if (joint >= 0 && member < 0) member = member_of_joint(joint);
+  // A full-body member names nothing; the joint most over its own acceleration level in
+  // the window that ends there may (a window ending at `frame` reads the frames before it).
+  if (member >= 0 && !ReadsAPlace(members[member]) && frame >= 0) {
+    const int near = burst.JointNear(frame - LargestWindow(ensemble) - 1, frame + 1);
+    if (near >= 0) joint = near, member = -1;
+  }
+  out->place = member >= 0 ? members[member].name : joint >= 0 ? std::string(CanonicalJointName(joint)) : "";
+  out->place_frame = (d == "tempo" || d == "smoothness") ? -1 : frame;
+}
+}  // namespace
+
 ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std::vector<int> splits,
                           const ClipStatistics& stats, const WindowMinima& windows) {
   ClipScore out;
@@ -166,6 +231,7 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
     };
     if (out.coordination_z < ensemble.info().threshold && out.coordination_joint >= 0) flag_joint(out.coordination_joint);
     if (out.splice_z < ensemble.info().threshold && out.burst_joint >= 0) flag_joint(out.burst_joint);
+    NamePlace(ensemble, sequence, windows, stats.burst, &out);
   }
   out.sequence = std::move(sequence);
   out.splits = std::move(splits);

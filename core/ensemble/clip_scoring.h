@@ -57,6 +57,16 @@ struct ClipScore {
   double splice_z = 0.0;
   int burst_frame = -1;
   int burst_joint = -1;
+  // What looks wrong, in one place: the statistic whose z decided the verdict's score
+  // ("sequence", "window", "tempo", "coordination", "smoothness", "dip", "splice"), the
+  // joint or limb it names (a member's name, or a canonical joint's) and the frame (30 Hz;
+  // -1 for tempo and smoothness, whole-clip statistics). Members that read a joint or a
+  // limb are named before full-body ones: "all" says nothing a user can act on. A model
+  // without such members (a single full-feature model) names the joint that bursts at
+  // the same moment, when one does. Calibrated models only.
+  std::string decided_by;
+  std::string place;
+  int place_frame = -1;
   SequenceScore sequence;             // the paper's min rule (sequence.score), per member, per frame
   Eigen::MatrixXd windowed;           // T x members trailing-window normalized scores
   std::vector<double> frame_score;    // per frame: min over members of `windowed`

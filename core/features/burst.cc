@@ -57,21 +57,32 @@ Burst BurstAccumulator::Get() const {
   }
   std::vector<float> share(frames);
   size_t best = 0;
+  out.peak_ratio.assign(frames + 2, 0.0f);
+  out.peak_joint.assign(frames + 2, -1);
   for (size_t r = 0; r < frames; ++r) {
     const float* a = accelerations_.row(r);
     int above = 0;
-    for (int j = 0; j < kNumCanonicalJoints; ++j) above += a[j] > level[j];
+    for (int j = 0; j < kNumCanonicalJoints; ++j) {
+      above += a[j] > level[j];
+      const float ratio = static_cast<float>(a[j] / level[j]);
+      if (ratio > out.peak_ratio[r + 1]) out.peak_ratio[r + 1] = ratio, out.peak_joint[r + 1] = static_cast<signed char>(j);
+    }
     share[r] = static_cast<float>(above) / kNumCanonicalJoints;
     if (share[r] > share[best]) best = r;
   }
   const double top = share[best];
   out.statistic = top - Median(share);
   out.frame = static_cast<int>(best) + 1;
-  double ratio = -1.0;
-  const float* a = accelerations_.row(best);
-  for (int j = 0; j < kNumCanonicalJoints; ++j)
-    if (a[j] / level[j] > ratio) ratio = a[j] / level[j], out.joint = j;
+  out.joint = out.peak_joint[best + 1];
   return out;
+}
+
+int Burst::JointNear(int first, int last) const {
+  int best = -1;
+  float ratio = 1.0f;
+  for (int t = std::max(first, 0); t <= last && t < static_cast<int>(peak_ratio.size()); ++t)
+    if (peak_ratio[t] > ratio) ratio = peak_ratio[t], best = peak_joint[t];
+  return best;
 }
 
 }  // namespace natmo

@@ -16,6 +16,7 @@
 #pragma once
 
 #include <array>
+#include <vector>
 
 #include "core/common/chunked_rows.h"
 #include "core/features/features.h"
@@ -26,6 +27,13 @@ struct Burst {
   double statistic = 0.0;  // max share - median share; 0 before three frames
   int frame = -1;          // 30 Hz frame of the largest share (where the acceleration is centred)
   int joint = -1;          // canonical joint most above its own level there
+  // Per 30 Hz frame (frame 0 and the last have none: 0), the joint most above its own
+  // level and by how much (acceleration / level; over 1 is a burst): what names a joint
+  // for a model whose members read only the whole body.
+  std::vector<float> peak_ratio;
+  std::vector<signed char> peak_joint;
+  // The joint of the largest peak ratio over frames [first, last], if it is over 1; else -1.
+  int JointNear(int first, int last) const;
 };
 
 class BurstAccumulator {

@@ -83,6 +83,18 @@ TEST_F(DipTest, APopDipsWhereItIsAndAWholeClipOffsetDoesNot) {
   EXPECT_GE(pop.dip_frame, 80);
   EXPECT_LE(pop.dip_frame, 81 + ensemble_->members()[pop.dip_member].norm.window_frames);
   EXPECT_LE(pop.score, pop.dip_z);
+  // The verdict names the same place: a member that reads the elbow, at the pop.
+  std::printf("pop: decided by %s, place %s at frame %d\n", pop.decided_by.c_str(), pop.place.c_str(), pop.place_frame);
+  EXPECT_FALSE(pop.decided_by.empty());
+  const auto place = std::find_if(ensemble_->members().begin(), ensemble_->members().end(),
+                                  [&](const natmo::Member& m) { return m.name == pop.place; });
+  ASSERT_NE(place, ensemble_->members().end()) << pop.place;
+  ASSERT_GE(place->group_id, 0);
+  EXPECT_NE(FeatureGroups()[place->group_id].kind, GroupKind::kFullBody);
+  const auto& read = FeatureGroups()[place->group_id].joints;
+  EXPECT_NE(std::find(read.begin(), read.end(), kLRadius), read.end()) << pop.place;
+  EXPECT_GE(pop.place_frame, 78);
+  EXPECT_LE(pop.place_frame, 84);
   // The same elbow held 25 degrees off for the whole clip: its own member's sequence
   // score falls (1.0 -> -13.8 here), its dip by a tenth of the pop's (-1 -> -21, the
   // pop's -197): the level falls with the clip.

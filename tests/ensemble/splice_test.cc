@@ -83,6 +83,36 @@ TEST_F(SpliceTest, ACutBetweenWalksFallsUnderTheThresholdAtTheCut) {
   EXPECT_TRUE(named);
 }
 
+// A single full-feature model has no member that names a joint; the verdict names the
+// joint that bursts where it decided.
+TEST_F(SpliceTest, ASingleModelNamesTheJointThatBurstsAtItsVerdict) {
+  auto d = LoadTrainingData({dir_->File("t")}, LoadOptions{});
+  ASSERT_TRUE(d.ok()) << d.status().ToString();
+  auto b = natmo::testing::TrainSmallHmmEnsemble(*d, /*ensemble=*/false);
+  ASSERT_TRUE(b.ok()) << b.status().ToString();
+  // Without the coordination test, which would name the joint itself: the full-body
+  // member's dip or window decides.
+  b->mutable_calibration()->clear_coordination_model();
+  const auto e = Build(*b);
+  ASSERT_TRUE(e);
+  auto popped = Walk();
+  for (int t : {60, 61})
+    popped[t].local[kLRadius] =
+        (popped[t].local[kLRadius] * Eigen::Quaterniond(Eigen::AngleAxisd(50 * kDegToRad, Eigen::Vector3d::UnitY())))
+            .normalized();
+  const ClipScore s = Score(*e, popped);
+  std::printf("single model: decided by %s, place %s at frame %d (burst %s at %d)\n", s.decided_by.c_str(),
+              s.place.c_str(), s.place_frame, s.burst_joint >= 0 ? std::string(CanonicalJointName(s.burst_joint)).c_str() : "-",
+              s.burst_frame);
+  EXPECT_NE(s.decided_by, "coordination");
+  EXPECT_NE(s.decided_by, "splice");  // a one-joint pop is no splice: the fallback names the joint
+  EXPECT_EQ(s.place, "lradius");
+  EXPECT_GE(s.place_frame, 58);
+  EXPECT_LE(s.place_frame, 66);
+  // The clean walk names a place too, but the whole model: nothing bursts near its worst moment.
+  EXPECT_FALSE(Score(*e, Walk()).decided_by.empty());
+}
+
 TEST_F(SpliceTest, ModelFilesCarryItAndRefuseATornOne) {
   const std::string path = dir_->File("splice.natmo");
   ASSERT_TRUE(WriteBundleFile(*bundle_, path).ok());

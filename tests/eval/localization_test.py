@@ -47,6 +47,11 @@ check(loc.named(dict(base, dip_z=-9.0, dip_member="left_arm", dip_frame=40)) == 
       "the dip decides")
 check(loc.named(dict(base, coordination_z=-9.0)) == ("lfemur", (3, 17), "coordination"), "coordination decides")
 check(loc.named(base) == ("rtibia", (8, 10), "window"), "the window decides")
+# Scores of this natmo name the place themselves.
+check(loc.named(dict(base, decided_by="splice", place="lradius", place_frame=50)) == ("lradius", (49, 51), "splice"),
+      "the splice test decides, named by natmo")
+check(loc.named(dict(base, decided_by="smoothness", place="left_arm", place_frame=-1)) == ("left_arm", None, "smoothness"),
+      "a whole-clip test names no time")
 check(loc.member_joints("full_body") == set() and loc.member_joints("slds:all") == set(), "full-body members name no joint")
 check(loc.member_joints("right_leg") == {"rfemur", "rtibia", "rmetatarsal"}, "a limb names its joints")
 

@@ -79,6 +79,9 @@ class ScoreResult:
     splice_z: float
     burst_joint: str
     burst_frame: int
+    decided_by: str
+    place: str
+    place_frame: int
     raw: pb.ScoreSequenceResponse = field(repr=False)
 
     @property
@@ -171,7 +174,8 @@ def score_result(r: pb.ScoreSequenceResponse) -> ScoreResult:
         window_frames=r.window_frames, tempo_z=r.tempo_z, coordination_z=r.coordination_z,
         coordination_joint=r.coordination_joint, coordination_frame=r.coordination_frame,
         smoothness_z=r.smoothness_z, dip_z=r.dip_z, dip_member=r.dip_member, dip_frame=r.dip_frame,
-        burst_z=r.burst_z, splice_z=r.splice_z, burst_joint=r.burst_joint, burst_frame=r.burst_frame, raw=r)
+        burst_z=r.burst_z, splice_z=r.splice_z, burst_joint=r.burst_joint, burst_frame=r.burst_frame,
+        decided_by=r.decided_by, place=r.place, place_frame=r.place_frame, raw=r)
 
 
 def frame_result(f: pb.FrameScore) -> FrameResult:

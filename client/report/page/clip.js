@@ -49,7 +49,10 @@
   verdict.className = 'verdict ' + (R.natural ? 'natural' : 'unnatural');
   const fmt = (x) => (x === null || x === undefined ? 'n/a' : Number(x).toFixed(2));
   document.getElementById('summary').textContent =
-    'score ' + fmt(R.score) + ' (threshold ' + fmt(threshold) + '); sequence ' + fmt(R.sequence_score) +
+    'score ' + fmt(R.score) + ' (threshold ' + fmt(threshold) + ')' +
+    (R.decided_by ? ', decided by the ' + R.decided_by + ' test' + (R.place ? ' (' + R.place +
+                    (R.place_frame >= 0 ? ' at ' + fmt(R.place_frame / 30) + ' s' : '') + ')' : '') : '') +
+    '; sequence ' + fmt(R.sequence_score) +
     ', windowed minimum ' + fmt(R.window_score) + ' (z ' + fmt(R.window_z) + '), tempo z ' + fmt(R.tempo_z) +
     ', smoothness z ' + fmt(R.smoothness_z) +
     (R.dip_member ? ', dip z ' + fmt(R.dip_z) + ' (' + R.dip_member + ' at ' + fmt(R.dip_frame / 30) + ' s)' : '') +
