@@ -186,7 +186,13 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
     if (!cal.tempo.empty()) out.tempo_z = -std::abs(stats.tempo - cal.tempo_mean) / cal.tempo_stddev;
     if (!cal.coordination.empty())
       out.coordination_z = -(stats.coordination - cal.coordination_mean) / cal.coordination_stddev;
-    if (cal.smoothness) out.smoothness_z = -std::abs(stats.smoothness - cal.smoothness_mean) / cal.smoothness_stddev;
+    if (cal.smoothness) {
+      // With this natmo's calibration (the splice test's), "too rough" needs jitter a person
+      // can see (BurstAccumulator::kVisibleJitterDeg); files before it judge both sides.
+      const bool rough_counts = !cal.burst || stats.burst.jitter_deg >= BurstAccumulator::kVisibleJitterDeg;
+      const double d = stats.smoothness - cal.smoothness_mean;
+      out.smoothness_z = (d > 0 && !rough_counts ? 0.0 : -std::abs(d)) / cal.smoothness_stddev;
+    }
     if (cal.dip()) {
       // The verdict takes the lowest z of all members; the place named is the lowest of the
       // members that read a joint or a limb (a full-body member reads every joint), unless

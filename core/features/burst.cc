@@ -35,10 +35,17 @@ void BurstAccumulator::Add(const FeatureRow& row) {
   }
   if (seen_ >= 2) {
     float* out = accelerations_.Append();
-    for (int j = 0; j < kNumCanonicalJoints; ++j) out[j] = static_cast<float>((step[j] - previous_step_[j]).norm() * rate_);
+    const double per_frame3 = 1.0 / (rate_ * rate_ * rate_);  // rad/s^3 -> rad per frame
+    for (int j = 0; j < kNumCanonicalJoints; ++j) {
+      const Eigen::Vector3d a = (step[j] - previous_step_[j]) * rate_;
+      out[j] = static_cast<float>(a.norm());
+      if (seen_ >= 3) jerk_squares_[j] += ((a - previous_acceleration_[j]) * rate_ * per_frame3).squaredNorm();
+      previous_acceleration_[j] = a;
+    }
+    if (seen_ >= 3) ++jerks_;
   }
   if (seen_ >= 1) previous_step_ = step;
-  seen_ = std::min(seen_ + 1, 2);
+  seen_ = std::min(seen_ + 1, 3);
 }
 
 void BurstAccumulator::Add(const FeatureSequence& seq) {
@@ -74,6 +81,10 @@ Burst BurstAccumulator::Get() const {
   out.statistic = top - Median(share);
   out.frame = static_cast<int>(best) + 1;
   out.joint = out.peak_joint[best + 1];
+  if (jerks_ > 0) {
+    const double worst = *std::max_element(jerk_squares_.begin(), jerk_squares_.end());
+    out.jitter_deg = std::sqrt(worst / (3.0 * jerks_) / 20.0) * (180.0 / M_PI);
+  }
   return out;
 }
 

@@ -34,12 +34,21 @@ struct Burst {
   std::vector<signed char> peak_joint;
   // The joint of the largest peak ratio over frames [first, last], if it is over 1; else -1.
   int JointNear(int first, int last) const;
+  // The most jittery joint's white-noise amplitude, degrees: the RMS over frames of its
+  // rotation's third difference (per axis), over sqrt(20), which is what white noise of
+  // that standard deviation gives. Natural capture sits at 0.1-0.8 deg on its most
+  // jittery joint; ClipScore::smoothness_z judges "too rough" only above kVisibleJitterDeg.
+  double jitter_deg = 0.0;
 };
 
 class BurstAccumulator {
  public:
   static constexpr double kRatio = 4.0;   // a joint bursts above 4x its typical acceleration
   static constexpr double kFloor = 3.0;   // rad/s^2 added to the median: still joints do not burst on noise
+  // Jitter a person sees: about a degree (issue 29's perceptual floor). Below it the
+  // smoothness test judges only "too smooth" (slowed, keyframed motion): sub-degree white
+  // noise made natural clips "too rough" (testset2, natural 0.89 -> 0.95 at the EER threshold).
+  static constexpr double kVisibleJitterDeg = 1.0;
   explicit BurstAccumulator(double frame_rate = kFeatureRate) : rate_(frame_rate), accelerations_(kNumCanonicalJoints) {}
   // Feature rows in frame order (pieces concatenated in time).
   void Add(const FeatureRow& row);
@@ -55,7 +64,10 @@ class BurstAccumulator {
   double rate_;
   int seen_ = 0;
   std::array<Eigen::Quaterniond, kNumCanonicalJoints> previous_rotation_;
-  std::array<Eigen::Vector3d, kNumCanonicalJoints> previous_step_;
+  std::array<Eigen::Vector3d, kNumCanonicalJoints> previous_step_, previous_acceleration_;
+  // Per joint, the sum of squared third differences (rad/frame) and how many.
+  std::array<double, kNumCanonicalJoints> jerk_squares_{};
+  int jerks_ = 0;
   // frames x joints |acceleration|, rad/s^2; row r is centred on frame r + 1.
   ChunkedRows<float> accelerations_;
 };

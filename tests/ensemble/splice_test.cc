@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "core/bundle/bundle_io.h"
 #include "core/ensemble/clip_scoring.h"
@@ -150,6 +151,34 @@ TEST_F(SpliceTest, FilesFromBeforeItScoreAsTheyDid) {
   EXPECT_EQ(s.burst_frame, -1);
   EXPECT_GT(s.burst, 0.0);  // the statistic is measured; only the test is off
   EXPECT_EQ(s.score, std::min({s.sequence.score, s.window_z, s.tempo_z, s.coordination_z, s.smoothness_z, s.dip_z}));
+}
+
+// Sub-degree jitter is not "too rough" for a model with this natmo's calibration; a file
+// from before it judges both sides as it did.
+TEST_F(SpliceTest, JitterUnderADegreeIsNotTooRough) {
+  std::mt19937_64 g(9);
+  std::normal_distribution<double> n01;
+  auto jittered = Walk();
+  for (auto& f : jittered)
+    for (auto& q : f.local) {
+      const Eigen::Vector3d v(n01(g), n01(g), n01(g));
+      q = (q * Eigen::Quaterniond(Eigen::AngleAxisd(v.norm() * 0.5 * kDegToRad, v.normalized()))).normalized();
+    }
+  const auto e = Build(*bundle_);
+  ASSERT_TRUE(e);
+  const ClipScore now = Score(*e, jittered);
+  v1::ModelBundle old = *bundle_;
+  old.mutable_calibration()->clear_burst_mean();
+  old.mutable_calibration()->clear_burst_stddev();
+  const auto before_it = Build(old);
+  ASSERT_TRUE(before_it);
+  const ClipScore then = Score(*before_it, jittered);
+  const Calibration& cal = e->info().calibration;
+  std::printf("0.5 deg jitter: smoothness %.3f (calibration %.3f +- %.3f), z %.2f now, %.2f before the floor\n",
+              now.smoothness, cal.smoothness_mean, cal.smoothness_stddev, now.smoothness_z, then.smoothness_z);
+  ASSERT_GT(now.smoothness, cal.smoothness_mean);  // rougher than the calibration clips
+  EXPECT_EQ(now.smoothness_z, 0.0);
+  EXPECT_LT(then.smoothness_z, 0.0);
 }
 
 TEST_F(SpliceTest, ARigWithoutEveryJointTurnsItOff) {

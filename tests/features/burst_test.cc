@@ -1,8 +1,11 @@
 // The burst statistic (core/features/burst.h) on synthetic walks the test writes: a splice
 // between two walks makes most joints accelerate in one frame and the statistic names that
 // frame; a pop on one joint moves one joint in eighteen; the same walk unspliced has no
-// such frame; rows fed one at a time give what the whole sequence gives.
+// such frame; rows fed one at a time give what the whole sequence gives; white noise is
+// read back in degrees (the smoothness test's perceptual floor).
 #include <gtest/gtest.h>
+
+#include <random>
 
 #include "core/features/burst.h"
 #include "core/features/features.h"
@@ -73,6 +76,30 @@ TEST(BurstTest, RowsOneAtATimeGiveWhatTheSequenceGives) {
   EXPECT_EQ(whole.Get().statistic, rows.Get().statistic);
   EXPECT_EQ(whole.Get().frame, rows.Get().frame);
   EXPECT_EQ(whole.Get().joint, rows.Get().joint);
+}
+
+// White noise of a known spread on every joint's rotation: the jitter estimate reads it
+// back, above the walk's own (its 0.17 deg per frame of noise and its motion).
+TEST(BurstTest, JitterReadsWhiteNoiseInDegrees) {
+  const auto walk = CanonicalFramesOf(SyntheticWalk(5, 300));
+  std::mt19937_64 g(3);
+  std::normal_distribution<double> n01;
+  const auto noisy = [&](double sigma_deg) {
+    auto frames = walk;
+    for (auto& f : frames)
+      for (auto& q : f.local) {
+        const Eigen::Vector3d v(n01(g), n01(g), n01(g));
+        q = (q * Eigen::Quaterniond(Eigen::AngleAxisd(v.norm() * sigma_deg * kDegToRad, v.normalized()))).normalized();
+      }
+    return BurstOf(frames).jitter_deg;
+  };
+  const double clean = BurstOf(walk).jitter_deg, small = noisy(0.3), large = noisy(3.0);
+  std::printf("jitter: walk %.2f deg, +0.3 deg noise %.2f, +3 deg noise %.2f\n", clean, small, large);
+  EXPECT_LT(clean, BurstAccumulator::kVisibleJitterDeg);
+  EXPECT_LT(small, BurstAccumulator::kVisibleJitterDeg);
+  EXPECT_GT(small, clean);
+  EXPECT_GT(large, 2.5);  // 3 deg per axis, read back within the walk's own share
+  EXPECT_LT(large, 3.6);
 }
 
 TEST(BurstTest, FewerThanThreeFramesHaveNoBurst) {
