@@ -135,7 +135,10 @@ void NamePlace(const Ensemble& ensemble, const SequenceScore& sequence, const Wi
     joint = out->coordination_joint, frame = out->coordination_frame;
   } else if (d == "window") {
     member = lowest(member_window);
-  } else {  // sequence, tempo, smoothness: the member the clip is least like
+  } else if ((d == "smoothness" && out->smoothness > ensemble.info().calibration.smoothness_mean) ||
+             (d == "tempo" && out->tempo > ensemble.info().calibration.tempo_mean)) {
+    joint = burst.jitter_joint;  // too rough or too fast: jitter, and its worst joint
+  } else {  // sequence, slowed or too smooth motion: the member the clip is least like
     member = lowest([&](size_t i) { return sequence.members[i].normalized; });
   }
   if (member >= 0 && frame < 0 && (d == "window" || d == "sequence") && static_cast<size_t>(member) < windows.members())

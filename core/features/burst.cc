@@ -82,8 +82,9 @@ Burst BurstAccumulator::Get() const {
   out.frame = static_cast<int>(best) + 1;
   out.joint = out.peak_joint[best + 1];
   if (jerks_ > 0) {
-    const double worst = *std::max_element(jerk_squares_.begin(), jerk_squares_.end());
-    out.jitter_deg = std::sqrt(worst / (3.0 * jerks_) / 20.0) * (180.0 / M_PI);
+    const auto worst = std::max_element(jerk_squares_.begin(), jerk_squares_.end());
+    out.jitter_deg = std::sqrt(*worst / (3.0 * jerks_) / 20.0) * (180.0 / M_PI);
+    out.jitter_joint = static_cast<int>(worst - jerk_squares_.begin());
   }
   return out;
 }

@@ -39,6 +39,7 @@ struct Burst {
   // that standard deviation gives. Natural capture sits at 0.1-0.8 deg on its most
   // jittery joint; ClipScore::smoothness_z judges "too rough" only above kVisibleJitterDeg.
   double jitter_deg = 0.0;
+  int jitter_joint = -1;  // that joint (canonical), -1 before four frames
 };
 
 class BurstAccumulator {

@@ -179,6 +179,19 @@ TEST_F(SpliceTest, JitterUnderADegreeIsNotTooRough) {
   ASSERT_GT(now.smoothness, cal.smoothness_mean);  // rougher than the calibration clips
   EXPECT_EQ(now.smoothness_z, 0.0);
   EXPECT_LT(then.smoothness_z, 0.0);
+  // Jitter a person sees, on one wrist (marker noise): the verdict names that wrist, or
+  // its arm, whichever test decides.
+  auto wrist = Walk();
+  for (auto& f : wrist) {
+    const Eigen::Vector3d v(n01(g), n01(g), n01(g));
+    f.local[kRWrist] =
+        (f.local[kRWrist] * Eigen::Quaterniond(Eigen::AngleAxisd(v.norm() * 3.0 * kDegToRad, v.normalized()))).normalized();
+  }
+  const ClipScore w = Score(*e, wrist);
+  std::printf("3 deg jitter on the right wrist: decided by %s, place %s, jitter %s\n", w.decided_by.c_str(), w.place.c_str(),
+              w.natural(*e) ? "passed" : "flagged");
+  EXPECT_FALSE(w.natural(*e));
+  EXPECT_TRUE(w.place == "rwrist" || w.place == "right_arm") << w.place;
 }
 
 TEST_F(SpliceTest, ARigWithoutEveryJointTurnsItOff) {

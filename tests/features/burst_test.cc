@@ -100,6 +100,16 @@ TEST(BurstTest, JitterReadsWhiteNoiseInDegrees) {
   EXPECT_GT(small, clean);
   EXPECT_GT(large, 2.5);  // 3 deg per axis, read back within the walk's own share
   EXPECT_LT(large, 3.6);
+  // On one joint only: that joint is the most jittery, and is named.
+  auto one = walk;
+  for (auto& f : one) {
+    const Eigen::Vector3d v(n01(g), n01(g), n01(g));
+    f.local[kRWrist] = (f.local[kRWrist] * Eigen::Quaterniond(Eigen::AngleAxisd(v.norm() * 2.0 * kDegToRad, v.normalized())))
+                           .normalized();
+  }
+  const Burst b = BurstOf(one);
+  EXPECT_EQ(b.jitter_joint, kRWrist);
+  EXPECT_GT(b.jitter_deg, BurstAccumulator::kVisibleJitterDeg);
 }
 
 TEST(BurstTest, FewerThanThreeFramesHaveNoBurst) {
