@@ -110,7 +110,8 @@ void NamePlace(const Ensemble& ensemble, const SequenceScore& sequence, const Wi
     }
     return best_place >= 0 ? best_place : best;
   };
-  const auto member_window = [&](size_t i) { return i < windows.members() ? windows.member(i).Get() : std::numeric_limits<double>::infinity();
+  const auto member_window = [&](size_t i) {
+    return i < windows.members() ? windows.member(i).Get() : std::numeric_limits<double>::infinity();
   };
   const auto member_of_joint = [&](int joint) {
     for (size_t i = 0; i < members.size(); ++i)
