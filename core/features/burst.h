@@ -36,8 +36,9 @@ struct Burst {
   int JointNear(int first, int last) const;
   // The most jittery joint's white-noise amplitude, degrees: the RMS over frames of its
   // rotation's third difference (per axis), over sqrt(20), which is what white noise of
-  // that standard deviation gives. Natural capture sits at 0.1-0.8 deg on its most
-  // jittery joint; ClipScore::smoothness_z judges "too rough" only above kVisibleJitterDeg.
+  // that standard deviation gives (fast motion adds to it: Bandai-Namco's natural clips read
+  // a median 0.46 deg, CMU's 1.1). ClipScore::smoothness_z judges "too rough" only from
+  // kVisibleJitterDeg.
   double jitter_deg = 0.0;
   int jitter_joint = -1;  // that joint (canonical), -1 before four frames
 };
