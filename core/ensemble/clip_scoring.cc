@@ -88,7 +88,8 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
 }
 
 namespace {
-// A member a user can act on: it reads one joint, the root or a limb, not the whole body.
+// A member a user can act on: it reads one joint, the root or a limb, not the whole body
+// (nor is it the single full-feature model, group -1).
 bool ReadsAPlace(const Member& m) {
   return m.group_id >= 0 && FeatureGroups()[m.group_id].kind != GroupKind::kFullBody;
 }
@@ -207,9 +208,7 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
       for (size_t i = 0; i < members.size() && i < cal.dip_mean.size(); ++i) {
         const double z = (out.member_dip[i] - cal.dip_mean[i]) / cal.dip_stddev[i];
         if (z < out.dip_z) out.dip_z = z, any_member = static_cast<int>(i);
-        const int g = members[i].group_id;  // -1: the single full-feature model
-        if (z < place_z && g >= 0 && FeatureGroups()[g].kind != GroupKind::kFullBody)
-          place_z = z, out.dip_member = static_cast<int>(i);
+        if (z < place_z && ReadsAPlace(members[i])) place_z = z, out.dip_member = static_cast<int>(i);
       }
       if (out.dip_member < 0) out.dip_member = any_member;
       if (out.dip_member >= 0) {
