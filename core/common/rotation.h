@@ -4,6 +4,7 @@
 #pragma once
 
 #include <Eigen/Geometry>
+#include <cmath>
 #include <span>
 
 namespace natmo {
@@ -30,6 +31,15 @@ inline Eigen::Quaterniond ToUpperHemisphere(const Eigen::Quaterniond& q) {
 // `q` with its sign chosen to be closest to `reference` (for continuity in time).
 inline Eigen::Quaterniond AlignSign(const Eigen::Quaterniond& q, const Eigen::Quaterniond& reference) {
   return q.dot(reference) < 0 ? Eigen::Quaterniond(-q.w(), -q.x(), -q.y(), -q.z()) : q;
+}
+
+// Rotation vector (axis * angle, radians) of a unit quaternion, the short way round (q and
+// -q are one rotation).
+inline Eigen::Vector3d RotationVector(const Eigen::Quaterniond& q) {
+  const Eigen::Quaterniond h = ToUpperHemisphere(q);
+  const double s = h.vec().norm();
+  if (s < 1e-12) return Eigen::Vector3d::Zero();
+  return h.vec() / s * (2.0 * std::atan2(s, h.w()));
 }
 
 constexpr double kDegToRad = 0.017453292519943295769;

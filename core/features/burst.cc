@@ -8,14 +8,6 @@
 
 namespace natmo {
 namespace {
-// Rotation vector of a unit quaternion, the short way round (q and -q are one rotation).
-Eigen::Vector3d ShortRotationVector(const Eigen::Quaterniond& q) {
-  const Eigen::Quaterniond h = ToUpperHemisphere(q);
-  const double s = h.vec().norm();
-  if (s < 1e-12) return Eigen::Vector3d::Zero();
-  return h.vec() / s * (2.0 * std::atan2(s, h.w()));
-}
-
 double Median(std::vector<float>& v) {
   if (v.empty()) return 0.0;
   const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
@@ -30,7 +22,7 @@ void BurstAccumulator::Add(const FeatureRow& row) {
     const int at = kRotationOffset + 4 * j;
     const Eigen::Quaterniond q(row[at], row[at + 1], row[at + 2], row[at + 3]);
     // The step in the joint's own frame, in rad/s.
-    if (seen_ >= 1) step[j] = ShortRotationVector(previous_rotation_[j].conjugate() * q) * rate_;
+    if (seen_ >= 1) step[j] = RotationVector(previous_rotation_[j].conjugate() * q) * rate_;
     previous_rotation_[j] = q;
   }
   if (seen_ >= 2) {
@@ -83,7 +75,7 @@ Burst BurstAccumulator::Get() const {
   out.joint = out.peak_joint[best + 1];
   if (jerks_ > 0) {
     const auto worst = std::max_element(jerk_squares_.begin(), jerk_squares_.end());
-    out.jitter_deg = std::sqrt(*worst / (3.0 * jerks_) / 20.0) * (180.0 / M_PI);
+    out.jitter_deg = std::sqrt(*worst / (3.0 * jerks_) / 20.0) * kRadToDeg;
     out.jitter_joint = static_cast<int>(worst - jerk_squares_.begin());
   }
   return out;

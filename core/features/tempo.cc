@@ -4,16 +4,14 @@
 #include <cmath>
 #include <string>
 
+#include "core/common/rotation.h"
 #include "core/models/param_checks.h"
 
 namespace natmo {
 namespace {
-// Rotation vector (axis * angle) of a unit quaternion stored at row[at..at+3] as (w, x, y, z).
+// Rotation vector of the unit quaternion stored at row[at..at+3] as (w, x, y, z).
 Eigen::Vector3d RotationVector(const FeatureRow& row, int at) {
-  const Eigen::Vector3d xyz(row[at + 1], row[at + 2], row[at + 3]);
-  const double s = xyz.norm();
-  if (s < 1e-12) return Eigen::Vector3d::Zero();
-  return xyz / s * (2.0 * std::atan2(s, row[at]));
+  return natmo::RotationVector(Eigen::Quaterniond(row[at], row[at + 1], row[at + 2], row[at + 3]));
 }
 }  // namespace
 
