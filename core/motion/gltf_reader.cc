@@ -40,18 +40,31 @@ struct FileAccess {
 bool Exists(const std::string& path, void* user) {
   const auto* a = static_cast<FileAccess*>(user);
   // Without a directory, "yes": ReadWhole then says why the buffer cannot be read.
-  return a->dir.empty() || fs::exists(fs::path(a->dir) / path);
+  std::error_code ec;  // a name the filesystem refuses (too long, a NUL) is "no", never a throw
+  return a->dir.empty() || fs::exists(fs::path(a->dir) / path, ec);
 }
 std::string Expand(const std::string& path, void*) { return path; }
 bool ReadWhole(std::vector<unsigned char>* out, std::string* err, const std::string& path, void* user) {
   const auto* a = static_cast<FileAccess*>(user);
-  const fs::path p = fs::weakly_canonical(fs::path(a->dir) / path);
-  const fs::path base = fs::weakly_canonical(fs::path(a->dir));
-  if (a->dir.empty() || std::mismatch(base.begin(), base.end(), p.begin()).first != base.end()) {
-    *err = "external buffer '" + path + "' is not available (send a .glb, or the .gltf with its files beside it)";
+  // The error_code overloads: a URI the filesystem refuses (a name too long, a loop) must
+  // come back as a clear error, never as an exception through tinygltf.
+  const std::string unavailable =
+      "external buffer '" + path + "' is not available (send a .glb, or the .gltf with its files beside it)";
+  if (a->dir.empty()) {
+    *err = unavailable;
     return false;
   }
   std::error_code ec;
+  const fs::path p = fs::weakly_canonical(fs::path(a->dir) / path, ec);
+  if (ec) {
+    *err = "external buffer '" + path + "' is not a usable path: " + ec.message();
+    return false;
+  }
+  const fs::path base = fs::weakly_canonical(fs::path(a->dir), ec);
+  if (ec || std::mismatch(base.begin(), base.end(), p.begin()).first != base.end()) {
+    *err = unavailable;
+    return false;
+  }
   const auto size = fs::file_size(p, ec);
   if (ec || size > (size_t{1} << 30)) {
     *err = "cannot read external buffer '" + path + "'";

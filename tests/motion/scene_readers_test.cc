@@ -136,6 +136,11 @@ TEST(GltfReaderTest, BadFilesAreClearErrorsNamingTheFile) {
   }
   {
     auto d = doc;
+    d["buffers"][0]["uri"] = std::string(5000, 'a');  // a name no filesystem takes: found by fuzz_scene
+    cases.push_back({"unusable buffer name", d, "external buffer"});
+  }
+  {
+    auto d = doc;
     d["accessors"][1]["count"] = 100000;  // runs past its buffer
     cases.push_back({"short buffer", d, ""});
   }
@@ -167,6 +172,11 @@ TEST(GltfReaderTest, ExternalBuffersAreReadOnlyBesideAFileOnDisk) {
   auto outside = LoadMotionFile(dir.Write("sub/walk.gltf", doc.dump()));
   ASSERT_FALSE(outside.ok());
   EXPECT_NE(outside.status().message().find("external buffer"), std::string::npos) << outside.status().message();
+  // A name the filesystem refuses (over NAME_MAX) is an error naming the file, not an exception.
+  doc["buffers"][0]["uri"] = std::string(300, 'b') + ".bin";
+  auto unusable = LoadMotionFile(dir.Write("long.gltf", doc.dump()));
+  ASSERT_FALSE(unusable.ok());
+  EXPECT_NE(unusable.status().message().find("long.gltf"), std::string::npos) << unusable.status().message();
 }
 
 // Axis-angle poses for `joints` joints over `frames` frames, deterministic.
