@@ -160,7 +160,9 @@ int main(int argc, char** argv) {
   auto manifest = ReadManifest(manifest_path);
   if (!manifest.ok()) return spdlog::error("{}", manifest.status().ToString()), 2;
   const auto& entries = *manifest;
-  fs::create_directories(out);
+  std::error_code ec;
+  fs::create_directories(out, ec);
+  if (ec) return spdlog::error("output directory {}: {}", out, ec.message()), 2;
   std::vector<std::string> categories;
   for (const auto& e : entries)
     if (std::find(categories.begin(), categories.end(), e.category) == categories.end()) categories.push_back(e.category);

@@ -477,7 +477,11 @@ Result<v1::ModelBundle> TrainMembers(const TrainingData& data, const TrainOption
   v1::ModelBundle bundle = BundleSkeleton(data, o);
   std::vector<int> ids = MemberIds(o);
   std::vector<v1::Member> members(ids.size());
-  if (!o.checkpoint_dir.empty()) fs::create_directories(o.checkpoint_dir);
+  if (!o.checkpoint_dir.empty()) {
+    std::error_code ec;  // a directory that cannot be made is a clear error before hours of training
+    fs::create_directories(o.checkpoint_dir, ec);
+    if (ec) return Unavailable("checkpoint directory " + o.checkpoint_dir + ": " + ec.message());
+  }
   // Largest members first so the two threads finish together.
   std::vector<int> order(ids.size());
   std::iota(order.begin(), order.end(), 0);
