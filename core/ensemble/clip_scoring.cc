@@ -188,13 +188,19 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
   if (cal.enabled) {
     out.window_z = (out.window_score - cal.window_mean) / cal.window_stddev;
     out.frame_threshold = cal.window_mean + ensemble.info().threshold * cal.window_stddev;
-    if (!cal.tempo.empty()) out.tempo_z = -std::abs(stats.tempo - cal.tempo_mean) / cal.tempo_stddev;
+    // With this natmo's calibration (the splice test's), "too rough" needs jitter a person
+    // can see (BurstAccumulator::kVisibleJitterDeg), and "too fast" jitter that is visible
+    // or local (Burst::JitterIsLocal): sub-degree jitter over the whole body raises log
+    // omega as fast motion does, but no one sees it. Files before it judge both sides.
+    const bool rough_counts = !cal.burst || stats.burst.jitter_deg >= BurstAccumulator::kVisibleJitterDeg;
+    if (!cal.tempo.empty()) {
+      const double d = stats.tempo - cal.tempo_mean;
+      const bool fast_counts = rough_counts || stats.burst.JitterIsLocal();
+      out.tempo_z = (d > 0 && !fast_counts ? 0.0 : -std::abs(d)) / cal.tempo_stddev;
+    }
     if (!cal.coordination.empty())
       out.coordination_z = -(stats.coordination - cal.coordination_mean) / cal.coordination_stddev;
     if (cal.smoothness) {
-      // With this natmo's calibration (the splice test's), "too rough" needs jitter a person
-      // can see (BurstAccumulator::kVisibleJitterDeg); files before it judge both sides.
-      const bool rough_counts = !cal.burst || stats.burst.jitter_deg >= BurstAccumulator::kVisibleJitterDeg;
       const double d = stats.smoothness - cal.smoothness_mean;
       out.smoothness_z = (d > 0 && !rough_counts ? 0.0 : -std::abs(d)) / cal.smoothness_stddev;
     }

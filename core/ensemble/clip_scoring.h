@@ -27,7 +27,8 @@ struct ClipScore {
   double score = 0.0;
   double window_z = 0.0;              // window_score as a z-score of training clips (calibrated only)
   double tempo = 0.0;                 // TempoAccumulator statistic (0 without a tempo model)
-  double tempo_z = 0.0;               // -|tempo - mean| / stddev (with a tempo model only)
+  double tempo_z = 0.0;               // -|tempo - mean| / stddev (with a tempo model only; the fast
+                                      // side only with visible jitter, as smoothness's rough side)
   double coordination = 0.0;          // CoordinationAccumulator statistic (0 without the model)
   double coordination_z = 0.0;        // -(coordination - mean) / stddev (with the model only)
   int coordination_joint = -1;        // canonical joint of the worst coordination window

@@ -77,6 +77,9 @@ Burst BurstAccumulator::Get() const {
     const auto worst = std::max_element(jerk_squares_.begin(), jerk_squares_.end());
     out.jitter_deg = std::sqrt(*worst / (3.0 * jerks_) / 20.0) * kRadToDeg;
     out.jitter_joint = static_cast<int>(worst - jerk_squares_.begin());
+    std::array<double, kNumCanonicalJoints> sorted = jerk_squares_;
+    std::nth_element(sorted.begin(), sorted.begin() + kNumCanonicalJoints / 2, sorted.end());
+    out.jitter_median_deg = std::sqrt(sorted[kNumCanonicalJoints / 2] / (3.0 * jerks_) / 20.0) * kRadToDeg;
   }
   return out;
 }

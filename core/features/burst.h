@@ -41,6 +41,12 @@ struct Burst {
   // kVisibleJitterDeg.
   double jitter_deg = 0.0;
   int jitter_joint = -1;  // that joint (canonical), -1 before four frames
+  double jitter_median_deg = 0.0;  // the same for the median joint
+  // One joint at least kLocalJitterRatio times as jittery as the median joint: a limb's
+  // noise (a marker, an edit), not the whole capture's. ClipScore::tempo_z judges "too fast"
+  // from jitter that is visible (kVisibleJitterDeg) or local.
+  static constexpr double kLocalJitterRatio = 3.0;
+  bool JitterIsLocal() const { return jitter_deg > kLocalJitterRatio * jitter_median_deg; }
 };
 
 class BurstAccumulator {

@@ -153,9 +153,9 @@ TEST_F(SpliceTest, FilesFromBeforeItScoreAsTheyDid) {
   EXPECT_EQ(s.score, std::min({s.sequence.score, s.window_z, s.tempo_z, s.coordination_z, s.smoothness_z, s.dip_z}));
 }
 
-// Sub-degree jitter is not "too rough" for a model with this natmo's calibration; a file
-// from before it judges both sides as it did.
-TEST_F(SpliceTest, JitterUnderADegreeIsNotTooRough) {
+// Sub-degree jitter is neither "too rough" nor "too fast" for a model with this natmo's
+// calibration; a file from before it judges both sides as it did.
+TEST_F(SpliceTest, JitterUnderADegreeIsNeitherTooRoughNorTooFast) {
   std::mt19937_64 g(9);
   std::normal_distribution<double> n01;
   auto jittered = Walk();
@@ -179,6 +179,39 @@ TEST_F(SpliceTest, JitterUnderADegreeIsNotTooRough) {
   ASSERT_GT(now.smoothness, cal.smoothness_mean);  // rougher than the calibration clips
   EXPECT_EQ(now.smoothness_z, 0.0);
   EXPECT_LT(then.smoothness_z, 0.0);
+  std::printf("0.5 deg jitter: tempo %.3f (calibration %.3f +- %.3f), z %.2f now, %.2f before the floor\n", now.tempo,
+              cal.tempo_mean, cal.tempo_stddev, now.tempo_z, then.tempo_z);
+  ASSERT_GT(now.tempo, cal.tempo_mean);  // jitter raises log omega: "faster" than the calibration clips
+  EXPECT_EQ(now.tempo_z, 0.0);
+  EXPECT_LT(then.tempo_z, 0.0);
+  // The same sub-degree jitter on one wrist only is local (a marker, not the capture): its
+  // fast side counts as before the floor.
+  auto one_wrist = Walk();
+  for (auto& f : one_wrist) {
+    const Eigen::Vector3d v(n01(g), n01(g), n01(g));
+    f.local[kRWrist] =
+        (f.local[kRWrist] * Eigen::Quaterniond(Eigen::AngleAxisd(v.norm() * 0.8 * kDegToRad, v.normalized()))).normalized();
+  }
+  const ClipScore local_now = Score(*e, one_wrist), local_then = Score(*before_it, one_wrist);
+  std::printf("0.8 deg jitter on the right wrist: tempo %.3f, z %.2f now, %.2f before the floor\n", local_now.tempo,
+              local_now.tempo_z, local_then.tempo_z);
+  ASSERT_GT(local_now.tempo, cal.tempo_mean);
+  EXPECT_LT(local_now.tempo_z, 0.0);
+  EXPECT_EQ(local_now.tempo_z, local_then.tempo_z);
+  // Slowed motion is still too slow: the floor gates only the fast side.
+  std::vector<CanonicalFrame> slowed;
+  const auto walk = Walk();
+  for (size_t t = 0; t + 1 < walk.size(); ++t) {
+    slowed.push_back(walk[t]);
+    CanonicalFrame mid = walk[t];
+    for (size_t j = 0; j < mid.local.size(); ++j) mid.local[j] = walk[t].local[j].slerp(0.5, walk[t + 1].local[j]);
+    mid.root_position = 0.5 * (walk[t].root_position + walk[t + 1].root_position);
+    slowed.push_back(mid);
+  }
+  const ClipScore slow = Score(*e, slowed);
+  std::printf("half speed: tempo %.3f, z %.2f\n", slow.tempo, slow.tempo_z);
+  EXPECT_LT(slow.tempo, cal.tempo_mean);
+  EXPECT_LT(slow.tempo_z, 0.0);
   // Jitter a person sees, on one wrist (marker noise): the verdict names that wrist, or
   // its arm, whichever test decides.
   auto wrist = Walk();

@@ -91,15 +91,20 @@ TEST(BurstTest, JitterReadsWhiteNoiseInDegrees) {
         const Eigen::Vector3d v(n01(g), n01(g), n01(g));
         q = (q * Eigen::Quaterniond(Eigen::AngleAxisd(v.norm() * sigma_deg * kDegToRad, v.normalized()))).normalized();
       }
-    return BurstOf(frames).jitter_deg;
+    return BurstOf(frames);
   };
-  const double clean = BurstOf(walk).jitter_deg, small = noisy(0.3), large = noisy(3.0);
+  const Burst spread = noisy(0.3);
+  const double clean = BurstOf(walk).jitter_deg, small = spread.jitter_deg, large = noisy(3.0).jitter_deg;
   std::printf("jitter: walk %.2f deg, +0.3 deg noise %.2f, +3 deg noise %.2f\n", clean, small, large);
   EXPECT_LT(clean, BurstAccumulator::kVisibleJitterDeg);
   EXPECT_LT(small, BurstAccumulator::kVisibleJitterDeg);
   EXPECT_GT(small, clean);
   EXPECT_GT(large, 2.5);  // 3 deg per axis, read back within the walk's own share
   EXPECT_LT(large, 3.6);
+  // Spread over the body: the median joint is about as jittery as the worst, not local.
+  EXPECT_GT(spread.jitter_median_deg, 0.5 * spread.jitter_deg);
+  EXPECT_LE(spread.jitter_median_deg, spread.jitter_deg);
+  EXPECT_FALSE(spread.JitterIsLocal());
   // On one joint only: that joint is the most jittery, and is named.
   auto one = walk;
   for (auto& f : one) {
@@ -110,6 +115,18 @@ TEST(BurstTest, JitterReadsWhiteNoiseInDegrees) {
   const Burst b = BurstOf(one);
   EXPECT_EQ(b.jitter_joint, kRWrist);
   EXPECT_GT(b.jitter_deg, BurstAccumulator::kVisibleJitterDeg);
+  EXPECT_TRUE(b.JitterIsLocal());  // one limb's noise, not the capture's
+  // Sub-degree on that one joint is still local: "too fast" counts it (ClipScore::tempo_z).
+  auto faint = walk;
+  for (auto& f : faint) {
+    const Eigen::Vector3d v(n01(g), n01(g), n01(g));
+    f.local[kRWrist] = (f.local[kRWrist] * Eigen::Quaterniond(Eigen::AngleAxisd(v.norm() * 0.8 * kDegToRad, v.normalized())))
+                           .normalized();
+  }
+  const Burst c = BurstOf(faint);
+  std::printf("0.8 deg on the right wrist: jitter %.2f deg, median joint %.2f deg\n", c.jitter_deg, c.jitter_median_deg);
+  EXPECT_LT(c.jitter_deg, BurstAccumulator::kVisibleJitterDeg);
+  EXPECT_TRUE(c.JitterIsLocal());
 }
 
 TEST(BurstTest, FewerThanThreeFramesHaveNoBurst) {
