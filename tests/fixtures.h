@@ -108,6 +108,22 @@ inline std::vector<CanonicalFrame> CanonicalFramesOf(const Motion& m) {
   return frames.ok() ? std::move(frames).value() : std::vector<CanonicalFrame>{};
 }
 
+// White rotation jitter of `sigma_deg` per axis on one canonical joint (or every joint
+// with joint = -1), the same for a seed: marker noise of a known size.
+inline std::vector<CanonicalFrame> WithWhiteJitter(std::vector<CanonicalFrame> frames, double sigma_deg, uint64_t seed,
+                                                   int joint = -1) {
+  std::mt19937_64 g(seed);
+  std::normal_distribution<double> n01;
+  for (auto& f : frames)
+    for (size_t j = 0; j < f.local.size(); ++j) {
+      if (joint >= 0 && static_cast<int>(j) != joint) continue;
+      const Eigen::Vector3d v(n01(g), n01(g), n01(g));
+      const double angle = v.norm() * sigma_deg * 3.14159265358979323846 / 180.0;
+      f.local[j] = (f.local[j] * Eigen::Quaterniond(Eigen::AngleAxisd(angle, v.normalized()))).normalized();
+    }
+  return frames;
+}
+
 // Writes `clips` synthetic BVH files into dir/name_i.bvh and returns the directory.
 inline std::string WriteSyntheticClips(const TempDir& dir, const std::string& sub, int clips, int frames, uint64_t seed) {
   for (int i = 0; i < clips; ++i)

@@ -18,6 +18,7 @@ namespace natmo {
 namespace {
 
 using natmo::testing::CanonicalFramesOf;
+using natmo::testing::WithWhiteJitter;
 using natmo::testing::SyntheticWalk;
 using natmo::testing::TempDir;
 
@@ -156,14 +157,7 @@ TEST_F(SpliceTest, FilesFromBeforeItScoreAsTheyDid) {
 // Sub-degree jitter is neither "too rough" nor "too fast" for a model with this natmo's
 // calibration; a file from before it judges both sides as it did.
 TEST_F(SpliceTest, JitterUnderADegreeIsNeitherTooRoughNorTooFast) {
-  std::mt19937_64 g(9);
-  std::normal_distribution<double> n01;
-  auto jittered = Walk();
-  for (auto& f : jittered)
-    for (auto& q : f.local) {
-      const Eigen::Vector3d v(n01(g), n01(g), n01(g));
-      q = (q * Eigen::Quaterniond(Eigen::AngleAxisd(v.norm() * 0.5 * kDegToRad, v.normalized()))).normalized();
-    }
+  const auto jittered = WithWhiteJitter(Walk(), 0.5, 9);
   const auto e = Build(*bundle_);
   ASSERT_TRUE(e);
   const ClipScore now = Score(*e, jittered);
@@ -186,12 +180,7 @@ TEST_F(SpliceTest, JitterUnderADegreeIsNeitherTooRoughNorTooFast) {
   EXPECT_LT(then.tempo_z, 0.0);
   // The same sub-degree jitter on one wrist only is local (a marker, not the capture): its
   // fast side counts as before the floor.
-  auto one_wrist = Walk();
-  for (auto& f : one_wrist) {
-    const Eigen::Vector3d v(n01(g), n01(g), n01(g));
-    f.local[kRWrist] =
-        (f.local[kRWrist] * Eigen::Quaterniond(Eigen::AngleAxisd(v.norm() * 0.8 * kDegToRad, v.normalized()))).normalized();
-  }
+  const auto one_wrist = WithWhiteJitter(Walk(), 0.8, 10, kRWrist);
   const ClipScore local_now = Score(*e, one_wrist), local_then = Score(*before_it, one_wrist);
   std::printf("0.8 deg jitter on the right wrist: tempo %.3f, z %.2f now, %.2f before the floor\n", local_now.tempo,
               local_now.tempo_z, local_then.tempo_z);
@@ -214,12 +203,7 @@ TEST_F(SpliceTest, JitterUnderADegreeIsNeitherTooRoughNorTooFast) {
   EXPECT_LT(slow.tempo_z, 0.0);
   // Jitter a person sees, on one wrist (marker noise): the verdict names that wrist, or
   // its arm, whichever test decides.
-  auto wrist = Walk();
-  for (auto& f : wrist) {
-    const Eigen::Vector3d v(n01(g), n01(g), n01(g));
-    f.local[kRWrist] =
-        (f.local[kRWrist] * Eigen::Quaterniond(Eigen::AngleAxisd(v.norm() * 3.0 * kDegToRad, v.normalized()))).normalized();
-  }
+  const auto wrist = WithWhiteJitter(Walk(), 3.0, 11, kRWrist);
   const ClipScore w = Score(*e, wrist);
   std::printf("3 deg jitter on the right wrist: decided by %s, place %s, jitter %s\n", w.decided_by.c_str(), w.place.c_str(),
               w.natural(*e) ? "passed" : "flagged");

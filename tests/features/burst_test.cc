@@ -16,6 +16,7 @@ namespace {
 
 using natmo::testing::CanonicalFramesOf;
 using natmo::testing::SyntheticWalk;
+using natmo::testing::WithWhiteJitter;
 
 Burst BurstOf(const std::vector<CanonicalFrame>& frames) {
   auto seq = ExtractFeaturesFromFrames(frames, kFeatureRate);
@@ -82,17 +83,7 @@ TEST(BurstTest, RowsOneAtATimeGiveWhatTheSequenceGives) {
 // back, above the walk's own (its 0.17 deg per frame of noise and its motion).
 TEST(BurstTest, JitterReadsWhiteNoiseInDegrees) {
   const auto walk = CanonicalFramesOf(SyntheticWalk(5, 300));
-  std::mt19937_64 g(3);
-  std::normal_distribution<double> n01;
-  const auto noisy = [&](double sigma_deg) {
-    auto frames = walk;
-    for (auto& f : frames)
-      for (auto& q : f.local) {
-        const Eigen::Vector3d v(n01(g), n01(g), n01(g));
-        q = (q * Eigen::Quaterniond(Eigen::AngleAxisd(v.norm() * sigma_deg * kDegToRad, v.normalized()))).normalized();
-      }
-    return BurstOf(frames);
-  };
+  const auto noisy = [&](double sigma_deg) { return BurstOf(WithWhiteJitter(walk, sigma_deg, 3)); };
   const Burst spread = noisy(0.3);
   const double clean = BurstOf(walk).jitter_deg, small = spread.jitter_deg, large = noisy(3.0).jitter_deg;
   std::printf("jitter: walk %.2f deg, +0.3 deg noise %.2f, +3 deg noise %.2f\n", clean, small, large);
@@ -106,24 +97,12 @@ TEST(BurstTest, JitterReadsWhiteNoiseInDegrees) {
   EXPECT_LE(spread.jitter_median_deg, spread.jitter_deg);
   EXPECT_FALSE(spread.JitterIsLocal());
   // On one joint only: that joint is the most jittery, and is named.
-  auto one = walk;
-  for (auto& f : one) {
-    const Eigen::Vector3d v(n01(g), n01(g), n01(g));
-    f.local[kRWrist] = (f.local[kRWrist] * Eigen::Quaterniond(Eigen::AngleAxisd(v.norm() * 2.0 * kDegToRad, v.normalized())))
-                           .normalized();
-  }
-  const Burst b = BurstOf(one);
+  const Burst b = BurstOf(WithWhiteJitter(walk, 2.0, 4, kRWrist));
   EXPECT_EQ(b.jitter_joint, kRWrist);
   EXPECT_GT(b.jitter_deg, BurstAccumulator::kVisibleJitterDeg);
   EXPECT_TRUE(b.JitterIsLocal());  // one limb's noise, not the capture's
   // Sub-degree on that one joint is still local: "too fast" counts it (ClipScore::tempo_z).
-  auto faint = walk;
-  for (auto& f : faint) {
-    const Eigen::Vector3d v(n01(g), n01(g), n01(g));
-    f.local[kRWrist] = (f.local[kRWrist] * Eigen::Quaterniond(Eigen::AngleAxisd(v.norm() * 0.8 * kDegToRad, v.normalized())))
-                           .normalized();
-  }
-  const Burst c = BurstOf(faint);
+  const Burst c = BurstOf(WithWhiteJitter(walk, 0.8, 5, kRWrist));
   std::printf("0.8 deg on the right wrist: jitter %.2f deg, median joint %.2f deg\n", c.jitter_deg, c.jitter_median_deg);
   EXPECT_LT(c.jitter_deg, BurstAccumulator::kVisibleJitterDeg);
   EXPECT_TRUE(c.JitterIsLocal());
