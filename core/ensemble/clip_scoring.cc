@@ -146,11 +146,21 @@ void NamePlace(const Ensemble& ensemble, const SequenceScore& sequence, const Wi
   if (member >= 0 && frame < 0 && (d == "window" || d == "sequence") && static_cast<size_t>(member) < windows.members())
     frame = windows.member(static_cast<size_t>(member)).frame();
   if (joint >= 0 && member < 0) member = member_of_joint(joint);
-  // A full-body member names nothing; the joint most over its own acceleration level in
-  // the window that ends there may (a window ending at `frame` reads the frames before it).
+  // A full-body member names nothing. The joint out of coordination, if its worst window
+  // overlaps the verdict's and is worse than the calibration clips' usual worst, does: a
+  // knee that no longer extends is a pose, not an acceleration. Else the joint most over
+  // its own acceleration level in the window that ends there may (a window ending at
+  // `frame` reads the frames before it). Within a window's length instead of overlapping,
+  // glitches were named worse (SLDS single on testset2: 0.86 -> 0.83).
   if (member >= 0 && !ReadsAPlace(members[member]) && frame >= 0) {
-    const int near = burst.JointNear(frame - LargestWindow(ensemble) - 1, frame + 1);
-    if (near >= 0) joint = near, member = -1;
+    const int first = frame - LargestWindow(ensemble) - 1, last = frame + 1;
+    const int coordination_window = ensemble.info().calibration.coordination.window_frames;
+    const bool out_of_coordination_here = out->coordination_joint >= 0 && out->coordination_z < 0 &&
+                                          out->coordination_frame <= last &&
+                                          out->coordination_frame + coordination_window >= first;
+    const int near = burst.JointNear(first, last);
+    if (out_of_coordination_here) joint = out->coordination_joint, member = -1;
+    else if (near >= 0) joint = near, member = -1;
   }
   out->place = member >= 0 ? members[member].name : joint >= 0 ? std::string(CanonicalJointName(joint)) : "";
   out->place_frame = (d == "tempo" || d == "smoothness") ? -1 : frame;

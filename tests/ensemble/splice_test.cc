@@ -115,6 +115,37 @@ TEST_F(SpliceTest, ASingleModelNamesTheJointThatBurstsAtItsVerdict) {
   EXPECT_FALSE(Score(*e, Walk()).decided_by.empty());
 }
 
+// A knee held bent is a pose, not an acceleration: where a single model's full-body member
+// decides, the joint out of coordination at that moment is named, not a joint that happens
+// to accelerate.
+TEST_F(SpliceTest, ASingleModelNamesTheJointOutOfCoordinationWhereItDecided) {
+  auto d = LoadTrainingData({dir_->File("t")}, LoadOptions{});
+  ASSERT_TRUE(d.ok()) << d.status().ToString();
+  auto b = natmo::testing::TrainSmallHmmEnsemble(*d, /*ensemble=*/false);
+  ASSERT_TRUE(b.ok()) << b.status().ToString();
+  // The coordination test's own verdict is weakened (its spread x20) so that the full-body
+  // member decides; the test still says which joint is out of coordination, and when.
+  b->mutable_calibration()->set_coordination_stddev(20 * b->calibration().coordination_stddev());
+  const auto e = Build(*b);
+  ASSERT_TRUE(e);
+  auto bent = Walk();
+  for (int t = 55; t < 100; ++t) {
+    const double w = std::min({1.0, (t - 55) / 12.0, (100 - t) / 12.0});  // eased in and out
+    bent[t].local[kLTibia] =
+        (bent[t].local[kLTibia] * Eigen::Quaterniond(Eigen::AngleAxisd(w * 40 * kDegToRad, Eigen::Vector3d::UnitX())))
+            .normalized();
+  }
+  const ClipScore s = Score(*e, bent);
+  std::printf("single model, knee bent 40 deg: decided by %s (score %.2f), place %s at frame %d; coordination %s z %.2f at %d\n",
+              s.decided_by.c_str(), s.score, s.place.c_str(), s.place_frame,
+              s.coordination_joint >= 0 ? std::string(CanonicalJointName(s.coordination_joint)).c_str() : "-",
+              s.coordination_z, s.coordination_frame);
+  ASSERT_NE(s.decided_by, "coordination");
+  EXPECT_EQ(s.coordination_joint, kLTibia);
+  EXPECT_LT(s.coordination_z, 0.0);
+  EXPECT_EQ(s.place, "ltibia");
+}
+
 TEST_F(SpliceTest, ModelFilesCarryItAndRefuseATornOne) {
   const std::string path = dir_->File("splice.natmo");
   ASSERT_TRUE(WriteBundleFile(*bundle_, path).ok());
