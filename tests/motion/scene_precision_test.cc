@@ -85,16 +85,31 @@ RoundTrip RoundTripError(const TempDir& dir, const std::string& path, const std:
   return {error, std::abs(after->score - before->score)};
 }
 
+// Under AddressSanitizer these real-clip round trips cost 90-150 s each (a third of the
+// sanitizer stage's CI time): there 5 clips of each set run the same code on real data,
+// and the Release stage runs all 20.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr size_t kClipsPerSet = 5;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr size_t kClipsPerSet = 5;
+#else
+constexpr size_t kClipsPerSet = 20;
+#endif
+#else
+constexpr size_t kClipsPerSet = 20;
+#endif
+
 // 20 CMU takes and 20 Bandai-Namco clips (spread over each set) and the default model.
 class RealClipsTest : public ::testing::Test {
  protected:
   void SetUp() override {
     NATMO_REQUIRE_SHARED_DATA("cmu");
     NATMO_REQUIRE_SHARED_DATA("bandai-namco/dataset-1/data");
-    clips = FirstFiles(testing::SharedData("cmu"), ".amc", 20);
-    const auto bn = FirstFiles(testing::SharedData("bandai-namco/dataset-1/data"), ".bvh", 20);
+    clips = FirstFiles(testing::SharedData("cmu"), ".amc", kClipsPerSet);
+    const auto bn = FirstFiles(testing::SharedData("bandai-namco/dataset-1/data"), ".bvh", kClipsPerSet);
     clips.insert(clips.end(), bn.begin(), bn.end());
-    ASSERT_EQ(clips.size(), 40u);
+    ASSERT_EQ(clips.size(), 2 * kClipsPerSet);
     auto loaded = LoadEnsembleFile(natmo::testing::DefaultModelPath());
     ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
     model = *loaded;
@@ -116,7 +131,7 @@ TEST_P(ScenePrecisionTest, RealClipsThroughADoublePrecisionWriterKeepTheirPositi
     if (r.position > worst) worst = r.position, worst_clip = path;
     worst_score = std::max(worst_score, r.score);
   }
-  std::cout << "40 clips through " << GetParam() << ": worst joint position error " << worst << " file units ("
+  std::cout << clips.size() << " clips through " << GetParam() << ": worst joint position error " << worst << " file units ("
             << worst_clip << "), worst score change " << worst_score << "\n";
 }
 
@@ -219,7 +234,7 @@ TEST_F(RealClipsTest, AsSmplhNpzKeepTheirCanonicalMotionAndScores) {
   EXPECT_LT(worst_profile_angle, 0.5 * kDegToRad);
   EXPECT_LT(worst_neck, 1e-6);
   EXPECT_LT(worst_root, 1e-6);
-  std::cout << "40 clips as SMPL-H .npz: worst joint position " << worst_position << " m; worst canonical joint "
+  std::cout << clips.size() << " clips as SMPL-H .npz: worst joint position " << worst_position << " m; worst canonical joint "
             << worst_angle
             << " rad (rest pose from the zero pose), " << worst_profile_angle
             << " rad (from a profile: limb rolls from the hinges on SMPL), CMU neck composite " << worst_neck << " rad, root " << worst_root << " (rad + m); worst member score change " << worst_member
