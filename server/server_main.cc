@@ -142,7 +142,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1 << 20));
   app.add_option("--max-transitions", f.max_transitions, "Most transitions per ScoreTransitions call")->capture_default_str();
   app.add_option("--max-stream-history-mb", f.max_stream_history_mb,
-                 "Memory all open streams may keep for their summaries, together (each keeps ~360 B a 30 Hz frame "
+                 "Memory all open streams may keep for their summaries, together (each keeps ~361 B a 30 Hz frame "
                  "with the CMU model until it ends); a frame that finds it full fails its stream with "
                  "RESOURCE_EXHAUSTED")
       ->capture_default_str()

@@ -134,6 +134,7 @@ void CoordinationModelToProto(const CoordinationModel& m, v1::CoordinationModel*
   out->Clear();
   out->set_window_frames(m.window_frames);
   out->set_statistic(CoordinationModel::kStatistic);
+  out->set_visible_residual_deg(m.visible_residual_deg);
   for (const auto& j : m.joints) {
     auto* pj = out->add_joints();
     pj->set_canonical_joint(j.canonical);
@@ -363,6 +364,7 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
             "; recalibrate it on its training data with `natmo-train --data DIR --out NEW recalibrate FILE`");
       CoordinationModel& m = info.calibration.coordination;
       m.window_frames = c.coordination_model().window_frames();
+      m.visible_residual_deg = c.coordination_model().visible_residual_deg();
       for (const auto& pj : c.coordination_model().joints()) {
         CoordinationModel::Joint j;
         j.canonical = pj.canonical_joint();

@@ -53,9 +53,14 @@ double CoordinationModel::ClipStatistic(const WorstWindows& worst, int* slot, in
   double best = -std::numeric_limits<double>::infinity();
   *slot = *start = -1;
   const size_t n = std::min({joints.size(), worst.offset.size(), worst.energy.size()});
+  const bool floored = visible_residual_deg > 0 && worst.offset_deg.size() >= n && worst.energy_deg.size() >= n;
   for (size_t s = 0; s < n; ++s) {
-    const double offset = (worst.offset[s] - joints[s].max_mean) / joints[s].max_stddev;
-    const double energy = (worst.energy[s] - joints[s].energy_mean) / joints[s].energy_stddev;
+    double offset = (worst.offset[s] - joints[s].max_mean) / joints[s].max_stddev;
+    double energy = (worst.energy[s] - joints[s].energy_mean) / joints[s].energy_stddev;
+    if (floored) {  // a window no one sees is at most usual
+      if (worst.offset_deg[s] < visible_residual_deg) offset = std::min(offset, 0.0);
+      if (worst.energy_deg[s] < visible_residual_deg) energy = std::min(energy, 0.0);
+    }
     if (offset > best) best = offset, *slot = static_cast<int>(s), *start = worst.offset_start[s];
     if (energy > best) best = energy, *slot = static_cast<int>(s), *start = worst.energy_start[s];
   }
@@ -65,6 +70,8 @@ double CoordinationModel::ClipStatistic(const WorstWindows& worst, int* slot, in
 Status CoordinationModel::Validate(int clusters) const {
   if (empty()) return Status::Ok();
   if (window_frames < 1) return DataLoss("coordination model: window of " + std::to_string(window_frames) + " frames");
+  if (!std::isfinite(visible_residual_deg) || visible_residual_deg < 0 || visible_residual_deg > 180)
+    return DataLoss("coordination model: visible residual of " + std::to_string(visible_residual_deg) + " degrees");
   std::bitset<kNumCanonicalJoints> seen;
   for (const Joint& j : joints) {
     const std::string what = "coordination model, joint " + std::to_string(j.canonical);
@@ -87,16 +94,23 @@ Status CoordinationModel::Validate(int clusters) const {
   return Status::Ok();
 }
 
+Eigen::Vector4d CoordinationModel::Unwhiten(int k, int s, const Eigen::Vector4d& e) const {
+  const int n = static_cast<int>(joints.size());
+  return whiten_.block<4, 4>(0, 4 * (k * n + s)).triangularView<Eigen::Upper>().solve(e);
+}
+
 CoordinationAccumulator::CoordinationAccumulator(const CoordinationModel* model, const TempoModel* clusters) {
   if (!model || model->empty() || !clusters || clusters->empty()) return;
   model_ = model;
   clusters_ = clusters;
   residuals_ = ChunkedRows<float>(4 * model->joints.size());
+  clusters_of_frames_ = ChunkedRows<unsigned char>(1);
 }
 
 void CoordinationAccumulator::Add(const FeatureRow& row, int k) {
   if (!model_) return;
   model_->FrameResiduals(k, row, residuals_.Append());
+  *clusters_of_frames_.Append() = static_cast<unsigned char>(k);  // k < TempoModel::kMaxClusters = 256
   ++frames_;
 }
 
@@ -114,6 +128,7 @@ WorstWindows CoordinationWindows(const std::vector<float>& residuals, int slots,
   out.energy.assign(n, 0.0);
   out.offset_start.assign(n, 0);
   out.energy_start.assign(n, 0);
+  out.median.assign(4 * n, 0.0);
   std::vector<float> column(t_len);
   std::vector<double> centred(4 * t_len), prefix(4 * (t_len + 1)), energy(t_len + 1);
   for (size_t s = 0; s < n; ++s) {
@@ -124,6 +139,7 @@ WorstWindows CoordinationWindows(const std::vector<float>& residuals, int slots,
       auto mid = column.begin() + static_cast<std::ptrdiff_t>(t_len / 2);
       std::nth_element(column.begin(), mid, column.end());
       const double median = *mid;
+      out.median[4 * s + d] = median;
       for (size_t t = 0; t < t_len; ++t) centred[4 * t + d] = residuals[t * width + 4 * s + d] - median;
     }
     for (size_t t = 0; t < t_len; ++t) {
@@ -153,7 +169,29 @@ WorstWindows CoordinationWindows(const std::vector<float>& residuals, int slots,
 
 CoordinationAccumulator::Worst CoordinationAccumulator::WorstWindows() const {
   if (!model_) return {};
-  return CoordinationWindows(residuals_.Contiguous(), static_cast<int>(model_->joints.size()), model_->window_frames);
+  const int n = static_cast<int>(model_->joints.size());
+  Worst out = CoordinationWindows(residuals_.Contiguous(), n, model_->window_frames);
+  if (out.offset.empty()) return out;
+  // Each slot's worst windows back in rotation: a residual of quaternion components d is a
+  // rotation of about 2 |d| radians.
+  const size_t frames = residuals_.rows(), w = std::min(frames, static_cast<size_t>(std::max(model_->window_frames, 1)));
+  out.offset_deg.assign(static_cast<size_t>(n), 0.0);
+  out.energy_deg.assign(static_cast<size_t>(n), 0.0);
+  constexpr double kQuaternionToDeg = 2.0 * 180.0 / 3.14159265358979323846;
+  for (int s = 0; s < n; ++s) {
+    const Eigen::Vector4d median(out.median[4 * s], out.median[4 * s + 1], out.median[4 * s + 2], out.median[4 * s + 3]);
+    const auto raw = [&](size_t t) {
+      const float* r = residuals_.row(t) + 4 * s;
+      return model_->Unwhiten(*clusters_of_frames_.row(t), s, Eigen::Vector4d(r[0], r[1], r[2], r[3]) - median);
+    };
+    Eigen::Vector4d sum = Eigen::Vector4d::Zero();
+    for (size_t t = static_cast<size_t>(out.offset_start[s]); t < out.offset_start[s] + w; ++t) sum += raw(t);
+    out.offset_deg[s] = kQuaternionToDeg * sum.norm() / static_cast<double>(w);
+    double squares = 0.0;
+    for (size_t t = static_cast<size_t>(out.energy_start[s]); t < out.energy_start[s] + w; ++t) squares += raw(t).squaredNorm();
+    out.energy_deg[s] = kQuaternionToDeg * std::sqrt(squares / static_cast<double>(w));
+  }
+  return out;
 }
 
 double CoordinationAccumulator::Statistic(int* worst_joint, int* worst_frame) const {

@@ -42,6 +42,13 @@ struct CoordinationModel {
   };
   int window_frames = 30;
   std::vector<Joint> joints;
+  // A joint's worst window counts (its z above 0) only from this residual in degrees; 0 =
+  // always (files before it). The trainer writes kVisibleResidualDeg: sub-degree drift of
+  // every joint, which capture has and no one sees, leaves residuals of 1-3 deg, a
+  // careless edit (20-50 deg) far more. Chosen as the largest floor that costs neither
+  // natmo-testset's HMM and mixed ensembles nor the CMU model any AUC (RESULTS, session 17).
+  static constexpr double kVisibleResidualDeg = 3.0;
+  double visible_residual_deg = 0.0;
 
   bool empty() const { return joints.empty(); }
   // `clusters`: the tempo model's cluster count.
@@ -51,6 +58,8 @@ struct CoordinationModel {
   void Prepare(int clusters);
   // Whitened residuals L' r (P = L L') of every joint slot in cluster `k`: out[4s .. 4s+3].
   void FrameResiduals(int k, const FeatureRow& row, float* out) const;
+  // The residual (quaternion components) whose whitened value in cluster `k`, slot `s`, is `e`.
+  Eigen::Vector4d Unwhiten(int k, int s, const Eigen::Vector4d& e) const;
   // max over joint slots and both channels of the calibrated z; `slot` gets the joint slot
   // and `start` the first frame of its window.
   double ClipStatistic(const struct WorstWindows& worst, int* slot, int* start) const;
@@ -70,6 +79,11 @@ struct CoordinationModel {
 struct WorstWindows {
   std::vector<double> offset, energy;           // per slot
   std::vector<int> offset_start, energy_start;  // per slot
+  // The clip's median whitened residual, 4 per slot (what the windows are measured from).
+  std::vector<double> median;
+  // The worst windows in degrees, unwhitened (CoordinationAccumulator fills them): the
+  // offset window's mean residual rotation and the energy window's RMS one, per slot.
+  std::vector<double> offset_deg, energy_deg;
 };
 WorstWindows CoordinationWindows(const std::vector<float>& residuals, int slots, int window);
 
@@ -90,8 +104,10 @@ class CoordinationAccumulator {
   double Statistic(int* worst_joint = nullptr, int* worst_frame = nullptr) const;
   // The residual history's memory (it grows a chunk at a time; 0 when off), and what the
   // next frame adds to it.
-  size_t history_bytes() const { return residuals_.allocated_bytes(); }
-  size_t history_next_frame_bytes() const { return residuals_.next_append_bytes(); }
+  size_t history_bytes() const { return residuals_.allocated_bytes() + clusters_of_frames_.allocated_bytes(); }
+  size_t history_next_frame_bytes() const {
+    return residuals_.next_append_bytes() + clusters_of_frames_.next_append_bytes();
+  }
 
  private:
   const CoordinationModel* model_ = nullptr;
@@ -100,6 +116,8 @@ class CoordinationAccumulator {
   // frames x (4 J) whitened residuals in float: the median is not streamable, and 288
   // bytes a frame is what the per-frame member scores already cost.
   ChunkedRows<float> residuals_;
+  // Each frame's pose cluster, to unwhiten the worst windows into degrees.
+  ChunkedRows<unsigned char> clusters_of_frames_;
 };
 
 }  // namespace natmo

@@ -626,6 +626,8 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
     coordination.joints[j].energy_mean = TrimmedMeanStd(energies, 0.05, &sd);
     coordination.joints[j].energy_stddev = std::max(sd, 1e-6);
   }
+  // The clip statistics are measured as this natmo scores them: with the perceptual floor.
+  coordination.visible_residual_deg = CoordinationModel::kVisibleResidualDeg;
   std::vector<ClipStatistics> stats(calibration.size());
   std::vector<double> coordinations;
   for (size_t i = 0; i < calibration.size(); ++i) {
@@ -679,7 +681,10 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   TempoModelToProto(tempo_model, cal->mutable_tempo_model());
   if (!coordination.empty()) {
     cal->set_coordination_mean(TrimmedMeanStd(coordinations, 0.05, &csd));
-    cal->set_coordination_stddev(std::max(csd, 1e-6));
+    // The statistic is itself a joint window's z (unit spread per joint): floored at half
+    // of one, so calibration clips that the perceptual floor leaves all at 0 (a clean
+    // database) do not make any visible window a z of millions. Real data: 0.91-1.16.
+    cal->set_coordination_stddev(std::max(csd, 0.5));
     CoordinationModelToProto(coordination, cal->mutable_coordination_model());
   }
   NATMO_ASSIGN_OR_RETURN(auto ensemble, BuildEnsemble(*bundle, bundle->name()));

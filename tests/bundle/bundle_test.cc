@@ -159,6 +159,18 @@ TEST_F(BundleTest, TempoAndCoordinationModelsRoundTripAndInconsistentOnesAreData
             std::string::npos)
       << old.status().message();
   EXPECT_NE(old.status().message().find("natmo-train --data DIR --out NEW recalibrate FILE"), std::string::npos);
+  // The perceptual floor is written by the trainer and read back; files before it have none
+  // (every window counts), and a floor that is not a number of degrees is refused.
+  EXPECT_EQ(bundle_->calibration().coordination_model().visible_residual_deg(), CoordinationModel::kVisibleResidualDeg);
+  EXPECT_EQ(c.visible_residual_deg, CoordinationModel::kVisibleResidualDeg);
+  v1::ModelBundle no_floor = *bundle_;
+  no_floor.mutable_calibration()->mutable_coordination_model()->clear_visible_residual_deg();
+  auto unfloored = BuildEnsemble(no_floor, "unfloored.natmo");
+  ASSERT_TRUE(unfloored.ok()) << unfloored.status().ToString();
+  EXPECT_EQ((*unfloored)->info().calibration.coordination.visible_residual_deg, 0.0);
+  v1::ModelBundle bad_floor = *bundle_;
+  bad_floor.mutable_calibration()->mutable_coordination_model()->set_visible_residual_deg(-2);
+  expect_data_loss(bad_floor, "visible residual");
   v1::ModelBundle twice = *bundle_;
   *twice.mutable_calibration()->mutable_coordination_model()->add_joints() =
       twice.calibration().coordination_model().joints(0);

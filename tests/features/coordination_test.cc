@@ -126,6 +126,58 @@ TEST_F(CoordinationTest, FindsAndNamesAJointPushedOffItsCapture) {
   EXPECT_GT(edited_min, 10 * natural_max);
 }
 
+// Slow drift of every joint: a sinusoid of `degrees` amplitude, a few seconds long, its
+// phase and axis different for each joint (soft tissue and marker drift).
+Motion Drift(Motion m, double degrees) {
+  std::mt19937_64 g(17);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (size_t j = 1; j < m.skeleton.joints.size(); ++j) {
+    const Eigen::Vector3d axis = Eigen::Vector3d(u(g), u(g), u(g)).normalized();
+    const double phase = 3.14 * u(g), period = 90 + 30 * u(g);
+    for (int f = 0; f < m.num_frames; ++f) {
+      const double a = degrees * M_PI / 180 * std::sin(2 * M_PI * f / period + phase);
+      m.rotation(f, static_cast<int>(j)) = (m.rotation(f, static_cast<int>(j)) * Eigen::Quaterniond(Eigen::AngleAxisd(a, axis))).normalized();
+    }
+  }
+  return m;
+}
+
+// The worst windows read back in degrees; with the perceptual floor, a drift of a degree
+// over the whole body is no worse than usual, and an edit is found as before.
+TEST_F(CoordinationTest, WindowsAreMeasuredInDegreesAndDriftNoOneSeesIsNotAnEdit) {
+  const int lhumerus = 6;
+  const Motion clip = Clip(Performer(), 13);
+  CoordinationAccumulator edited_acc(&model_, &clusters_), drift_acc(&model_, &clusters_);
+  edited_acc.Add(Features(Edit(clip, lhumerus, 35, 80, 45)));
+  const Motion drifted = Drift(clip, 1.0);
+  drift_acc.Add(Features(drifted));
+  const auto edited = edited_acc.WorstWindows(), drift = drift_acc.WorstWindows();
+  ASSERT_EQ(edited.offset_deg.size(), model_.joints.size());
+  const double drift_worst = *std::max_element(drift.offset_deg.begin(), drift.offset_deg.end());
+  const double drift_energy = *std::max_element(drift.energy_deg.begin(), drift.energy_deg.end());
+  std::printf("worst window: edit (35 deg on lhumerus) %.1f deg there; 1 deg drift at most %.2f deg (offset), %.2f deg (RMS)\n",
+              edited.offset_deg[lhumerus], drift_worst, drift_energy);
+  EXPECT_GT(edited.offset_deg[lhumerus], 10.0);
+  EXPECT_LT(drift_worst, CoordinationModel::kVisibleResidualDeg);
+  EXPECT_LT(drift_energy, CoordinationModel::kVisibleResidualDeg);
+
+  CoordinationModel floored = model_;
+  floored.visible_residual_deg = CoordinationModel::kVisibleResidualDeg;
+  ASSERT_TRUE(floored.Validate(4).ok());
+  int slot = -1, start = -1;
+  const double without = model_.ClipStatistic(drift, &slot, &start), with = floored.ClipStatistic(drift, &slot, &start);
+  const double edit_without = model_.ClipStatistic(edited, &slot, &start);
+  const double edit_with = floored.ClipStatistic(edited, &slot, &start);
+  std::printf("drift: statistic %.2f without the floor, %.2f with it; edit %.2f and %.2f\n", without, with, edit_without,
+              edit_with);
+  EXPECT_GT(without, 0.0);  // worse than the training clips' usual worst: it would count
+  EXPECT_LE(with, 0.0);
+  EXPECT_EQ(edit_with, edit_without);
+  EXPECT_EQ(model_.joints[slot].canonical, lhumerus);
+  floored.visible_residual_deg = std::nan("");
+  EXPECT_EQ(floored.Validate(4).code(), StatusCode::kDataLoss);
+}
+
 // Another performer's marker placement turns a joint by a constant over the whole clip:
 // the clip's median removes it, so it is not mistaken for an edit of the same size.
 // Another performer's marker placement shifts a joint's residual by a constant over the

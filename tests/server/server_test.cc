@@ -353,9 +353,10 @@ TEST_F(ServerTest, StreamHistoriesShareOneBudget) {
     while ((*stream)->Read(&resp)) answers += resp.has_frame();
     return {answers, (*stream)->Finish()};
   };
-  // A frame keeps 18 joints x 4 floats of coordination residuals and 18 floats of joint
-  // accelerations (the burst statistic), each in chunks of 256 frames (73,728 + 18,432 B):
-  // 11 of each fit in 1 MiB, 2,816 frames, and the frame that needs the 12th is refused.
+  // A frame keeps 18 joints x 4 floats of coordination residuals, its pose cluster (a
+  // byte, to measure the residuals in degrees) and 18 floats of joint accelerations (the
+  // burst statistic), each in chunks of 256 frames (73,728 + 256 + 18,432 B): 11 of each
+  // fit in 1 MiB, 2,816 frames, and the frame that needs the 12th is refused.
   const auto [answers, status] = run(frames->size());
   EXPECT_EQ(status.code(), StatusCode::kResourceExhausted) << status.ToString();
   EXPECT_NE(status.message().find("--max-stream-history-mb"), std::string::npos) << status.message();
@@ -386,7 +387,7 @@ TEST_F(ServerTest, StreamHistoriesShareOneBudget) {
   for (size_t i = 0; i < 100; ++i) ASSERT_TRUE((*open)->Send((*frames)[i]));
   v1::StreamScoreResponse resp;
   for (int i = 0; i < 99; ++i) ASSERT_TRUE((*open)->Read(&resp));  // frame 99 waits for frame 100
-  EXPECT_EQ(server.Metric("natmo_stream_history_bytes"), 73728.0 + 18432.0);
+  EXPECT_EQ(server.Metric("natmo_stream_history_bytes"), 73728.0 + 18432.0 + 256.0);
   (*open)->CloseSend();
   while ((*open)->Read(&resp)) {
   }
