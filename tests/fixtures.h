@@ -8,6 +8,7 @@
 #include <random>
 #include <string>
 
+#include "core/common/rotation.h"
 #include "core/motion/bvh.h"
 #include "core/motion/motion.h"
 #include "core/motion/profile.h"
@@ -118,7 +119,7 @@ inline std::vector<CanonicalFrame> WithWhiteJitter(std::vector<CanonicalFrame> f
     for (size_t j = 0; j < f.local.size(); ++j) {
       if (joint >= 0 && static_cast<int>(j) != joint) continue;
       const Eigen::Vector3d v(n01(g), n01(g), n01(g));
-      const double angle = v.norm() * sigma_deg * 3.14159265358979323846 / 180.0;
+      const double angle = v.norm() * sigma_deg * kDegToRad;
       f.local[j] = (f.local[j] * Eigen::Quaterniond(Eigen::AngleAxisd(angle, v.normalized()))).normalized();
     }
   return frames;

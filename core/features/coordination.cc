@@ -8,6 +8,7 @@
 
 #include <Eigen/Cholesky>
 
+#include "core/common/rotation.h"
 #include "core/models/param_checks.h"
 
 namespace natmo {
@@ -177,7 +178,7 @@ CoordinationAccumulator::Worst CoordinationAccumulator::WorstWindows() const {
   const size_t frames = residuals_.rows(), w = std::min(frames, static_cast<size_t>(std::max(model_->window_frames, 1)));
   out.offset_deg.assign(static_cast<size_t>(n), 0.0);
   out.energy_deg.assign(static_cast<size_t>(n), 0.0);
-  constexpr double kQuaternionToDeg = 2.0 * 180.0 / 3.14159265358979323846;
+  constexpr double kQuaternionToDeg = 2.0 * kRadToDeg;
   for (int s = 0; s < n; ++s) {
     const Eigen::Vector4d median(out.median[4 * s], out.median[4 * s + 1], out.median[4 * s + 2], out.median[4 * s + 3]);
     const auto raw = [&](size_t t) {
