@@ -18,6 +18,7 @@ add_library(natmo_service
   conversions.cc
   metrics.cc
   memory_guard.cc
+  heap_reserve.cc
   bulk_lane.cc
   naturalness_service.cc
 )

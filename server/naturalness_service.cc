@@ -347,11 +347,11 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
   // Idle: no message read and no answer written for `idle_seconds`. With nothing queued
   // the call ends with DEADLINE_EXCEEDED at once; with answers waiting for a client that
   // does not read, nothing can reach it, so the call is cancelled.
-  void ExpireIfIdle(double now, double idle_seconds) override {
+  bool ExpireIfIdle(double now, double idle_seconds) override {
     std::lock_guard<std::mutex> lock(mu_);
-    if (finished_ || expired_) return;
+    if (finished_ || expired_) return false;
     const double quiet = now - last_activity_.load(std::memory_order_relaxed);
-    if (quiet < idle_seconds) return;
+    if (quiet < idle_seconds) return false;
     expired_ = true;
     if (queue_.empty() && !finish_pending_) {
       spdlog::info("{} from {}: idle for {:.0f} s, ended", method_, ctx_->peer(), quiet);
@@ -363,6 +363,7 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
       spdlog::info("{} from {}: {} answer(s) unread for {:.0f} s, cancelled", method_, ctx_->peer(), queue_.size(), quiet);
       ctx_->TryCancel();
     }
+    return true;
   }
   void WatchIdle(IdleStreams* idle) {
     idle_ = idle;
@@ -781,7 +782,7 @@ Status NaturalnessService::AcquireStreamSlot() {
 }
 
 void NaturalnessService::ExpireIdleStreams() {
-  if (limits_.stream_idle_seconds > 0) idle_.Sweep(Now(), limits_.stream_idle_seconds);
+  if (limits_.stream_idle_seconds > 0) idle_.Sweep(Now(), limits_.stream_idle_seconds, kIdleEndsPerSweep);
 }
 
 grpc::ServerBidiReactor<v1::StreamScoreRequest, v1::StreamScoreResponse>* NaturalnessService::StreamScore(

@@ -45,10 +45,11 @@ class StreamHistoryBudget {
 };
 
 // A streaming call the idle sweep may end: ExpireIfIdle() finishes it when it has seen no
-// traffic for `idle_seconds`. Registered for the call's life (IdleStreams).
+// traffic for `idle_seconds`, and says whether it did. Registered for the call's life
+// (IdleStreams).
 class IdleExpirable {
  public:
-  virtual void ExpireIfIdle(double now, double idle_seconds) = 0;
+  virtual bool ExpireIfIdle(double now, double idle_seconds) = 0;
 
  protected:
   ~IdleExpirable() = default;
@@ -66,9 +67,14 @@ class IdleStreams {
     std::lock_guard<std::mutex> lock(mu_);
     calls_.erase(c);
   }
-  void Sweep(double now, double idle_seconds) {
+  // Ends at most `max_ends` idle calls: calls that went quiet together (one client's
+  // hundreds) are torn down over a few sweeps, not in one burst of frees on the gRPC
+  // threads that the other streams wait behind.
+  void Sweep(double now, double idle_seconds, int max_ends) {
     std::lock_guard<std::mutex> lock(mu_);
-    for (IdleExpirable* c : calls_) c->ExpireIfIdle(now, idle_seconds);
+    int ended = 0;
+    for (IdleExpirable* c : calls_)
+      if (c->ExpireIfIdle(now, idle_seconds) && ++ended == max_ends) return;
   }
 
  private:
@@ -110,8 +116,9 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
                                      v1::ModelInfo* resp) override;
 
   int open_streams() const { return open_streams_.load(); }
-  // Ends the streaming calls idle for longer than --stream-idle-seconds; the daemon's main
-  // loop calls it every second.
+  // Ends up to kIdleEndsPerSweep of the streaming calls idle for longer than
+  // --stream-idle-seconds; the daemon's main loop calls it every 50 ms (320 ends a second).
+  static constexpr int kIdleEndsPerSweep = 16;
   void ExpireIdleStreams();
   int64_t stream_history_bytes() const { return history_budget_.held(); }
 

@@ -21,6 +21,7 @@
 
 #include "core/common/embedded.h"
 #include "core/common/file_util.h"
+#include "server/heap_reserve.h"
 #include "server/memory_guard.h"
 #include "server/model_registry.h"
 #include "server/naturalness_service.h"
@@ -65,6 +66,7 @@ struct Flags {
   // it, measured in turn (docs/PERFORMANCE.md, session 14). Its gain is throughput on long
   // round trips, which the streams do not need.
   bool bdp_probe = false;
+  int heap_reserve_mb = 128;
   double drain_seconds = 10.0;
   std::string log_level = "info";
 };
@@ -186,6 +188,11 @@ int main(int argc, char** argv) {
                "Let HTTP/2 probe the bandwidth-delay product and grow each connection's receive window (gRPC's "
                "default). Off here: without its pings, 1,000 streams get a lower p99; on pays off for distant "
                "clients sending large clips (a 4.2 MB clip over a 100 ms round trip: 0.87 s off, 0.46 s on)");
+  app.add_option("--heap-reserve-mb", f.heap_reserve_mb,
+                 "Heap to fault in at start and keep (at most an eighth of the memory limit), so that a burst of new "
+                 "streams does not wait on the kernel zeroing fresh pages; 0: none")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1 << 14));
   app.add_option("--drain-seconds", f.drain_seconds, "Grace period for in-flight calls on SIGTERM")->capture_default_str();
   app.add_option("--log-level", f.log_level, "trace, debug, info, warn, error")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
@@ -223,6 +230,9 @@ int main(int argc, char** argv) {
     return 2;
   }
   natmo::server::MemoryGuard memory(f.max_memory_mb << 20);
+  int64_t reserve = int64_t{f.heap_reserve_mb} << 20;
+  if (memory.limit_bytes() > 0) reserve = std::min(reserve, memory.limit_bytes() / 8);
+  const size_t reserved = natmo::server::ReserveHeap(static_cast<size_t>(reserve));
   natmo::server::Limits limits;
   limits.max_frames = f.max_frames;
   limits.max_streams = f.max_streams;
@@ -272,11 +282,11 @@ int main(int argc, char** argv) {
   server->GetHealthCheckService()->SetServingStatus(true);
   spdlog::info("natmo-server serving on port {} ({}), {} model(s), metrics {}, {} scoring helper thread(s), "
                "HTTP/2 BDP probe {}, {} bulk thread(s) at nice 19 for requests of {} KiB or more, malloc on {}, "
-               "memory: {}",
+               "memory: {}, heap kept {} MiB",
                port, (f.tls_cert.empty() ? "plaintext" : (f.require_client_cert ? "mutual TLS" : "TLS")), registry.size(),
                f.metrics_listen.empty() ? "off" : f.metrics_listen + " (port " + metrics.bound_address() + ")",
                scoring_threads, f.bdp_probe ? "on" : "off", bulk_threads, f.bulk_kib,
-               MallocPages(), memory.Describe());
+               MallocPages(), memory.Describe(), reserved >> 20);
   if (!f.port_file.empty()) {
     if (auto s = natmo::WriteFileAtomic(f.port_file, std::to_string(port) + "\n"); !s.ok()) spdlog::error("{}", s.ToString());
   }
@@ -286,7 +296,6 @@ int main(int argc, char** argv) {
   signal(SIGHUP, OnSignal);
   signal(SIGPIPE, SIG_IGN);
   auto last_scan = std::chrono::steady_clock::now();
-  auto last_sweep = last_scan;
   bool was_over = false;
   for (int tick = 0;; ++tick) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -297,10 +306,7 @@ int main(int argc, char** argv) {
       if (!over && was_over) spdlog::warn("memory below its high-water mark again ({}): admitting new work", memory.Describe());
       was_over = over;
     }
-    if (std::chrono::steady_clock::now() - last_sweep > std::chrono::seconds(1)) {
-      last_sweep = std::chrono::steady_clock::now();
-      service.ExpireIdleStreams();
-    }
+    service.ExpireIdleStreams();
     const int sig = g_signal.exchange(0);
     const bool periodic = f.reload_seconds > 0 && !f.model_dir.empty() &&
                           std::chrono::steady_clock::now() - last_scan > std::chrono::duration<double>(f.reload_seconds);
