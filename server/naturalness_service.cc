@@ -500,11 +500,14 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
     UnwatchIdle();
     metrics_->StreamClosed();
     metrics_->Request("StreamScore", CodeName(final_status()), Now() - t0_);
+    bool last = true;
     {
       std::lock_guard<std::mutex> lock(mu_);
       ReleaseSlot();
+      done_ = true;
+      last = !summarizing_;  // else the summary's task deletes the reactor when it ends
     }
-    delete this;
+    if (last) delete this;
   }
 
   void OnCancel() override {}
@@ -536,7 +539,33 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
     metrics_->FramesScored(static_cast<double>(ready_.size()));
   }
 
+  // The summary reads the whole clip (its clip-level tests, ~1 ms for 30 s of frames):
+  // on the summary lane, so that a hundred streams ending together do not hold the gRPC
+  // threads every other stream's next frame waits for (a 33 ms p99 for those frames, with
+  // 100 ends at once). No reads follow the client's close, so the lane's thread has the
+  // stream to itself; the reactor outlives the task (OnDone leaves the delete to it).
   void OnClientDone() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      summarizing_ = true;
+    }
+    BulkLane* lane = service_->summaries_;
+    if (lane != nullptr && lane->TrySubmit([this] { SummarizeOnLane(); })) return;
+    SummarizeOnLane();  // no lane, or it is full: here, with the same bookkeeping
+  }
+
+  void SummarizeOnLane() {
+    Summarize();
+    bool last = false;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      summarizing_ = false;
+      last = done_;
+    }
+    if (last) delete this;
+  }
+
+  void Summarize() {
     v1::ScoreSequenceResponse summary;  // once a stream: the heap is fine
     Status s = stream_.End(&ready_, &summary);
     if (!s.ok()) {
@@ -570,6 +599,8 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
   LogicalStream stream_;
   std::vector<StreamScorer::FrameResult> ready_;
   bool slot_released_ = false;  // guarded by mu_
+  bool summarizing_ = false;    // guarded by mu_: a summary task holds the reactor
+  bool done_ = false;           // guarded by mu_: OnDone ran
 };
 
 // --------------------------------------------------------------------------------------

@@ -88,14 +88,17 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
   // (StreamBatch::Run), besides the gRPC thread that read it; 0: none.
   // `memory` (optional, outliving the service): new streams and unary scoring are refused
   // while it is over its high-water mark. `bulk` (optional, outliving the service): where
-  // unary requests of limits.bulk_request_bytes or more are scored.
+  // unary requests of limits.bulk_request_bytes or more are scored. `summaries` (optional,
+  // outliving the service): where a StreamScore call's summary is computed once its client
+  // half-closes (else on the gRPC thread that read the close).
   NaturalnessService(const ModelRegistry* registry, Metrics* metrics, Limits limits, int scoring_workers = 0,
-                     const MemoryGuard* memory = nullptr, BulkLane* bulk = nullptr)
+                     const MemoryGuard* memory = nullptr, BulkLane* bulk = nullptr, BulkLane* summaries = nullptr)
       : registry_(registry),
         metrics_(metrics),
         limits_(limits),
         memory_(memory),
         bulk_(bulk),
+        summaries_(summaries),
         scoring_pool_(scoring_workers),
         history_budget_(limits.max_stream_history_bytes, metrics) {
     SetMessageAllocatorFor_ScoreSequence(&score_allocator_);
@@ -149,6 +152,7 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
   Limits limits_;
   const MemoryGuard* memory_;
   BulkLane* bulk_;
+  BulkLane* summaries_;
   ArenaMessageAllocator<v1::ScoreSequenceRequest, v1::ScoreSequenceResponse> score_allocator_;
   ArenaMessageAllocator<v1::ScoreTransitionsRequest, v1::ScoreTransitionsResponse> transitions_allocator_;
   IdleStreams idle_;

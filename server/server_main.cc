@@ -162,7 +162,7 @@ int main(int argc, char** argv) {
   app.add_option("--bulk-threads", f.bulk_threads,
                  "Threads, at the lowest CPU priority (nice 19), that score unary requests of --bulk-kib or more, so "
                  "that large clips never take a core from live streams; -1: one less than the cores (at least "
-                 "one); 0: score them on gRPC's threads")
+                 "one); as many threads at nice 10 compute StreamScore calls' summaries; 0: both on gRPC's threads")
       ->capture_default_str()
       ->check(CLI::Range(-1, 256));
   app.add_option("--bulk-queue", f.bulk_queue,
@@ -258,7 +258,10 @@ int main(int argc, char** argv) {
   const int bulk_threads =
       f.bulk_threads >= 0 ? f.bulk_threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()) - 1);
   natmo::server::BulkLane bulk(bulk_threads, f.bulk_queue, 19);
-  natmo::server::NaturalnessService service(&registry, &metrics, limits, scoring_threads, &memory, &bulk);
+  // StreamScore summaries, apart from the bulk lane so that they never wait behind a large
+  // clip; nice 10 leaves the gRPC threads the cores. A full lane computes them inline.
+  natmo::server::BulkLane summaries(bulk_threads, f.max_streams, 10);
+  natmo::server::NaturalnessService service(&registry, &metrics, limits, scoring_threads, &memory, &bulk, &summaries);
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();

@@ -88,6 +88,7 @@ class ServerTest : public ::testing::Test {
     return ScoreMotion(**e, *m)->score;
   }
   static TempDir* fixtures_;
+  static void StreamConcurrentlyAndCompareWithUnary(const std::vector<std::string>& server_flags, int streams);
   static v1::ModelBundle* bundle_;
   static std::vector<std::string> clips_;
 };
@@ -255,16 +256,20 @@ TEST_F(ServerTest, ErrorsAreClearAndTheServerKeepsServing) {
   EXPECT_TRUE(*c->Healthy());
 }
 
-TEST_F(ServerTest, StreamingAnswersEveryFrameAndAgreesWithUnaryFor64ConcurrentStreams) {
+// `streams` concurrent StreamScore calls, each answered frame by frame, each summary equal
+// to the unary score of the same clip.
+void ServerTest::StreamConcurrentlyAndCompareWithUnary(const std::vector<std::string>& server_flags, int streams) {
   TempDir dir;
-  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic"});
+  std::vector<std::string> args = {"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic"};
+  args.insert(args.end(), server_flags.begin(), server_flags.end());
+  ServerProcess server(args);
   ASSERT_GT(server.port(), 0) << server.log();
   auto c = Connect(server);
   std::vector<double> offline;
   for (const auto& p : clips_) offline.push_back(c->ScoreFile(p)->score());
   std::atomic<int> failures{0};
   std::vector<std::thread> threads;
-  for (int s = 0; s < 64; ++s)
+  for (int s = 0; s < streams; ++s)
     threads.emplace_back([&, s] {
       const std::string& path = clips_[s % clips_.size()];
       auto motion = LoadMotionFile(path);
@@ -296,6 +301,16 @@ TEST_F(ServerTest, StreamingAnswersEveryFrameAndAgreesWithUnaryFor64ConcurrentSt
     });
   for (auto& t : threads) t.join();
   EXPECT_EQ(failures.load(), 0) << server.log();
+}
+
+// Summaries on the summary lane (the daemon's default).
+TEST_F(ServerTest, StreamingAnswersEveryFrameAndAgreesWithUnaryFor64ConcurrentStreams) {
+  StreamConcurrentlyAndCompareWithUnary({}, 64);
+}
+
+// --bulk-threads 0: no lanes, each summary on the gRPC thread that read the client's close.
+TEST_F(ServerTest, StreamSummariesWithoutLanesAgreeWithUnaryToo) {
+  StreamConcurrentlyAndCompareWithUnary({"--bulk-threads", "0"}, 16);
 }
 
 TEST_F(ServerTest, StreamProtocolErrors) {
