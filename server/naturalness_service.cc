@@ -375,6 +375,40 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
     idle_ = nullptr;
   }
 
+  // Runs `work` on `lane` (inline when there is none, or it is full): work too heavy for
+  // the gRPC thread every other stream's next frame waits for (a stream's summary reads its
+  // whole clip). Only between reads: no other reaction touches the call's state meanwhile.
+  // The reactor outlives the task: OnDone calls DeleteWhenIdle, which leaves the delete to it.
+  template <class Work>
+  void RunOnLane(BulkLane* lane, Work work) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      on_lane_ = true;
+    }
+    auto task = [this, work = std::move(work)]() mutable {
+      work();
+      bool last = false;
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        on_lane_ = false;
+        last = done_;
+      }
+      if (last) delete this;
+    };
+    if (lane != nullptr && lane->TrySubmit(task)) return;
+    task();
+  }
+  // Last thing in OnDone.
+  void DeleteWhenIdle() {
+    bool last = false;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      done_ = true;
+      last = !on_lane_;
+    }
+    if (last) delete this;
+  }
+
   // With mu_ held, just before the call finishes.
   virtual void BeforeFinishLocked() {}
   // The request buffer, emptied, for the next read.
@@ -451,6 +485,7 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
   bool expired_ = false;
   bool read_paused_ = false, paused_before_ = false;
   bool finish_pending_ = false, finished_ = false;
+  bool on_lane_ = false, done_ = false;  // RunOnLane, DeleteWhenIdle
   Status final_status_;
 };
 
@@ -500,14 +535,11 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
     UnwatchIdle();
     metrics_->StreamClosed();
     metrics_->Request("StreamScore", CodeName(final_status()), Now() - t0_);
-    bool last = true;
     {
       std::lock_guard<std::mutex> lock(mu_);
       ReleaseSlot();
-      done_ = true;
-      last = !summarizing_;  // else the summary's task deletes the reactor when it ends
     }
-    if (last) delete this;
+    DeleteWhenIdle();
   }
 
   void OnCancel() override {}
@@ -541,28 +573,10 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
 
   // The summary reads the whole clip (its clip-level tests, ~1 ms for 30 s of frames):
   // on the summary lane, so that a hundred streams ending together do not hold the gRPC
-  // threads every other stream's next frame waits for (a 33 ms p99 for those frames, with
-  // 100 ends at once). No reads follow the client's close, so the lane's thread has the
-  // stream to itself; the reactor outlives the task (OnDone leaves the delete to it).
+  // threads (a 33 ms p99 for the other streams' frames, with 100 ends at once). No read
+  // follows the client's close.
   void OnClientDone() {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      summarizing_ = true;
-    }
-    BulkLane* lane = service_->summaries_;
-    if (lane != nullptr && lane->TrySubmit([this] { SummarizeOnLane(); })) return;
-    SummarizeOnLane();  // no lane, or it is full: here, with the same bookkeeping
-  }
-
-  void SummarizeOnLane() {
-    Summarize();
-    bool last = false;
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      summarizing_ = false;
-      last = done_;
-    }
-    if (last) delete this;
+    RunOnLane(service_->summaries_, [this] { Summarize(); });
   }
 
   void Summarize() {
@@ -599,8 +613,6 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
   LogicalStream stream_;
   std::vector<StreamScorer::FrameResult> ready_;
   bool slot_released_ = false;  // guarded by mu_
-  bool summarizing_ = false;    // guarded by mu_: a summary task holds the reactor
-  bool done_ = false;           // guarded by mu_: OnDone ran
 };
 
 // --------------------------------------------------------------------------------------
@@ -635,9 +647,37 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     StartRead(request_.Fresh());
   }
 
+  ~StreamManyReactor() override {
+    CloseAll();  // a cancelled call's logical streams give their slots back
+    if (holds_call_slot_) --service_->open_many_calls_;
+  }
+
   void OnReadDone(bool ok) override {
     const double arrived = Now();
     Touch();
+    // A message that ends logical streams computes their summaries: on the summary lane,
+    // as StreamScore's are. The next read waits for it, so the order is unchanged.
+    if (EndsStreams(ok)) return RunOnLane(service_->summaries_, [this, ok, arrived] { HandleMessage(ok, arrived); });
+    HandleMessage(ok, arrived);
+  }
+
+  void OnDone() override {
+    UnwatchIdle();
+    metrics_->Request("StreamScoreMany", CodeName(final_status()), Now() - t0_);
+    DeleteWhenIdle();
+  }
+
+  void OnCancel() override {}
+
+ private:
+  bool EndsStreams(bool ok) const {
+    if (!ok) return !streams_.empty();
+    for (const auto& item : request_->items())
+      if (item.has_end()) return true;
+    return false;
+  }
+
+  void HandleMessage(bool ok, double arrived) {
     {
       std::lock_guard<std::mutex> lock(mu_);
       if (!resp_) resp_ = TakeResponseLocked();  // else the last message's, unsent (empty)
@@ -660,17 +700,6 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     else ReadNextLocked();
   }
 
-  void OnDone() override {
-    UnwatchIdle();
-    CloseAll();  // a cancelled call's logical streams give their slots back
-    if (holds_call_slot_) --service_->open_many_calls_;
-    metrics_->Request("StreamScoreMany", CodeName(final_status()), Now() - t0_);
-    delete this;
-  }
-
-  void OnCancel() override {}
-
- private:
   struct Logical {
     explicit Logical(NaturalnessService* s) : stream(s->registry_, s->limits_, &s->history_budget_, s->memory_) {}
     LogicalStream stream;
