@@ -16,6 +16,7 @@
 #include <condition_variable>
 #include <cstdlib>
 #include <fstream>
+#include <optional>
 #include <string>
 #include <thread>
 
@@ -257,11 +258,14 @@ int main(int argc, char** argv) {
       f.scoring_threads >= 0 ? f.scoring_threads : std::max(0, static_cast<int>(std::thread::hardware_concurrency()) - 1);
   const int bulk_threads =
       f.bulk_threads >= 0 ? f.bulk_threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()) - 1);
-  natmo::server::BulkLane bulk(bulk_threads, f.bulk_queue, 19);
-  // StreamScore summaries, apart from the bulk lane so that they never wait behind a large
-  // clip; nice 10 leaves the gRPC threads the cores. A full lane computes them inline.
-  natmo::server::BulkLane summaries(bulk_threads, f.max_streams, 10);
-  natmo::server::NaturalnessService service(&registry, &metrics, limits, scoring_threads, &memory, &bulk, &summaries);
+  // The lanes run tasks that end in a reactor's delete, which gives the service back its
+  // slots and budget: they are emptied (reset) after the server stops, while the service
+  // still exists.
+  std::optional<natmo::server::BulkLane> bulk(std::in_place, bulk_threads, f.bulk_queue, 19);
+  // Stream summaries, apart from the bulk lane so that they never wait behind a large clip;
+  // nice 10 leaves the gRPC threads the cores. A full lane computes them inline.
+  std::optional<natmo::server::BulkLane> summaries(std::in_place, bulk_threads, f.max_streams, 10);
+  natmo::server::NaturalnessService service(&registry, &metrics, limits, scoring_threads, &memory, &*bulk, &*summaries);
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -330,6 +334,8 @@ int main(int argc, char** argv) {
   server->Shutdown(std::chrono::system_clock::now() +
                    std::chrono::milliseconds(static_cast<int64_t>(f.drain_seconds * 1000)));
   server->Wait();
+  summaries.reset();
+  bulk.reset();
   spdlog::info("natmo-server stopped");
   return 0;
 }
