@@ -89,8 +89,8 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
   // `memory` (optional, outliving the service): new streams and unary scoring are refused
   // while it is over its high-water mark. `bulk` (optional, outliving the service): where
   // unary requests of limits.bulk_request_bytes or more are scored. `summaries` (optional,
-  // outliving the service): where a StreamScore call's summary is computed once its client
-  // half-closes (else on the gRPC thread that read the close).
+  // outliving the service): where streams' summaries are computed (a StreamScore close, a
+  // StreamScoreMany message that ends logical streams); else on the gRPC thread.
   NaturalnessService(const ModelRegistry* registry, Metrics* metrics, Limits limits, int scoring_workers = 0,
                      const MemoryGuard* memory = nullptr, BulkLane* bulk = nullptr, BulkLane* summaries = nullptr)
       : registry_(registry),

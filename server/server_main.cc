@@ -163,7 +163,7 @@ int main(int argc, char** argv) {
   app.add_option("--bulk-threads", f.bulk_threads,
                  "Threads, at the lowest CPU priority (nice 19), that score unary requests of --bulk-kib or more, so "
                  "that large clips never take a core from live streams; -1: one less than the cores (at least "
-                 "one); as many threads at nice 10 compute StreamScore calls' summaries; 0: both on gRPC's threads")
+                 "one); as many threads at nice 10 compute streams' summaries; 0: both on gRPC's threads")
       ->capture_default_str()
       ->check(CLI::Range(-1, 256));
   app.add_option("--bulk-queue", f.bulk_queue,
