@@ -841,8 +841,8 @@ Status NaturalnessService::AcquireStreamSlot() {
   return AcquireSlot(&open_streams_, limits_.max_streams, "streams");
 }
 
-void NaturalnessService::ExpireIdleStreams() {
-  if (limits_.stream_idle_seconds > 0) idle_.Sweep(Now(), limits_.stream_idle_seconds, kIdleEndsPerSweep);
+bool NaturalnessService::ExpireIdleStreams() {
+  return limits_.stream_idle_seconds > 0 && idle_.Sweep(Now(), limits_.stream_idle_seconds, kIdleEndsPerSweep);
 }
 
 grpc::ServerBidiReactor<v1::StreamScoreRequest, v1::StreamScoreResponse>* NaturalnessService::StreamScore(

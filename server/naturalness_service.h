@@ -69,12 +69,13 @@ class IdleStreams {
   }
   // Ends at most `max_ends` idle calls: calls that went quiet together (one client's
   // hundreds) are torn down over a few sweeps, not in one burst of frees on the gRPC
-  // threads that the other streams wait behind.
-  void Sweep(double now, double idle_seconds, int max_ends) {
+  // threads that the other streams wait behind. True when it stopped there (more may wait).
+  bool Sweep(double now, double idle_seconds, int max_ends) {
     std::lock_guard<std::mutex> lock(mu_);
     int ended = 0;
     for (IdleExpirable* c : calls_)
-      if (c->ExpireIfIdle(now, idle_seconds) && ++ended == max_ends) return;
+      if (c->ExpireIfIdle(now, idle_seconds) && ++ended == max_ends) return true;
+    return false;
   }
 
  private:
@@ -120,9 +121,10 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
 
   int open_streams() const { return open_streams_.load(); }
   // Ends up to kIdleEndsPerSweep of the streaming calls idle for longer than
-  // --stream-idle-seconds; the daemon's main loop calls it every 50 ms (320 ends a second).
+  // --stream-idle-seconds; true when more may wait. The daemon's main loop calls it once a
+  // second, and every 50 ms (320 ends a second) while it says so.
   static constexpr int kIdleEndsPerSweep = 16;
-  void ExpireIdleStreams();
+  bool ExpireIdleStreams();
   int64_t stream_history_bytes() const { return history_budget_.held(); }
 
  private:

@@ -303,6 +303,8 @@ int main(int argc, char** argv) {
   signal(SIGHUP, OnSignal);
   signal(SIGPIPE, SIG_IGN);
   auto last_scan = std::chrono::steady_clock::now();
+  auto last_sweep = last_scan;
+  bool sweep_again = false;
   bool was_over = false;
   for (int tick = 0;; ++tick) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -313,7 +315,12 @@ int main(int argc, char** argv) {
       if (!over && was_over) spdlog::warn("memory below its high-water mark again ({}): admitting new work", memory.Describe());
       was_over = over;
     }
-    service.ExpireIdleStreams();
+    // A full pass over the open calls once a second; sooner while idle calls wait past the
+    // last pass's cap.
+    if (sweep_again || std::chrono::steady_clock::now() - last_sweep > std::chrono::seconds(1)) {
+      last_sweep = std::chrono::steady_clock::now();
+      sweep_again = service.ExpireIdleStreams();
+    }
     const int sig = g_signal.exchange(0);
     const bool periodic = f.reload_seconds > 0 && !f.model_dir.empty() &&
                           std::chrono::steady_clock::now() - last_scan > std::chrono::duration<double>(f.reload_seconds);

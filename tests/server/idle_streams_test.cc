@@ -36,15 +36,15 @@ TEST(IdleStreamsTest, EndsAtMostTheCapEachSweepUntilEveryIdleCallIsEnded) {
   for (int i = 0; i < 5; ++i) calls.emplace_back(9.0);   // active at t = 9
   IdleStreams idle;
   for (auto& c : calls) idle.Add(&c);
-  idle.Sweep(10.0, 5.0, 16);
+  EXPECT_TRUE(idle.Sweep(10.0, 5.0, 16)) << "stopped at the cap: more may wait";
   EXPECT_EQ(Ended(calls), 16);
-  idle.Sweep(10.0, 5.0, 16);
+  EXPECT_TRUE(idle.Sweep(10.0, 5.0, 16));
   EXPECT_EQ(Ended(calls), 32);
-  idle.Sweep(10.0, 5.0, 16);
+  EXPECT_FALSE(idle.Sweep(10.0, 5.0, 16));
   EXPECT_EQ(Ended(calls), 40);
-  idle.Sweep(10.0, 5.0, 16);
+  EXPECT_FALSE(idle.Sweep(10.0, 5.0, 16));
   EXPECT_EQ(Ended(calls), 40) << "the calls active at t = 9 are not idle for 5 s at t = 10";
-  idle.Sweep(14.5, 5.0, 16);
+  EXPECT_FALSE(idle.Sweep(14.5, 5.0, 16));
   EXPECT_EQ(Ended(calls), 45);
   for (auto& c : calls) idle.Remove(&c);
 }
