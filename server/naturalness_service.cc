@@ -647,22 +647,16 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     StartRead(request_.Fresh());
   }
 
-  ~StreamManyReactor() override {
-    CloseAll();  // a cancelled call's logical streams give their slots back
-    if (holds_call_slot_) --service_->open_many_calls_;
-  }
-
   void OnReadDone(bool ok) override {
     const double arrived = Now();
     Touch();
-    // A message that ends logical streams computes their summaries: on the summary lane,
-    // as StreamScore's are. The next read waits for it, so the order is unchanged.
-    if (EndsStreams(ok)) return RunOnLane(service_->summaries_, [this, ok, arrived] { HandleMessage(ok, arrived); });
     HandleMessage(ok, arrived);
   }
 
   void OnDone() override {
     UnwatchIdle();
+    CloseAll();  // a cancelled call's logical streams give their slots back
+    if (holds_call_slot_) --service_->open_many_calls_;
     metrics_->Request("StreamScoreMany", CodeName(final_status()), Now() - t0_);
     DeleteWhenIdle();
   }
@@ -670,13 +664,6 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   void OnCancel() override {}
 
  private:
-  bool EndsStreams(bool ok) const {
-    if (!ok) return !streams_.empty();
-    for (const auto& item : request_->items())
-      if (item.has_end()) return true;
-    return false;
-  }
-
   void HandleMessage(bool ok, double arrived) {
     {
       std::lock_guard<std::mutex> lock(mu_);
