@@ -339,7 +339,7 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
   // `max_queued`: answers that may wait for a client before reading pauses (ReadNextLocked);
   // `method` names the call in logs.
   AnsweringReactor(Metrics* metrics, grpc::CallbackServerContext* ctx, const char* method, size_t max_queued)
-      : metrics_(metrics), ctx_(ctx), method_(method), max_queued_(max_queued), last_activity_(Now()) {}
+      : metrics_(metrics), ctx_(ctx), peer_(ctx->peer()), method_(method), max_queued_(max_queued), last_activity_(Now()) {}
 
   // A message arrived or an answer went out.
   void Touch() { last_activity_.store(Now(), std::memory_order_relaxed); }
@@ -349,18 +349,19 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
   // does not read, nothing can reach it, so the call is cancelled.
   bool ExpireIfIdle(double now, double idle_seconds) override {
     std::lock_guard<std::mutex> lock(mu_);
-    if (finished_ || expired_) return false;
+    // A call whose work waits on a lane is the server's to finish, not idle.
+    if (finished_ || expired_ || on_lane_) return false;
     const double quiet = now - last_activity_.load(std::memory_order_relaxed);
     if (quiet < idle_seconds) return false;
     expired_ = true;
     if (queue_.empty() && !finish_pending_) {
-      spdlog::info("{} from {}: idle for {:.0f} s, ended", method_, ctx_->peer(), quiet);
+      spdlog::info("{} from {}: idle for {:.0f} s, ended", method_, peer_, quiet);
       RequestFinish(Status(StatusCode::kDeadlineExceeded,
                            fmt::format("{}: no message for {:.0f} s (--stream-idle-seconds {:g}): the server ended the "
                                        "idle call; send frames at least that often, or end the stream",
                                        method_, quiet, idle_seconds)));
     } else {
-      spdlog::info("{} from {}: {} answer(s) unread for {:.0f} s, cancelled", method_, ctx_->peer(), queue_.size(), quiet);
+      spdlog::info("{} from {}: {} answer(s) unread for {:.0f} s, cancelled", method_, peer_, queue_.size(), quiet);
       ctx_->TryCancel();
     }
     return true;
@@ -379,6 +380,11 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
   // the gRPC thread every other stream's next frame waits for (a stream's summary reads its
   // whole clip). Only between reads: no other reaction touches the call's state meanwhile.
   // The reactor outlives the task: OnDone calls DeleteWhenIdle, which leaves the delete to it.
+  // gRPC frees the call's context once OnDone returns, which it may do while the task waits
+  // when the call had already finished (the idle sweep ended it, or it failed): such a task
+  // does nothing, and no task reads the context (peer_ is a copy). The idle sweep leaves a
+  // call alone while its task waits (ExpireIfIdle), so one that had not finished waits for
+  // the task's Finish before gRPC can run OnDone.
   template <class Work>
   void RunOnLane(BulkLane* lane, Work work) {
     {
@@ -386,7 +392,12 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
       on_lane_ = true;
     }
     auto task = [this, work = std::move(work)]() mutable {
-      work();
+      bool finished = false;
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        finished = finished_;
+      }
+      if (!finished) work();
       bool last = false;
       {
         std::lock_guard<std::mutex> lock(mu_);
@@ -425,7 +436,7 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
       metrics_->ReadPaused();
       if (!paused_before_)
         spdlog::info("{} from {}: {} answers wait for the client; reading paused until it catches up", method_,
-                     ctx_->peer(), queue_.size());
+                     peer_, queue_.size());
       paused_before_ = true;
     } else {
       this->StartRead(FreshRequest());
@@ -459,7 +470,8 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
   const Status& final_status() const { return final_status_; }
 
   Metrics* metrics_;
-  grpc::CallbackServerContext* ctx_;
+  grpc::CallbackServerContext* ctx_;  // valid until OnDone returns: reactions and the idle sweep only
+  const std::string peer_;             // the client, for logs from anywhere
   std::mutex mu_;
 
  private:
@@ -602,7 +614,7 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
   }
 
   void Fail(const Status& s) {
-    if (s.code() != StatusCode::kCancelled) spdlog::info("StreamScore from {}: {}", ctx_->peer(), s.ToString());
+    if (s.code() != StatusCode::kCancelled) spdlog::info("StreamScore from {}: {}", peer_, s.ToString());
     std::lock_guard<std::mutex> lock(mu_);
     RequestFinish(s);
   }
@@ -787,7 +799,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   void Error(uint64_t id, const Status& s) {
     auto it = streams_.find(id);
     if (it != streams_.end()) Flush();
-    if (s.code() != StatusCode::kCancelled) spdlog::info("StreamScoreMany from {}: stream {}: {}", ctx_->peer(), id, s.ToString());
+    if (s.code() != StatusCode::kCancelled) spdlog::info("StreamScoreMany from {}: stream {}: {}", peer_, id, s.ToString());
     auto* a = resp_->get()->add_answers();
     a->set_stream(id);
     FillError(s, a->mutable_error());

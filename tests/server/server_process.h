@@ -114,7 +114,7 @@ class ServerProcess {
     return line == std::string::npos ? std::nan("") : std::atof(page.c_str() + line + name.size() + 2);
   }
 
- private:
+  // True once the daemon has exited (or died), which it reaps.
   bool Exited() {
     int status = 0;
     if (::waitpid(pid_, &status, WNOHANG) == pid_) {
@@ -124,6 +124,8 @@ class ServerProcess {
     }
     return false;
   }
+
+ private:
   TempDir dir_;
   std::string port_file_, log_;
   pid_t pid_ = -1;

@@ -699,6 +699,67 @@ TEST_F(ServerTest, StreamScoreManyPausesForASlowReader) {
 
 // The same for one stream per call: the daemon stops reading while --max-queued-answers
 // answers wait, and every answer still arrives, in order, once the client reads.
+// Calls that go quiet are ended by the idle sweep (--stream-idle-seconds) with
+// DEADLINE_EXCEEDED naming the flag, 16 a pass: calls that never sent a StreamStart (their
+// close fails), calls that started and went quiet, and StreamScoreMany calls. Ending a
+// call fails its pending read, which queues the call's close on the summary lane; gRPC
+// frees the call's context once OnDone returns, which it mostly did before the lane got
+// there, and the close read the context (the client's address, for its log line): the
+// daemon died in one hostile-clients run. ASan cannot see that read (it is inside
+// libgrpc++), so the test checks what it can: the close of a call that has ended does
+// nothing (no log line of its failure), and the daemon keeps serving.
+TEST_F(ServerTest, IdleCallsAreEndedByTheSweepAndTheServerKeepsServing) {
+  TempDir dir;
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic",
+                        "--stream-idle-seconds", "1", "--max-streams", "256"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  auto c = Connect(server);
+  auto stub = v1::Naturalness::NewStub(c->channel());
+  constexpr int kSilent = 48, kStarted = 24, kMany = 8;
+  struct Call {
+    grpc::ClientContext ctx;
+    std::unique_ptr<grpc::ClientReaderWriter<v1::StreamScoreRequest, v1::StreamScoreResponse>> rw;
+  };
+  for (int round = 0; round < 2; ++round) {
+    std::vector<std::unique_ptr<Call>> calls;
+    for (int i = 0; i < kSilent + kStarted; ++i) {
+      auto call = std::make_unique<Call>();
+      call->rw = stub->StreamScore(&call->ctx);
+      if (i >= kSilent) {
+        v1::StreamScoreRequest start;
+        start.mutable_start();
+        ASSERT_TRUE(call->rw->Write(start));
+      }
+      calls.push_back(std::move(call));
+    }
+    std::vector<std::unique_ptr<client::StreamManySession>> many;
+    for (int i = 0; i < kMany; ++i) many.push_back(c->OpenStreamMany());
+    for (auto& call : calls) {
+      v1::StreamScoreResponse resp;
+      EXPECT_FALSE(call->rw->Read(&resp));
+      const grpc::Status st = call->rw->Finish();
+      EXPECT_EQ(st.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << st.error_message();
+      EXPECT_NE(st.error_message().find("--stream-idle-seconds"), std::string::npos) << st.error_message();
+    }
+    for (auto& m : many) {
+      v1::StreamManyResponse resp;
+      EXPECT_FALSE(m->Read(&resp));
+      const Status st = m->Finish();
+      EXPECT_EQ(st.code(), StatusCode::kDeadlineExceeded) << st.ToString();
+    }
+    ASSERT_FALSE(server.Exited()) << server.log();
+    auto scored = c->ScoreFile(clips_[0]);
+    ASSERT_TRUE(scored.ok()) << scored.status().ToString() << server.log();
+    EXPECT_NEAR(scored->score(), OfflineScore(clips_[0]), 1e-6);
+  }
+  const std::string log = server.log();
+  int ended = 0;
+  for (size_t at = log.find(" s, ended"); at != std::string::npos; at = log.find(" s, ended", at + 1)) ++ended;
+  EXPECT_EQ(ended, 2 * (kSilent + kStarted + kMany)) << log;
+  EXPECT_EQ(log.find("the stream closed before StreamStart"), std::string::npos) << log;
+  EXPECT_EQ(log.find("the stream had no frames"), std::string::npos) << log;
+}
+
 TEST_F(ServerTest, StreamScorePausesForASlowReader) {
   TempDir dir;
   ServerProcess server(
