@@ -37,6 +37,7 @@ add_library(natmo_runtime
   features/tempo.cc
   features/coordination.cc
   features/burst.cc
+  features/pop.cc
   models/model.cc
   models/gaussian.cc
   models/param_checks.cc

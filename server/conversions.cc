@@ -153,6 +153,11 @@ void FillResponse(const Ensemble& e, const ClipScore& s, const v1::ScoreOptions&
   out->set_splice_z(s.splice_z);
   out->set_burst_frame(s.burst_frame);
   if (s.burst_joint >= 0) out->set_burst_joint(std::string(CanonicalJointName(s.burst_joint)));
+  out->set_pop(s.pop);
+  out->set_pop_z(s.pop_z);
+  out->set_pop_frame(s.pop_frame);
+  out->set_pop_frames(s.pop_frames);
+  if (s.pop_joint >= 0) out->set_pop_joint(std::string(CanonicalJointName(s.pop_joint)));
   out->set_decided_by(s.decided_by);
   out->set_place(s.place);
   out->set_place_frame(s.place_frame);

@@ -75,6 +75,10 @@ void PrintScoreTable(const std::string& file, const v1::ScoreSequenceResponse& r
   if (!r.burst_joint().empty())
     fmt::print("  largest burst at {:.2f} s (frame {}, most in {}), burst z {:.2f}, splice z {:.2f}\n", r.burst_frame() / 30.0,
                r.burst_frame(), r.burst_joint(), r.burst_z(), r.splice_z());
+  // Where one segment leaves its path for a few frames and comes back (the pop test).
+  if (!r.pop_joint().empty())
+    fmt::print("  largest pop {:.1f} deg in {} at {:.2f} s (frame {}, {} frame(s)), pop z {:.2f}\n", r.pop(), r.pop_joint(),
+               r.pop_frame() / 30.0, r.pop_frame(), r.pop_frames(), r.pop_z());
   if (r.flagged_size()) {
     fmt::print("  flagged:");
     for (const auto& f : r.flagged()) fmt::print(" {}", f);

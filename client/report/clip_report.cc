@@ -240,6 +240,8 @@ json ScoreJson(const v1::ScoreSequenceResponse& r) {
           {"burst", r.burst()},           {"burst_z", r.burst_z()},
           {"splice_z", r.splice_z()},     {"burst_joint", r.burst_joint()},
           {"burst_frame", r.burst_frame()},
+          {"pop", r.pop()},               {"pop_z", r.pop_z()},
+          {"pop_joint", r.pop_joint()},   {"pop_frame", r.pop_frame()},
           {"decided_by", r.decided_by()}, {"place", r.place()},
           {"place_frame", r.place_frame()},
           {"flagged", flagged},           {"members", members},

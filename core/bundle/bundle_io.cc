@@ -342,6 +342,20 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
       cal.burst_mean = c.burst_mean();
       cal.burst_stddev = c.burst_stddev();
     }
+    if (c.pop_joint_mean_size() > 0 || c.pop_joint_stddev_size() > 0) {
+      if (c.pop_joint_mean_size() != kNumCanonicalJoints || c.pop_joint_stddev_size() != kNumCanonicalJoints)
+        return DataLoss(fmt::format("{}: pop calibration has {} means and {} spreads for {} joints", source,
+                                    c.pop_joint_mean_size(), c.pop_joint_stddev_size(), kNumCanonicalJoints));
+      for (int j = 0; j < kNumCanonicalJoints; ++j)
+        if (!std::isfinite(c.pop_joint_mean(j)) || !(c.pop_joint_stddev(j) > 0) || !std::isfinite(c.pop_joint_stddev(j)))
+          return DataLoss(fmt::format("{}: pop calibration of joint {} is invalid", source, CanonicalJointName(j)));
+      if (!std::isfinite(c.pop_clip_mean()) || !(c.pop_clip_stddev() > 0) || !std::isfinite(c.pop_clip_stddev()))
+        return DataLoss(source + ": pop calibration's clip statistics are invalid");
+      cal.pop.joint_mean.assign(c.pop_joint_mean().begin(), c.pop_joint_mean().end());
+      cal.pop.joint_stddev.assign(c.pop_joint_stddev().begin(), c.pop_joint_stddev().end());
+      cal.pop.clip_mean = c.pop_clip_mean();
+      cal.pop.clip_stddev = c.pop_clip_stddev();
+    }
     if (c.has_tempo_model()) {
       TempoModel& t = info.calibration.tempo;
       NATMO_ASSIGN_OR_RETURN(t.centroids, FromProto(c.tempo_model().centroids(), source + ": tempo model centroids"));

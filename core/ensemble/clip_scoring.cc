@@ -41,6 +41,7 @@ ClipStatistics ClipStatisticsAccumulator::Get() const {
   s.smoothness = tempo_.Smoothness();
   s.coordination = coordination_.Statistic(&s.coordination_joint, &s.coordination_frame);
   s.burst = burst_.Get();
+  s.pop = pop_.Get();
   return s;
 }
 
@@ -122,7 +123,7 @@ void NamePlace(const Ensemble& ensemble, const SequenceScore& sequence, const Wi
   const std::pair<const char*, double> tests[] = {
       {"sequence", sequence.score}, {"window", out->window_z},        {"tempo", out->tempo_z},
       {"coordination", out->coordination_z}, {"smoothness", out->smoothness_z}, {"dip", out->dip_z},
-      {"splice", out->splice_z}};
+      {"splice", out->splice_z}, {"pop", out->pop_z}};
   const auto* decider = &tests[0];
   for (const auto& t : tests)
     if (t.second < decider->second) decider = &t;
@@ -133,6 +134,8 @@ void NamePlace(const Ensemble& ensemble, const SequenceScore& sequence, const Wi
     member = out->dip_member, frame = out->dip_frame;
   } else if (d == "splice") {
     joint = out->burst_joint, frame = out->burst_frame;
+  } else if (d == "pop") {
+    joint = out->pop_joint, frame = out->pop_frame;
   } else if (d == "coordination") {
     joint = out->coordination_joint, frame = out->coordination_frame;
   } else if (d == "window") {
@@ -240,8 +243,23 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
         out.burst_joint = stats.burst.joint;
       }
     }
-    out.score = std::min(
-        {out.score, out.window_z, out.tempo_z, out.coordination_z, out.smoothness_z, out.dip_z, out.splice_z});
+    if (!cal.pop.empty()) {
+      // The joint most over its own calibration level; a clip whose every pop is under
+      // what a person sees is no worse than the calibration clips.
+      int joint = -1;
+      const double statistic = cal.pop.JointStatistic(stats.pop, &joint);
+      out.pop_z = -(statistic - cal.pop.clip_mean) / cal.pop.clip_stddev;
+      const int largest = stats.pop.Largest();
+      if (largest < 0 || stats.pop.joints[largest].excess_deg < PopModel::kVisiblePopDeg) out.pop_z = std::max(out.pop_z, 0.0);
+      if (joint >= 0) {
+        out.pop = stats.pop.joints[joint].excess_deg;
+        out.pop_joint = joint;
+        out.pop_frame = stats.pop.joints[joint].frame;
+        out.pop_frames = stats.pop.joints[joint].frames;
+      }
+    }
+    out.score = std::min({out.score, out.window_z, out.tempo_z, out.coordination_z, out.smoothness_z, out.dip_z,
+                          out.splice_z, out.pop_z});
     // A member that dips is localized like one whose sequence score is low.
     if (out.dip_member >= 0 && out.dip_z < ensemble.info().threshold &&
         std::find(out.flagged.begin(), out.flagged.end(), out.dip_member) == out.flagged.end())
@@ -256,6 +274,7 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
     };
     if (out.coordination_z < ensemble.info().threshold && out.coordination_joint >= 0) flag_joint(out.coordination_joint);
     if (out.splice_z < ensemble.info().threshold && out.burst_joint >= 0) flag_joint(out.burst_joint);
+    if (out.pop_z < ensemble.info().threshold && out.pop_joint >= 0) flag_joint(out.pop_joint);
     NamePlace(ensemble, sequence, windows, stats.burst, &out);
   }
   out.sequence = std::move(sequence);

@@ -16,6 +16,7 @@
 #include "core/ensemble/ensemble.h"
 #include "core/features/features.h"
 #include "core/features/burst.h"
+#include "core/features/pop.h"
 #include "core/features/tempo.h"
 #include "core/motion/motion.h"
 
@@ -23,7 +24,7 @@ namespace natmo {
 
 struct ClipScore {
   // The verdict's score: min(sequence, window_z, tempo_z, coordination_z, smoothness_z,
-  // dip_z, splice_z) when the ensemble is calibrated, else the paper's sequence score.
+  // dip_z, splice_z, pop_z) when the ensemble is calibrated, else the paper's sequence score.
   double score = 0.0;
   double window_z = 0.0;              // window_score as a z-score of training clips (calibrated only)
   double tempo = 0.0;                 // TempoAccumulator statistic (0 without a tempo model)
@@ -58,8 +59,19 @@ struct ClipScore {
   double splice_z = 0.0;
   int burst_frame = -1;
   int burst_joint = -1;
+  // The pop test (core/features/pop.h): each joint's largest pop (one segment's path over
+  // 1-5 frames beyond the chord its neighbours allow) as a z-score of the same joint's on
+  // the calibration clips, the largest of them z-scored against the calibration clips'
+  // (pop_z; 0 or more when no pop reaches PopModel::kVisiblePopDeg). pop is that joint's
+  // pop in degrees; pop_joint, pop_frame and pop_frames say where (the span's canonical
+  // joint, first frame and length). Models with the test only.
+  double pop = 0.0;
+  double pop_z = 0.0;
+  int pop_joint = -1;
+  int pop_frame = -1;
+  int pop_frames = 0;
   // What looks wrong, in one place: the statistic whose z decided the verdict's score
-  // ("sequence", "window", "tempo", "coordination", "smoothness", "dip", "splice"), the
+  // ("sequence", "window", "tempo", "coordination", "smoothness", "dip", "splice", "pop"), the
   // joint or limb it names (a member's name, or a canonical joint's) and the frame (30 Hz;
   // -1 for tempo and smoothness, whole-clip statistics). Members that read a joint or a
   // limb are named before full-body ones: "all" says nothing a user can act on. A model
@@ -197,6 +209,7 @@ struct ClipStatistics {
   int coordination_frame = -1;
   double smoothness = 0.0;
   Burst burst;
+  Pop pop;
 };
 class ClipStatisticsAccumulator {
  public:
@@ -211,12 +224,14 @@ class ClipStatisticsAccumulator {
     tempo_.Add(row, k);
     coordination_.Add(row, k);
     burst_.Add(row);
+    pop_.Add(row);
   }
   void Add(const FeatureSequence& seq);
   ClipStatistics Get() const;
   const TempoAccumulator& tempo() const { return tempo_; }
   const CoordinationAccumulator& coordination() const { return coordination_; }
   const BurstAccumulator& burst() const { return burst_; }
+  const PopAccumulator& pop() const { return pop_; }
   // What the clip statistics keep for every frame (the medians need them), in bytes, and
   // what the next frame adds.
   size_t history_bytes() const { return coordination_.history_bytes() + burst_.history_bytes(); }
@@ -229,6 +244,7 @@ class ClipStatisticsAccumulator {
   TempoAccumulator tempo_;
   CoordinationAccumulator coordination_;
   BurstAccumulator burst_;
+  PopAccumulator pop_;
 };
 
 // Derives the per-frame, running, flagged and combined parts from a SequenceScore (with

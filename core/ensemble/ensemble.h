@@ -11,6 +11,7 @@
 #include "core/common/status.h"
 #include "core/features/coordination.h"
 #include "core/features/features.h"
+#include "core/features/pop.h"
 #include "core/features/tempo.h"
 #include "core/models/model.h"
 #include "core/models/pca.h"
@@ -62,6 +63,8 @@ struct Calibration {
   // mean and spread. Needs the dip test. Off in files before it.
   bool burst = false;
   double burst_mean = 0.0, burst_stddev = 1.0;
+  // The pop test (ClipScore::pop_z). Empty: off (files before it).
+  PopModel pop;
 };
 
 struct EnsembleInfo {

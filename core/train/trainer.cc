@@ -598,6 +598,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   std::vector<SequenceScore> sequences;
   std::vector<double> windows, tempos, smoothness;
   std::vector<Burst> bursts;
+  std::vector<Pop> pops;
   std::vector<std::vector<double>> member_dips;  // per clip, per member (+inf: member off)
   // Per calibration clip, each joint's worst window: the joints' spreads come from all
   // clips, then each clip's statistic from its own windows (no second pass).
@@ -615,6 +616,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
     tempos.push_back(accumulated.tempo().Statistic());
     smoothness.push_back(accumulated.tempo().Smoothness());
     bursts.push_back(accumulated.burst().Get());
+    pops.push_back(accumulated.pop().Get());
   }
   for (size_t j = 0; j < joints.size(); ++j) {
     std::vector<double> offsets, energies;
@@ -634,6 +636,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
     stats[i].tempo = tempos[i];
     stats[i].smoothness = smoothness[i];
     stats[i].burst = bursts[i];
+    stats[i].pop = pops[i];
     if (coordination.empty() || worst_windows[i].offset.empty()) continue;
     int slot = -1;
     stats[i].coordination = coordination.ClipStatistic(worst_windows[i], &slot, &stats[i].coordination_frame);
@@ -678,6 +681,27 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   double bsd = 0;
   cal->set_burst_mean(TrimmedMeanStd(burst_statistics, 0.05, &bsd));
   cal->set_burst_stddev(std::max(bsd, 0.05));
+  // Each joint's pops on the calibration clips, then the clip statistic from them.
+  PopModel pop_model;
+  for (int j = 0; j < kNumCanonicalJoints; ++j) {
+    std::vector<double> excess;
+    for (const Pop& p : pops) excess.push_back(PopModel::Scale(p.joints[j].excess_deg));
+    double sd = 0;
+    pop_model.joint_mean.push_back(TrimmedMeanStd(excess, 0.05, &sd));
+    pop_model.joint_stddev.push_back(std::max(sd, PopModel::kMinJointSpread));
+  }
+  std::vector<double> pop_statistics;
+  for (const Pop& p : pops) {
+    int joint = -1;
+    pop_statistics.push_back(pop_model.JointStatistic(p, &joint));
+  }
+  double psd = 0;
+  for (int j = 0; j < kNumCanonicalJoints; ++j) {
+    cal->add_pop_joint_mean(pop_model.joint_mean[j]);
+    cal->add_pop_joint_stddev(pop_model.joint_stddev[j]);
+  }
+  cal->set_pop_clip_mean(TrimmedMeanStd(pop_statistics, 0.05, &psd));
+  cal->set_pop_clip_stddev(std::max(psd, PopModel::kMinClipSpread));
   TempoModelToProto(tempo_model, cal->mutable_tempo_model());
   if (!coordination.empty()) {
     cal->set_coordination_mean(TrimmedMeanStd(coordinations, 0.05, &csd));

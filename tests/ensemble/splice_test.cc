@@ -12,6 +12,7 @@
 #include "core/ensemble/clip_scoring.h"
 #include "core/train/trainer.h"
 #include "tests/fixtures.h"
+#include "tests/ensemble/walk_ensemble_suite.h"
 #include "tests/tiny_models.h"
 
 namespace natmo {
@@ -20,46 +21,18 @@ namespace {
 using natmo::testing::CanonicalFramesOf;
 using natmo::testing::WithWhiteJitter;
 using natmo::testing::SyntheticWalk;
-using natmo::testing::TempDir;
 
-class SpliceTest : public ::testing::Test {
+class SpliceTest : public natmo::testing::WalkEnsembleSuite {
  protected:
-  static void SetUpTestSuite() {
-    dir_ = new TempDir();
-    auto d = LoadTrainingData({natmo::testing::WriteSyntheticClips(*dir_, "t", 6, 150, 5)}, LoadOptions{});
-    ASSERT_TRUE(d.ok()) << d.status().ToString();
-    auto b = natmo::testing::TrainSmallHmmEnsemble(*d);
-    ASSERT_TRUE(b.ok()) << b.status().ToString();
-    bundle_ = new v1::ModelBundle(std::move(b).value());
-  }
-  static void TearDownTestSuite() {
-    delete bundle_;
-    delete dir_;
-  }
-  static std::shared_ptr<const Ensemble> Build(const v1::ModelBundle& b) {
-    auto e = BuildEnsemble(b, "splice");
-    EXPECT_TRUE(e.ok()) << e.status().ToString();
-    return e.ok() ? *e : nullptr;
-  }
-  static ClipScore Score(const Ensemble& e, const std::vector<CanonicalFrame>& frames) {
-    auto s = ScoreCanonicalFrames(e, frames);
-    EXPECT_TRUE(s.ok()) << s.status().ToString();
-    return s.ok() ? *s : ClipScore{};
-  }
   // Two of the training walks (seeds 5 and 6, as WriteSyntheticClips wrote them), the first
   // cut into the second at frame `at`: motion the model knows on both sides of the cut.
-  static std::vector<CanonicalFrame> Walk() { return CanonicalFramesOf(SyntheticWalk(5, 150)); }
   static std::vector<CanonicalFrame> Spliced(int at) {
     auto a = Walk();
     const auto b = CanonicalFramesOf(SyntheticWalk(6, 157));
     std::copy(b.begin() + at, b.begin() + static_cast<std::ptrdiff_t>(a.size()), a.begin() + at);
     return a;
   }
-  static TempDir* dir_;
-  static v1::ModelBundle* bundle_;
 };
-TempDir* SpliceTest::dir_ = nullptr;
-v1::ModelBundle* SpliceTest::bundle_ = nullptr;
 
 TEST_F(SpliceTest, ACutBetweenWalksFallsUnderTheThresholdAtTheCut) {
   const auto e = Build(*bundle_);
@@ -92,9 +65,11 @@ TEST_F(SpliceTest, ASingleModelNamesTheJointThatBurstsAtItsVerdict) {
   ASSERT_TRUE(d.ok()) << d.status().ToString();
   auto b = natmo::testing::TrainSmallHmmEnsemble(*d, /*ensemble=*/false);
   ASSERT_TRUE(b.ok()) << b.status().ToString();
-  // Without the coordination test, which would name the joint itself: the full-body
-  // member's dip or window decides.
+  // Without the coordination and pop tests, which would name the joint themselves: the
+  // full-body member's dip or window decides.
   b->mutable_calibration()->clear_coordination_model();
+  b->mutable_calibration()->clear_pop_joint_mean();
+  b->mutable_calibration()->clear_pop_joint_stddev();
   const auto e = Build(*b);
   ASSERT_TRUE(e);
   auto popped = Walk();

@@ -79,6 +79,10 @@ class ScoreResult:
     splice_z: float
     burst_joint: str
     burst_frame: int
+    pop: float
+    pop_z: float
+    pop_joint: str
+    pop_frame: int
     decided_by: str
     place: str
     place_frame: int
@@ -175,6 +179,7 @@ def score_result(r: pb.ScoreSequenceResponse) -> ScoreResult:
         coordination_joint=r.coordination_joint, coordination_frame=r.coordination_frame,
         smoothness_z=r.smoothness_z, dip_z=r.dip_z, dip_member=r.dip_member, dip_frame=r.dip_frame,
         burst_z=r.burst_z, splice_z=r.splice_z, burst_joint=r.burst_joint, burst_frame=r.burst_frame,
+        pop=r.pop, pop_z=r.pop_z, pop_joint=r.pop_joint, pop_frame=r.pop_frame,
         decided_by=r.decided_by, place=r.place, place_frame=r.place_frame, raw=r)
 
 

@@ -58,6 +58,8 @@
     (R.dip_member ? ', dip z ' + fmt(R.dip_z) + ' (' + R.dip_member + ' at ' + fmt(R.dip_frame / 30) + ' s)' : '') +
     (R.burst_joint ? ', splice z ' + fmt(R.splice_z) + ' (burst z ' + fmt(R.burst_z) + ', ' + R.burst_joint + ' at ' +
                      fmt(R.burst_frame / 30) + ' s)' : '') +
+    (R.pop_joint ? ', pop z ' + fmt(R.pop_z) + ' (' + fmt(R.pop) + ' deg, ' + R.pop_joint + ' at ' +
+                   fmt(R.pop_frame / 30) + ' s)' : '') +
     ', coordination z ' + fmt(R.coordination_z) +
     (R.coordination_joint ? ' (' + R.coordination_joint + ' from ' + fmt(R.coordination_frame / 30) + ' s)' : '') +
     '; worst member ' + R.worst_member + '; ' + T + ' frames at ' + D.fps + ' Hz';

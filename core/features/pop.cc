@@ -1,0 +1,98 @@
+#include "core/features/pop.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <Eigen/Geometry>
+
+#include "core/common/rotation.h"
+#include "core/retarget/canonical_body.h"
+
+namespace natmo {
+namespace {
+const std::array<Eigen::Vector3d, kNumCanonicalJoints>& BoneDirections() {
+  static const auto* directions = [] {
+    auto* d = new std::array<Eigen::Vector3d, kNumCanonicalJoints>;
+    for (int j = 0; j < kNumCanonicalJoints; ++j) (*d)[j] = TPoseDirection(j);
+    return d;
+  }();
+  return *directions;
+}
+}  // namespace
+
+void PopAccumulator::Add(const FeatureRow& row) {
+  const int t = frames_++;
+  const auto& bones = BoneDirections();
+  for (int j = 0; j < kNumCanonicalJoints; ++j) {
+    const int at = kRotationOffset + 4 * j;
+    const Eigen::Quaterniond q(row[at], row[at + 1], row[at + 2], row[at + 3]);
+    directions_[t % kRing][j] = (q * bones[j]).cast<float>();
+  }
+  // The spans whose after-anchor is frame t - 2 now have the acceleration after it.
+  if (t >= 2) Evaluate(t - 2, t, &best_);
+}
+
+void PopAccumulator::Add(const FeatureSequence& seq) {
+  ForEachRow(seq, [this](const FeatureRow& row) { Add(row); });
+}
+
+void PopAccumulator::Evaluate(int b, int last, Pop* best) const {
+  for (int n = 1; n <= kMaxSpan; ++n) {
+    const int a = b - n - 1;  // the anchor before the span; the span is frames a+1 .. b-1
+    if (a < 0) break;
+    const bool before = a >= 2;        // frames a-2 .. a
+    const bool after = b + 2 <= last;  // frames b .. b+2
+    if (!before && !after) continue;
+    const float allowance = static_cast<float>(kCurvatureAllowance * (n + 1) * (n + 1) / 8.0);
+    for (int j = 0; j < kNumCanonicalJoints; ++j) {
+      const Eigen::Vector3f& ua = direction(a, j);
+      const Eigen::Vector3f& ub = direction(b, j);
+      const Eigen::Vector3f chord = ub - ua;
+      float least = std::numeric_limits<float>::infinity();
+      for (int k = 1; k <= n; ++k) {
+        // Off the chord, and away from both anchors: a pop leaves and comes back; a knee
+        // that locks straight leaves the chord but sits on its after-anchor.
+        const Eigen::Vector3f& u = direction(a + k, j);
+        least = std::min({least, (u - ua - chord * (static_cast<float>(k) / (n + 1))).squaredNorm(),
+                          (u - ua).squaredNorm(), (u - ub).squaredNorm()});
+      }
+      float acceleration = 0.0f;
+      if (before) acceleration = (ua - 2 * direction(a - 1, j) + direction(a - 2, j)).norm();
+      if (after)
+        acceleration = std::max(acceleration, (direction(b + 2, j) - 2 * direction(b + 1, j) + direction(b, j)).norm());
+      const double excess = (std::sqrt(least) - allowance * acceleration) * kRadToDeg;
+      if (excess > best->joints[j].excess_deg) best->joints[j] = PopSpan{excess, a + 1, n};
+    }
+  }
+}
+
+Pop PopAccumulator::Get() const {
+  Pop out = best_;
+  // The spans whose after-anchor is one of the last two frames, with the acceleration
+  // before them only.
+  for (int b = std::max(frames_ - 2, 0); b < frames_; ++b) Evaluate(b, frames_ - 1, &out);
+  return out;
+}
+
+int Pop::Largest() const {
+  int best = -1;
+  for (int j = 0; j < kNumCanonicalJoints; ++j)
+    if (joints[j].frame >= 0 && (best < 0 || joints[j].excess_deg > joints[best].excess_deg)) best = j;
+  return best;
+}
+
+double PopModel::JointStatistic(const Pop& pop, int* joint) const {
+  double worst = -std::numeric_limits<double>::infinity();
+  *joint = -1;
+  for (int j = 0; j < kNumCanonicalJoints && j < static_cast<int>(joint_mean.size()); ++j) {
+    const PopSpan& span = pop.joints[j];
+    if (span.frame < 0) continue;
+    double z = (Scale(span.excess_deg) - joint_mean[j]) / joint_stddev[j];
+    if (span.excess_deg < kVisiblePopDeg) z = std::min(z, 0.0);
+    if (z > worst) worst = z, *joint = j;
+  }
+  return *joint < 0 ? 0.0 : worst;
+}
+
+}  // namespace natmo

@@ -1,0 +1,103 @@
+// The pop test: one segment thrown off its path for one to five frames and back (a glitch,
+// a marker swap, a bad key), which a person sees at once and which a 0.1-s window of a
+// model that knows many people's motion can average away. For every canonical joint and
+// every span of 1..kMaxSpan frames, the segment's direction (its T-pose bone direction
+// turned by the joint's local rotation: where the segment points, which is what a viewer
+// sees; a twist about the bone is not, and CMU's wrists flip theirs) is compared with the
+// chord between the frames either side of the span. A pop moves every frame of the span
+// off the chord and away from both of those frames, so the span's *least* distance from
+// the three is the pop's size (a plateau): a joint turning round leaves the chord
+// gradually, least at the span's ends, and a knee locking straight or a foot striking the
+// floor stop on the frame after. What smooth motion allows, the acceleration just outside
+// the span times kCurvatureAllowance (span + 1)^2 / 8, is taken off; the excess, in
+// degrees, is the pop's size. Measured against the segment's own path, it does not depend
+// on who moves or how (no model).
+//
+// Each joint keeps its largest pop. Capture has pops of its own, and not on every joint
+// alike (CMU's wrists flip their hands, a femur flips once in a take), so the clip
+// statistic (PopModel) weighs each joint's against the same joint's on the calibration
+// clips, on a log scale: pops are heavy-tailed (most natural clips' under 2 degrees, a
+// few at 50), and a z-score of the degrees themselves made the calibration clips' own
+// tail the verdict's (docs/RESULTS.md, session 19).
+//
+// The form was chosen among five (rotation or direction; the span's largest or least
+// distance from the chord; with or without the anchors) and its calibration among three
+// on natmo-testset's clips of Bandai-Namco and CMU (docs/RESULTS.md, session 19).
+//
+// Streaming: the last kMaxSpan + 6 directions per joint and each joint's best span so
+// far; O(joints x kMaxSpan^2) per frame, the spans that end at the last two frames
+// finished in Get().
+#pragma once
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/features/features.h"
+
+namespace natmo {
+
+struct PopSpan {
+  double excess_deg = 0.0;  // 0: no span yet (before four frames), or none above the allowance
+  int frame = -1;           // the span's first frame (30 Hz)
+  int frames = 0;           // its length
+};
+
+struct Pop {
+  std::array<PopSpan, kNumCanonicalJoints> joints;  // each joint's largest pop
+  // The largest over joints, in degrees, and its joint (-1: none).
+  int Largest() const;
+};
+
+class PopAccumulator {
+ public:
+  static constexpr int kMaxSpan = 5;  // the longest glitch both test-set generators make
+  // Smooth motion's distance from the chord is at most acceleration x (span + 1)^2 / 8;
+  // the acceleration is read a frame away from the span and changes in between.
+  static constexpr double kCurvatureAllowance = 1.5;
+
+  // Feature rows in frame order (pieces concatenated in time), at kFeatureRate.
+  void Add(const FeatureRow& row);
+  void Add(const FeatureSequence& seq);
+  Pop Get() const;
+
+ private:
+  static constexpr int kRing = kMaxSpan + 6;  // frames a-2 .. b+2 of the longest span
+  const Eigen::Vector3f& direction(int frame, int joint) const { return directions_[frame % kRing][joint]; }
+  // The spans of every length whose after-anchor is frame b (the first frame after the
+  // span), reading frames up to `last` only.
+  void Evaluate(int b, int last, Pop* best) const;
+
+  int frames_ = 0;
+  std::array<std::array<Eigen::Vector3f, kNumCanonicalJoints>, kRing> directions_;
+  Pop best_;
+};
+
+// The calibration of the clip statistic: each joint's largest pop on the calibration
+// clips (trimmed mean and spread of Scale(degrees)), then the clip statistic's (the
+// largest joint z). Empty: no pop test (files before it).
+struct PopModel {
+  // A pop a person sees: under 5 degrees of a segment's direction, a joint's pop counts as
+  // no worse than the calibration clips' (its z capped at 0), however clean they are.
+  // Chosen before any measurement: the test-set generators' glitches are 20-60 degrees.
+  static constexpr double kVisiblePopDeg = 5.0;
+  // Floors of the spreads: a clean database would otherwise make a pop just over the
+  // visible floor a verdict (Scale units: 0.2 is ~1 degree near 0; then joint z units,
+  // as coordination's).
+  static constexpr double kMinJointSpread = 0.2;
+  static constexpr double kMinClipSpread = 0.5;
+
+  std::vector<double> joint_mean, joint_stddev;  // per canonical joint
+  double clip_mean = 0.0, clip_stddev = 1.0;
+  bool empty() const { return joint_mean.empty(); }
+  // What the joint statistics are of: log(1 + pop / kVisiblePopDeg).
+  static double Scale(double deg) { return std::log1p(std::max(deg, 0.0) / kVisiblePopDeg); }
+  // The largest over joints of (Scale(pop) - joint mean) / joint spread, each capped at 0
+  // under kVisiblePopDeg, and that joint (-1 when no joint has a span).
+  double JointStatistic(const Pop& pop, int* joint) const;
+};
+
+}  // namespace natmo

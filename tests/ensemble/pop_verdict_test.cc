@@ -1,0 +1,138 @@
+// The pop test in the verdict (ClipScore::pop_z, core/ensemble/clip_scoring.h) on synthetic
+// walks the test writes: the trainer calibrates every joint; a two-frame pop of one forearm
+// in a walk the model knows falls under the threshold by it, named with its joint, frame and
+// length, and its member flagged, while the walk itself does not; a stream says what the
+// whole clip says; model files carry it and refuse a torn one; files from before it score
+// as they did.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/bundle/bundle_io.h"
+#include "core/ensemble/clip_scoring.h"
+#include "tests/ensemble/walk_ensemble_suite.h"
+
+namespace natmo {
+namespace {
+
+
+class PopVerdictTest : public natmo::testing::WalkEnsembleSuite {
+ protected:
+  // The walk with its left forearm thrown 40 degrees across its path on frames 60 and 61.
+  static std::vector<CanonicalFrame> Popped() {
+    auto frames = Walk();
+    const Eigen::Quaterniond turn(Eigen::AngleAxisd(40 * kDegToRad, Eigen::Vector3d::UnitZ()));
+    for (int t : {60, 61}) frames[t].local[kLRadius] = (turn * frames[t].local[kLRadius]).normalized();
+    return frames;
+  }
+};
+
+TEST_F(PopVerdictTest, TheTrainerCalibratesEveryJoint) {
+  const auto e = Build(*bundle_);
+  ASSERT_TRUE(e);
+  const PopModel& pop = e->info().calibration.pop;
+  ASSERT_FALSE(pop.empty());
+  ASSERT_EQ(pop.joint_mean.size(), static_cast<size_t>(kNumCanonicalJoints));
+  for (int j = 0; j < kNumCanonicalJoints; ++j) {
+    EXPECT_TRUE(std::isfinite(pop.joint_mean[j])) << j;
+    EXPECT_GE(pop.joint_stddev[j], PopModel::kMinJointSpread) << j;
+  }
+  EXPECT_GE(pop.clip_stddev, PopModel::kMinClipSpread);
+}
+
+TEST_F(PopVerdictTest, APopFallsUnderTheThresholdWhereItIsAndTheWalkDoesNot) {
+  const auto e = Build(*bundle_);
+  ASSERT_TRUE(e);
+  const double threshold = e->info().threshold;
+  const ClipScore clean = Score(*e, Walk());
+  const ClipScore popped = Score(*e, Popped());
+  std::printf("pop z: walk %.2f (%.1f deg), popped %.2f (%.1f deg, joint %d, frame %d, %d frames); threshold %.2f; "
+              "popped decided by %s\n",
+              clean.pop_z, clean.pop, popped.pop_z, popped.pop, popped.pop_joint, popped.pop_frame, popped.pop_frames,
+              threshold, popped.decided_by.c_str());
+  EXPECT_GT(clean.pop_z, threshold);
+  EXPECT_LT(popped.pop_z, threshold);
+  EXPECT_LE(popped.score, popped.pop_z);
+  EXPECT_EQ(popped.pop_joint, kLRadius);
+  EXPECT_EQ(popped.pop_frame, 60);
+  EXPECT_EQ(popped.pop_frames, 2);
+  EXPECT_GT(popped.pop, 25.0);  // 40 degrees of direction, less the walk's own curvature
+  const bool named = std::any_of(popped.flagged.begin(), popped.flagged.end(),
+                                 [&](int i) { return e->members()[i].group_id == kLRadius; });
+  EXPECT_TRUE(named);
+  if (popped.decided_by == "pop") {
+    EXPECT_EQ(popped.place, "lradius");
+    EXPECT_EQ(popped.place_frame, 60);
+  }
+}
+
+TEST_F(PopVerdictTest, AStreamSaysWhatTheWholeClipSays) {
+  const auto e = Build(*bundle_);
+  ASSERT_TRUE(e);
+  const auto frames = Popped();
+  const ClipScore offline = Score(*e, frames);
+  StreamScorer stream(e, kFeatureRate, /*member_scores=*/false);
+  std::vector<StreamScorer::FrameResult> ready;
+  for (const auto& f : frames) ASSERT_TRUE(stream.Push(f, &ready).ok());
+  ASSERT_TRUE(stream.Finish(&ready).ok());
+  auto streamed = stream.Summary();
+  ASSERT_TRUE(streamed.ok()) << streamed.status().ToString();
+  EXPECT_NEAR(streamed->pop_z, offline.pop_z, 1e-9);
+  EXPECT_EQ(streamed->pop, offline.pop);
+  EXPECT_EQ(streamed->pop_joint, offline.pop_joint);
+  EXPECT_EQ(streamed->pop_frame, offline.pop_frame);
+  EXPECT_EQ(streamed->pop_frames, offline.pop_frames);
+}
+
+TEST_F(PopVerdictTest, ModelFilesCarryItAndRefuseATornOne) {
+  const std::string path = dir_->File("pop.natmo");
+  ASSERT_TRUE(WriteBundleFile(*bundle_, path).ok());
+  auto read = LoadEnsembleFile(path);
+  ASSERT_TRUE(read.ok()) << read.status().ToString();
+  const PopModel& pop = (*read)->info().calibration.pop;
+  ASSERT_EQ(pop.joint_mean.size(), static_cast<size_t>(kNumCanonicalJoints));
+  for (int j = 0; j < kNumCanonicalJoints; ++j) EXPECT_EQ(pop.joint_mean[j], bundle_->calibration().pop_joint_mean(j));
+  EXPECT_EQ(pop.clip_stddev, bundle_->calibration().pop_clip_stddev());
+
+  v1::ModelBundle torn = *bundle_;
+  torn.mutable_calibration()->mutable_pop_joint_stddev()->RemoveLast();
+  auto e = BuildEnsemble(torn, "torn.natmo");
+  ASSERT_FALSE(e.ok());
+  EXPECT_EQ(e.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(e.status().message().find("torn.natmo: pop calibration has 18 means and 17 spreads for 18 joints"),
+            std::string::npos)
+      << e.status().message();
+  v1::ModelBundle negative = *bundle_;
+  negative.mutable_calibration()->set_pop_joint_stddev(kRFemur, -1.0);
+  e = BuildEnsemble(negative, "negative.natmo");
+  ASSERT_FALSE(e.ok());
+  EXPECT_NE(e.status().message().find("negative.natmo: pop calibration of joint rfemur is invalid"), std::string::npos)
+      << e.status().message();
+  v1::ModelBundle nan_clip = *bundle_;
+  nan_clip.mutable_calibration()->set_pop_clip_mean(std::nan(""));
+  e = BuildEnsemble(nan_clip, "nan.natmo");
+  ASSERT_FALSE(e.ok());
+  EXPECT_NE(e.status().message().find("nan.natmo: pop calibration's clip statistics are invalid"), std::string::npos)
+      << e.status().message();
+}
+
+TEST_F(PopVerdictTest, FilesFromBeforeItScoreAsTheyDid) {
+  v1::ModelBundle old = *bundle_;
+  old.mutable_calibration()->clear_pop_joint_mean();
+  old.mutable_calibration()->clear_pop_joint_stddev();
+  old.mutable_calibration()->clear_pop_clip_mean();
+  old.mutable_calibration()->clear_pop_clip_stddev();
+  const auto e = Build(old);
+  ASSERT_TRUE(e);
+  EXPECT_TRUE(e->info().calibration.pop.empty());
+  const ClipScore s = Score(*e, Popped());
+  EXPECT_EQ(s.pop_z, 0.0);
+  EXPECT_EQ(s.pop_joint, -1);
+  EXPECT_EQ(s.pop_frame, -1);
+  EXPECT_EQ(s.score,
+            std::min({s.sequence.score, s.window_z, s.tempo_z, s.coordination_z, s.smoothness_z, s.dip_z, s.splice_z}));
+}
+
+}  // namespace
+}  // namespace natmo

@@ -1,0 +1,168 @@
+// The pop test (core/features/pop.h) on synthetic walks the test writes: a segment thrown
+// 30 degrees off its path for 1, 3 or 5 frames is found with its joint, first frame and
+// length, and measured at about its size; the walk itself has no pop; a twist about the
+// bone (which no viewer sees) is none; a joint that stops dead, or turns round, is none;
+// rows fed one at a time give what the whole sequence gives.
+#include <gtest/gtest.h>
+
+#include "core/common/rotation.h"
+#include "core/features/features.h"
+#include "core/features/pop.h"
+#include "core/retarget/canonical_body.h"
+#include "tests/fixtures.h"
+
+namespace natmo {
+namespace {
+
+using natmo::testing::CanonicalFramesOf;
+using natmo::testing::SyntheticWalk;
+
+// The clip's largest pop, over joints.
+struct Found {
+  double excess_deg = 0.0;
+  int joint = -1, frame = -1, frames = 0;
+};
+Found Largest(const Pop& p) {
+  const int j = p.Largest();
+  if (j < 0) return {};
+  return {p.joints[j].excess_deg, j, p.joints[j].frame, p.joints[j].frames};
+}
+
+Found PopOf(const std::vector<CanonicalFrame>& frames) {
+  auto seq = ExtractFeaturesFromFrames(frames, kFeatureRate);
+  EXPECT_TRUE(seq.ok()) << seq.status().ToString();
+  PopAccumulator p;
+  if (seq.ok()) p.Add(*seq);
+  return Largest(p.Get());
+}
+
+// `frames` with `joint` turned by `degrees` about `axis` (its parent's frame) on frames
+// [start, start + length).
+std::vector<CanonicalFrame> Popped(std::vector<CanonicalFrame> frames, int joint, int start, int length,
+                                   double degrees, const Eigen::Vector3d& axis) {
+  const Eigen::Quaterniond turn(Eigen::AngleAxisd(degrees * kDegToRad, axis.normalized()));
+  for (int f = start; f < start + length; ++f) frames[f].local[joint] = (turn * frames[f].local[joint]).normalized();
+  return frames;
+}
+
+TEST(PopTest, APopOfOneToFiveFramesIsFoundWhereItIsAtAboutItsSize) {
+  const auto walk = CanonicalFramesOf(SyntheticWalk(77, 150));
+  ASSERT_EQ(walk.size(), 150u);
+  const Found clean = PopOf(walk);
+  std::printf("walk: pop %.2f deg (joint %d, frame %d)\n", clean.excess_deg, clean.joint, clean.frame);
+  EXPECT_LT(clean.excess_deg, PopModel::kVisiblePopDeg);
+  // Perpendicular to the forearm's bone (X in the T-pose): the hand moves 30 degrees.
+  for (int length : {1, 3, 5}) {
+    const Found pop = PopOf(Popped(walk, kLRadius, 60, length, 30, Eigen::Vector3d::UnitZ()));
+    std::printf("%d-frame pop: %.2f deg (joint %d, frame %d, %d frames)\n", length, pop.excess_deg, pop.joint, pop.frame,
+                pop.frames);
+    EXPECT_EQ(pop.joint, kLRadius);
+    EXPECT_EQ(pop.frame, 60);
+    EXPECT_EQ(pop.frames, length);
+    // 30 degrees of direction is a chord of 2 sin(15 deg) = 29.7 "degrees"; the walk's own
+    // curvature takes a little off.
+    EXPECT_GT(pop.excess_deg, 20.0);
+    EXPECT_LT(pop.excess_deg, 31.0);
+  }
+}
+
+TEST(PopTest, ATwistAboutTheBoneIsNoPop) {
+  const auto walk = CanonicalFramesOf(SyntheticWalk(77, 150));
+  // The forearm's bone is X: its direction does not move.
+  const Found twist = PopOf(Popped(walk, kLRadius, 60, 2, 40, TPoseDirection(kLRadius)));
+  EXPECT_LT(twist.excess_deg, PopModel::kVisiblePopDeg);
+}
+
+// One joint swinging about X at `speeds[f]` degrees a frame (its direction moving by that).
+std::vector<CanonicalFrame> Swinging(const std::vector<double>& speeds) {
+  std::vector<CanonicalFrame> frames(speeds.size() + 1);
+  double angle = 0;
+  for (size_t f = 0; f < frames.size(); ++f) {
+    for (auto& q : frames[f].local) q = Eigen::Quaterniond::Identity();
+    frames[f].local[kLTibia] = Eigen::Quaterniond(Eigen::AngleAxisd(angle * kDegToRad, Eigen::Vector3d::UnitX()));
+    if (f < speeds.size()) angle += speeds[f];
+  }
+  return frames;
+}
+
+TEST(PopTest, AJointThatStopsDeadOrTurnsRoundIsNoPop) {
+  // A knee extending at 15 degrees a frame (450 deg/s) that locks straight in one frame:
+  // the path's velocity jumps, but it does not leave and come back.
+  std::vector<double> stop(30, 0.0);
+  for (int f = 0; f < 15; ++f) stop[f] = 15.0;
+  const Found stopped = PopOf(Swinging(stop));
+  std::printf("dead stop: %.2f deg (frame %d)\n", stopped.excess_deg, stopped.frame);
+  EXPECT_LT(stopped.excess_deg, PopModel::kVisiblePopDeg);
+  // A turnaround at 20 degrees a frame with 10 deg/frame^2: smooth, however fast.
+  std::vector<double> turn;
+  for (double v = 20; v >= -20; v -= 10) turn.push_back(v);
+  for (int f = 0; f < 10; ++f) turn.insert(turn.begin(), 20.0), turn.push_back(-20.0);
+  const Found turned = PopOf(Swinging(turn));
+  std::printf("turnaround: %.2f deg (frame %d)\n", turned.excess_deg, turned.frame);
+  EXPECT_LT(turned.excess_deg, PopModel::kVisiblePopDeg);
+  // The same stop with a 20-degree one-frame pop across the path just before it is a pop.
+  // (Along the path it would land next to the frame after: a hitch in time, which the
+  // chord-and-anchors distance reads as small.)
+  auto popped = Popped(Swinging(stop), kLTibia, 10, 1, 20, Eigen::Vector3d::UnitZ());
+  const Found pop = PopOf(popped);
+  EXPECT_EQ(pop.joint, kLTibia);
+  EXPECT_EQ(pop.frame, 10);
+  EXPECT_GT(pop.excess_deg, 12.0);
+}
+
+TEST(PopTest, RowsOneAtATimeGiveTheWholeSequencesPop) {
+  const auto frames = Popped(CanonicalFramesOf(SyntheticWalk(5, 120)), kRHumerus, 117, 2, 25, Eigen::Vector3d::UnitY());
+  auto seq = ExtractFeaturesFromFrames(frames, kFeatureRate);
+  ASSERT_TRUE(seq.ok());
+  PopAccumulator whole, rows;
+  whole.Add(*seq);
+  int added = 0;
+  ForEachRow(*seq, [&](const FeatureRow& row) {
+    rows.Add(row);
+    // Asking mid-stream changes nothing that follows.
+    if (++added % 7 == 0) (void)rows.Get();
+  });
+  const Pop pa = whole.Get(), pb = rows.Get();
+  for (int j = 0; j < kNumCanonicalJoints; ++j) {
+    EXPECT_EQ(pa.joints[j].excess_deg, pb.joints[j].excess_deg) << j;
+    EXPECT_EQ(pa.joints[j].frame, pb.joints[j].frame) << j;
+    EXPECT_EQ(pa.joints[j].frames, pb.joints[j].frames) << j;
+  }
+  const Found a = Largest(pa);
+  // A pop in the clip's last frames is found from the acceleration before it alone.
+  EXPECT_EQ(a.joint, kRHumerus);
+  EXPECT_EQ(a.frame, 117);
+  EXPECT_GT(a.excess_deg, 15.0);
+  // Too short a clip has no span.
+  PopAccumulator short_clip;
+  for (int i = 0; i < 3; ++i) short_clip.Add(FeatureRow(seq->pieces[0].data.row(i)));
+  EXPECT_EQ(short_clip.Get().Largest(), -1);
+}
+
+// Each joint's pop is weighed against the same joint's on the calibration clips: a wrist
+// that flips in every capture does not outweigh a smaller pop of a femur that never does,
+// and pops under what a person sees count as no worse than usual.
+TEST(PopTest, EachJointIsJudgedAgainstItsOwnCalibration) {
+  PopModel model;
+  model.joint_mean.assign(kNumCanonicalJoints, PopModel::Scale(1.0));
+  model.joint_stddev.assign(kNumCanonicalJoints, PopModel::kMinJointSpread);
+  model.joint_mean[kLWrist] = PopModel::Scale(20.0), model.joint_stddev[kLWrist] = 0.5;
+  Pop pop;
+  pop.joints[kLWrist] = PopSpan{40.0, 10, 1};
+  pop.joints[kRFemur] = PopSpan{12.0, 50, 2};
+  int joint = -1;
+  const double femur = (PopModel::Scale(12.0) - PopModel::Scale(1.0)) / PopModel::kMinJointSpread;  // 5.2
+  const double wrist = (PopModel::Scale(40.0) - PopModel::Scale(20.0)) / 0.5;                          // 1.2
+  ASSERT_GT(femur, wrist);
+  EXPECT_DOUBLE_EQ(model.JointStatistic(pop, &joint), femur);
+  EXPECT_EQ(joint, kRFemur);
+  Pop small;
+  small.joints[kRFemur] = PopSpan{4.0, 50, 1};  // over its calibration, but under the visible floor
+  EXPECT_DOUBLE_EQ(model.JointStatistic(small, &joint), 0.0);
+  EXPECT_EQ(joint, kRFemur);
+  EXPECT_DOUBLE_EQ(model.JointStatistic(Pop{}, &joint), 0.0);
+  EXPECT_EQ(joint, -1);
+}
+
+}  // namespace
+}  // namespace natmo
