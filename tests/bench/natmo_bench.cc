@@ -18,6 +18,8 @@
 #include "core/bundle/bundle_io.h"
 #include "core/common/fork_join.h"
 #include "core/ensemble/clip_scoring.h"
+#include "core/features/burst.h"
+#include "core/features/pop.h"
 #include "core/features/features.h"
 #include "core/features/groups.h"
 #include "core/motion/bvh.h"
@@ -277,6 +279,27 @@ void BM_HmmEnsembleOfflineVerdict(benchmark::State& state) {
   OfflineClip(state, [](const Ensemble& e, const FeatureSequence& f) { return ScoreCanonicalFramesFromFeatures(e, f); });
 }
 BENCHMARK(BM_HmmEnsembleOfflineVerdict)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+
+// The clip statistics that read joints, not members, one at a time over a 3,000-frame
+// walk's features: arg 0 the burst and jitter (splice test), 1 the pop test. Their share
+// of BM_HmmEnsembleOfflineVerdict's per-frame cost, measured in the same run.
+void BM_ClipStatistic(benchmark::State& state) {
+  const Motion m = natmo::testing::SyntheticWalk(99, 3000);
+  auto fs = ExtractFeatures(m, *Retargeter::Create(m.skeleton));
+  for (auto _ : state) {
+    if (state.range(0) == 0) {
+      BurstAccumulator b;
+      b.Add(*fs);
+      benchmark::DoNotOptimize(b.Get());
+    } else {
+      PopAccumulator p;
+      p.Add(*fs);
+      benchmark::DoNotOptimize(p.Get());
+    }
+  }
+  state.SetItemsProcessed(state.iterations() * m.num_frames);
+}
+BENCHMARK(BM_ClipStatistic)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 // One stream's per-frame cost in the daemon: StreamScorer over the whole ensemble, frame by
 // frame (every member's transition matrix is touched once per frame).
