@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
   uint64_t seed = 1;
   int max_clips = 0;
   std::vector<std::string> categories;
+  std::vector<int> bad_blend = {1, 3};
   app.add_option("--data", data, "Held-out natural clips (directories or files)")->required();
   app.add_option("--out", out, "Output directory")->required();
   app.add_option("--seed", seed, "Random seed")->capture_default_str();
@@ -32,8 +33,16 @@ int main(int argc, char** argv) {
   app.add_option("--amc-rate", amc_rate, "Capture rate of .amc files")->capture_default_str();
   app.add_option("--max-clips", max_clips, "Use at most this many source clips (0: all)");
   app.add_option("--categories", categories, "Only these categories (default: all)");
+  app.add_option("--bad-blend-frames", bad_blend,
+                 "Shortest and longest blend of a bad transition, in the clips' frames (the paper's: 1 3)")
+      ->expected(2)
+      ->check(CLI::Range(0, 1000))
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   spdlog::set_default_logger(spdlog::stderr_color_mt("natmo-testset"));
+  if (bad_blend[0] > bad_blend[1])
+    return spdlog::error("--bad-blend-frames {} {}: the shortest is longer than the longest", bad_blend[0], bad_blend[1]),
+           2;
   for (const auto& c : categories)
     if (std::find(natmo::TestCategories().begin(), natmo::TestCategories().end(), c) == natmo::TestCategories().end()) {
       spdlog::error("unknown category '{}'", c);
@@ -66,6 +75,8 @@ int main(int argc, char** argv) {
   natmo::TestSetOptions o;
   o.seed = seed;
   o.categories = categories;
+  o.bad_blend_min = bad_blend[0];
+  o.bad_blend_max = bad_blend[1];
   auto set = natmo::BuildTestSet(sources, o);
   if (!set.ok()) return spdlog::error("{}", set.status().ToString()), 2;
   fs::create_directories(fs::path(out) / "clips");

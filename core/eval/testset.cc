@@ -188,8 +188,9 @@ double PoseDistance(const Motion& a, int fa, const Motion& b, int fb, const Prof
   return d;
 }
 
-Result<Motion> Transition(const SourceClip& a, const SourceClip& b, bool good, Random* r, std::string* params) {
-  const int blend = good ? static_cast<int>(a.motion.frame_rate / 3) : r->I(1, 3);
+Result<Motion> Transition(const SourceClip& a, const SourceClip& b, bool good, const TestSetOptions& o, Random* r,
+                          std::string* params) {
+  const int blend = good ? static_cast<int>(a.motion.frame_rate / 3) : r->I(o.bad_blend_min, o.bad_blend_max);
   const int ctx = static_cast<int>(a.motion.frame_rate * 1.5);
   // Candidate cut points on a coarse grid; good = the closest poses, bad = the most distant.
   const int step = std::max(1, static_cast<int>(a.motion.frame_rate / 6));
@@ -296,7 +297,7 @@ Result<std::vector<TestClip>> BuildTestSet(const std::vector<SourceClip>& source
     }
     if (wanted("good_transition")) {
       std::string p;
-      auto m = Transition(s, s, true, &r, &p);
+      auto m = Transition(s, s, true, o, &r, &p);
       if (m.ok()) add("good_transition", std::move(m).value(), p);
     }
     if (wanted("edited")) {
@@ -321,7 +322,7 @@ Result<std::vector<TestClip>> BuildTestSet(const std::vector<SourceClip>& source
     }
     if (wanted("bad_transition") && &other != &s) {
       std::string p;
-      auto m = Transition(s, other, false, &r, &p);
+      auto m = Transition(s, other, false, o, &r, &p);
       if (m.ok()) add("bad_transition", std::move(m).value(), p + ";into=" + other.name, s.name + "+" + other.name);
     }
     if (wanted("bad_cleaning")) {

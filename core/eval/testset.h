@@ -36,6 +36,9 @@ struct TestSetOptions {
   uint64_t seed = 1;
   // Categories to build (empty = all).
   std::vector<std::string> categories;
+  // Bad transitions' blend lengths, frames, drawn uniformly (the paper's: 1-3). Longer
+  // blends spread the snap over more frames: a development set for the tests that read it.
+  int bad_blend_min = 1, bad_blend_max = 3;
 };
 
 // All categories, in report order.

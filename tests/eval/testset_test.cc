@@ -55,6 +55,30 @@ TEST(TestSetTest, EveryCategoryLabelledAndDeterministic) {
   EXPECT_NE(Find(*c, "edited").parameters, Find(*a, "edited").parameters);
 }
 
+TEST(TestSetTest, BadTransitionsBlendOverTheFramesAsked) {
+  const auto sources = Sources();
+  TestSetOptions o;
+  o.categories = {"bad_transition"};
+  o.bad_blend_min = o.bad_blend_max = 12;
+  auto set = BuildTestSet(sources, o);
+  ASSERT_TRUE(set.ok()) << set.status().ToString();
+  ASSERT_FALSE(set->empty());
+  TestSetOptions paper_options;
+  paper_options.categories = o.categories;
+  auto paper = BuildTestSet(sources, paper_options);
+  ASSERT_TRUE(paper.ok());
+  ASSERT_EQ(paper->size(), set->size());
+  for (size_t i = 0; i < set->size(); ++i) {
+    EXPECT_NE((*set)[i].parameters.find(";blend=12;"), std::string::npos) << (*set)[i].parameters;
+    // The paper's 1-3 frames by default.
+    const std::string& p = (*paper)[i].parameters;
+    const size_t at = p.find(";blend=") + 7;
+    const int blend = std::stoi(p.substr(at));
+    EXPECT_GE(blend, 1);
+    EXPECT_LE(blend, 3);
+  }
+}
+
 TEST(TestSetTest, KeyframedIsPiecewiseInterpolatedBetweenItsKeys) {
   const Motion src = natmo::testing::SyntheticWalk(5, 61);
   const Motion k = Keyframe(src, 10);
