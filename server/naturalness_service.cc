@@ -350,7 +350,7 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
   bool ExpireIfIdle(double now, double idle_seconds) override {
     std::lock_guard<std::mutex> lock(mu_);
     // A call whose work waits on a lane is the server's to finish, not idle.
-    if (finished_ || expired_ || on_lane_) return false;
+    if (finished_ || expired_ || lane_tasks_ > 0) return false;
     const double quiet = now - last_activity_.load(std::memory_order_relaxed);
     if (quiet < idle_seconds) return false;
     expired_ = true;
@@ -384,12 +384,14 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
   // when the call had already finished (the idle sweep ended it, or it failed): such a task
   // does nothing, and no task reads the context (peer_ is a copy). The idle sweep leaves a
   // call alone while its task waits (ExpireIfIdle), so one that had not finished waits for
-  // the task's Finish before gRPC can run OnDone.
+  // the task's Finish before gRPC can run OnDone. Tasks are counted, not flagged: a task's
+  // work starts the next read, whose reaction may queue the next task before this one has
+  // returned (StreamScoreMany: a message of ends, then the client's close).
   template <class Work>
   void RunOnLane(BulkLane* lane, Work work) {
     {
       std::lock_guard<std::mutex> lock(mu_);
-      on_lane_ = true;
+      ++lane_tasks_;
     }
     auto task = [this, work = std::move(work)]() mutable {
       bool finished = false;
@@ -401,8 +403,8 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
       bool last = false;
       {
         std::lock_guard<std::mutex> lock(mu_);
-        on_lane_ = false;
-        last = done_;
+        --lane_tasks_;
+        last = done_ && lane_tasks_ == 0;
       }
       if (last) delete this;
     };
@@ -415,7 +417,7 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
     {
       std::lock_guard<std::mutex> lock(mu_);
       done_ = true;
-      last = !on_lane_;
+      last = lane_tasks_ == 0;
     }
     if (last) delete this;
   }
@@ -497,7 +499,8 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
   bool expired_ = false;
   bool read_paused_ = false, paused_before_ = false;
   bool finish_pending_ = false, finished_ = false;
-  bool on_lane_ = false, done_ = false;  // RunOnLane, DeleteWhenIdle
+  int lane_tasks_ = 0;  // RunOnLane's, queued or running
+  bool done_ = false;   // DeleteWhenIdle
   Status final_status_;
 };
 
@@ -659,16 +662,22 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     StartRead(request_.Fresh());
   }
 
+  ~StreamManyReactor() override {
+    CloseAll();  // a cancelled call's logical streams give their slots back
+    if (holds_call_slot_) --service_->open_many_calls_;
+  }
+
   void OnReadDone(bool ok) override {
     const double arrived = Now();
     Touch();
+    // A message that ends logical streams computes their summaries: on the summary lane,
+    // as StreamScore's are. The next read waits for it, so the order is unchanged.
+    if (EndsStreams(ok)) return RunOnLane(service_->summaries_, [this, ok, arrived] { HandleMessage(ok, arrived); });
     HandleMessage(ok, arrived);
   }
 
   void OnDone() override {
     UnwatchIdle();
-    CloseAll();  // a cancelled call's logical streams give their slots back
-    if (holds_call_slot_) --service_->open_many_calls_;
     metrics_->Request("StreamScoreMany", CodeName(final_status()), Now() - t0_);
     DeleteWhenIdle();
   }
@@ -676,6 +685,13 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   void OnCancel() override {}
 
  private:
+  bool EndsStreams(bool ok) const {
+    if (!ok) return !streams_.empty();
+    for (const auto& item : request_->items())
+      if (item.has_end()) return true;
+    return false;
+  }
+
   void HandleMessage(bool ok, double arrived) {
     {
       std::lock_guard<std::mutex> lock(mu_);

@@ -564,7 +564,8 @@ TEST_F(ServerTest, StreamScoreManyMultiplexesLogicalStreams) {
       exhausted += a.error().code() == static_cast<int>(grpc::StatusCode::RESOURCE_EXHAUSTED);
       no_frames += a.error().code() == static_cast<int>(grpc::StatusCode::INVALID_ARGUMENT);
     }
-  EXPECT_TRUE(again->Finish().ok());
+  const Status again_status = again->Finish();
+  EXPECT_TRUE(again_status.ok()) << again_status.ToString();
   EXPECT_EQ(exhausted, 1);
   EXPECT_EQ(no_frames, 4);
 }
