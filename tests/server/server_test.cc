@@ -570,6 +570,58 @@ TEST_F(ServerTest, StreamScoreManyMultiplexesLogicalStreams) {
   EXPECT_EQ(no_frames, 4);
 }
 
+// A message of ends followed at once by the client's close queues two summary-lane tasks
+// for one call, the second possibly before the first has returned. With one flag for
+// "work pending" the first task's return cleared it, the reactor was deleted under the
+// second, and the daemon died in about one call in 25 (session 20): lane tasks are counted.
+TEST_F(ServerTest, StreamScoreManyEndsThenCloseOnManyCallsKeepTheDaemonServing) {
+  TempDir dir;
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  auto c = Connect(server);
+  double rate = 0;
+  const auto inputs = ClipInputs(&rate);
+  ASSERT_FALSE(inputs.empty());
+  v1::StreamStart good;
+  good.set_frame_rate(rate);
+  const size_t frames = std::min<size_t>(20, inputs[0].size());
+  for (int call = 0; call < 100; ++call) {
+    auto many = c->OpenStreamMany();
+    v1::StreamManyRequest r;
+    for (uint64_t id = 0; id < 3; ++id) {
+      auto* item = r.add_items();
+      item->set_stream(id);
+      *item->mutable_start() = good;
+    }
+    for (size_t t = 0; t < frames; ++t)
+      for (uint64_t id = 0; id < 3; ++id) {
+        auto* item = r.add_items();
+        item->set_stream(id);
+        *item->mutable_frame() = inputs[0][t];
+      }
+    ASSERT_TRUE(many->Send(r));
+    v1::StreamManyRequest ends;  // ends 0 and 1 on the lane; the close then ends 2 there too
+    for (uint64_t id = 0; id < 2; ++id) {
+      auto* item = ends.add_items();
+      item->set_stream(id);
+      item->set_end(true);
+    }
+    ASSERT_TRUE(many->Send(ends));
+    many->CloseSend();
+    int summaries = 0;
+    v1::StreamManyResponse resp;
+    while (many->Read(&resp))
+      for (const auto& a : resp.answers()) {
+        summaries += a.has_summary();
+        EXPECT_FALSE(a.has_error()) << "call " << call << ": " << a.error().message();
+      }
+    const Status st = many->Finish();
+    ASSERT_TRUE(st.ok()) << "call " << call << ": " << st.ToString() << "\n" << server.log();
+    EXPECT_EQ(summaries, 3) << "call " << call;
+  }
+  EXPECT_FALSE(server.Exited()) << server.log();
+}
+
 // --scoring-threads and --bdp-probe change only speed: a message's members stepped on
 // helper threads, over a connection whose window the probe grows, answer with the same
 // bits as the daemon without either. Twelve logical streams (the clips, each four times,
