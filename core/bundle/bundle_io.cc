@@ -15,6 +15,10 @@
 namespace natmo {
 namespace {
 
+// A calibration's location and scale as a file must hold them: a finite mean, a positive
+// finite spread (every z-score divides by it).
+bool IsMeanAndSpread(double mean, double stddev) { return std::isfinite(mean) && stddev > 0 && std::isfinite(stddev); }
+
 constexpr char kMagic[8] = {'N', 'A', 'T', 'M', 'O', 'M', 'D', 'L'};
 
 void PutLe(std::string* s, uint64_t v, int bytes) {
@@ -294,7 +298,7 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
       if (m.model->dims() != want)
         return DataLoss(where + ": model reads " + std::to_string(m.model->dims()) + "-D vectors, its input is " +
                         std::to_string(want) + "-D");
-      if (!std::isfinite(n.mean()) || !(n.stddev() > 0) || !std::isfinite(n.stddev()) || !(n.window_stddev() > 0) ||
+      if (!IsMeanAndSpread(n.mean(), n.stddev()) || !(n.window_stddev() > 0) ||
           n.window_frames() < 1)
         return DataLoss(where + ": normalization statistics are invalid");
     }
@@ -313,7 +317,7 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
     cal.tempo_mean = c.tempo_mean();
     cal.tempo_stddev = c.tempo_stddev();
     if (c.smoothness_stddev() != 0) {
-      if (!(c.smoothness_stddev() > 0) || !std::isfinite(c.smoothness_stddev()) || !std::isfinite(c.smoothness_mean()))
+      if (!IsMeanAndSpread(c.smoothness_mean(), c.smoothness_stddev()))
         return DataLoss(source + ": smoothness calibration statistics are invalid");
       cal.smoothness = true;
       cal.smoothness_mean = c.smoothness_mean();
@@ -324,10 +328,10 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
         return DataLoss(fmt::format("{}: dip calibration has {} means and {} spreads for {} members", source,
                                     c.dip_mean_size(), c.dip_stddev_size(), b.members_size()));
       for (int i = 0; i < b.members_size(); ++i)
-        if (!std::isfinite(c.dip_mean(i)) || !(c.dip_stddev(i) > 0) || !std::isfinite(c.dip_stddev(i)))
+        if (!IsMeanAndSpread(c.dip_mean(i), c.dip_stddev(i)))
           return DataLoss(fmt::format("{}: dip calibration of member {} ({}) is invalid", source, i,
                                       b.members(i).group_name()));
-      if (!std::isfinite(c.dip_clip_mean()) || !(c.dip_clip_stddev() > 0) || !std::isfinite(c.dip_clip_stddev()))
+      if (!IsMeanAndSpread(c.dip_clip_mean(), c.dip_clip_stddev()))
         return DataLoss(source + ": dip calibration's clip statistics are invalid");
       cal.dip_clip_mean = c.dip_clip_mean();
       cal.dip_clip_stddev = c.dip_clip_stddev();
@@ -335,7 +339,7 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
       cal.dip_stddev.assign(c.dip_stddev().begin(), c.dip_stddev().end());
     }
     if (c.burst_stddev() != 0) {
-      if (!(c.burst_stddev() > 0) || !std::isfinite(c.burst_stddev()) || !std::isfinite(c.burst_mean()))
+      if (!IsMeanAndSpread(c.burst_mean(), c.burst_stddev()))
         return DataLoss(source + ": burst calibration statistics are invalid");
       if (!cal.dip()) return DataLoss(source + ": burst calibration without the dip test's (the splice test needs both)");
       cal.burst = true;
@@ -347,9 +351,9 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
         return DataLoss(fmt::format("{}: pop calibration has {} means and {} spreads for {} joints", source,
                                     c.pop_joint_mean_size(), c.pop_joint_stddev_size(), kNumCanonicalJoints));
       for (int j = 0; j < kNumCanonicalJoints; ++j)
-        if (!std::isfinite(c.pop_joint_mean(j)) || !(c.pop_joint_stddev(j) > 0) || !std::isfinite(c.pop_joint_stddev(j)))
+        if (!IsMeanAndSpread(c.pop_joint_mean(j), c.pop_joint_stddev(j)))
           return DataLoss(fmt::format("{}: pop calibration of joint {} is invalid", source, CanonicalJointName(j)));
-      if (!std::isfinite(c.pop_clip_mean()) || !(c.pop_clip_stddev() > 0) || !std::isfinite(c.pop_clip_stddev()))
+      if (!IsMeanAndSpread(c.pop_clip_mean(), c.pop_clip_stddev()))
         return DataLoss(source + ": pop calibration's clip statistics are invalid");
       cal.pop.joint_mean.assign(c.pop_joint_mean().begin(), c.pop_joint_mean().end());
       cal.pop.joint_stddev.assign(c.pop_joint_stddev().begin(), c.pop_joint_stddev().end());
