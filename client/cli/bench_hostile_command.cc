@@ -57,6 +57,7 @@ struct HostileOptions {
   double rate = 2000;
   double message_mb = 64;
   int64_t max_frames = 200000;
+  bool in_step = false;  // no-read, over-limit: every client sends on the same tick, not at its own phase
   bool json = false;
 };
 
@@ -223,15 +224,26 @@ json RunScripted(const HostileOptions& o, Target& t, bool send_start, double sen
   for (int i = 0; i < o.clients; ++i)
     calls.push_back(std::make_unique<ScriptedStream>(t.stub(i), t.start, &t.frames, send_start, &outcomes));
   const auto t0 = Clock::now();
-  while (SecondsSince(t0) < o.seconds) {
-    SleepFor(send_hz > 0 ? 1.0 / send_hz : 0.05);
-    if (send_hz > 0)
-      for (auto& c : calls) c->SendNext();  // a call whose last write is stuck skips this one
+  if (send_hz > 0) {
+    // Call i sends at t0 + (k + i / N) / send_hz, as bench-load's streams do (with
+    // --in-step all at t0 + k / send_hz: a burst of N frames every period).
+    const double period = 1.0 / send_hz;
+    for (int64_t k = 1; SecondsSince(t0) < o.seconds; ++k)
+      for (size_t i = 0; i < calls.size() && SecondsSince(t0) < o.seconds; ++i) {
+        const double phase = o.in_step ? 0.0 : static_cast<double>(i) / static_cast<double>(calls.size());
+        std::this_thread::sleep_until(t0 + std::chrono::duration_cast<Clock::duration>(
+                                               std::chrono::duration<double>((static_cast<double>(k) + phase) * period)));
+        calls[i]->SendNext();  // a call whose last write is stuck skips this one
+      }
+  } else {
+    while (SecondsSince(t0) < o.seconds) SleepFor(0.05);
   }
   size_t sent = 0;
   for (auto& c : calls) sent += c->frames_sent();
   const int64_t still_open = EndAll(calls, /*close_first=*/send_hz > 0);
-  return {{"calls", o.clients}, {"frames_sent", sent}, {"ended", outcomes.ToJson()}, {"still_open_at_end", still_open}};
+  json out = {{"calls", o.clients}, {"frames_sent", sent}, {"ended", outcomes.ToJson()}, {"still_open_at_end", still_open}};
+  if (send_hz > 0) out["sends"] = o.in_step ? "in step" : "spread over the frame period";
+  return out;
 }
 
 // ---- slow-bytes, no-read: raw HTTP/2 ------------------------------------------------
@@ -422,8 +434,9 @@ Result<std::vector<RawCall>> OpenRaw(const HostileOptions& o, int n, const std::
   return calls;
 }
 
-// Polls the calls for `seconds`, `tick()` every `tick_seconds`; closes them; returns how
-// many the server had not ended.
+// Polls the calls for `seconds`, `tick()` every `tick_seconds` (a poll wakes for the next
+// tick, so a short tick keeps its schedule); closes them; returns how many the server had
+// not ended.
 int64_t DriveRaw(std::vector<RawCall>& calls, Outcomes* outcomes, double seconds, double tick_seconds,
                  const std::function<void()>& tick) {
   const auto t0 = Clock::now();
@@ -437,10 +450,11 @@ int64_t DriveRaw(std::vector<RawCall>& calls, Outcomes* outcomes, double seconds
         of.push_back(&c);
       }
     if (fds.empty()) break;
-    poll(fds.data(), fds.size(), 10);
+    const double until_tick_ms = (next_tick - SecondsSince(t0)) * 1000;
+    poll(fds.data(), fds.size(), static_cast<int>(std::clamp(std::ceil(until_tick_ms), 0.0, 10.0)));
     for (size_t i = 0; i < fds.size(); ++i)
       if (fds[i].revents) of[i]->Receive(outcomes);
-    if (SecondsSince(t0) >= next_tick) {
+    while (SecondsSince(t0) >= next_tick) {
       next_tick += tick_seconds;
       tick();
     }
@@ -489,15 +503,22 @@ Result<json> RunNoRead(const HostileOptions& o, const Target& t) {
                            c->preface_and_settings_bytes += 6;
                            c->SendSome(opening.size());
                          }));
-  size_t tick = 0;
-  int64_t frames_sent = 0, held_back = 0;
-  // 30 frames a second while the server grants window for them; a frame it has no room
-  // for waits (as a client library's write would).
-  const int64_t still_open = DriveRaw(calls, &outcomes, o.seconds, 1.0 / 30, [&] {
-    const std::string& f = frames[tick++ % frames.size()];
+  // 30 frames a second each while the server grants window for them; a frame it has no
+  // room for waits (as a client library's write would). Client i sends at phase i / N of
+  // the frame period, as bench-load's well-behaved streams do (in kPhases groups), or with
+  // --in-step all on one tick: a burst of N frames every period, which slows the others
+  // as much when N well-behaved clients send in step.
+  constexpr int kPhases = 32;
+  const int phases = o.in_step ? 1 : kPhases;
+  int64_t tick = 0, frames_sent = 0, held_back = 0;
+  const int64_t still_open = DriveRaw(calls, &outcomes, o.seconds, 1.0 / (30.0 * phases), [&] {
+    const int phase = static_cast<int>(tick % phases);
+    const std::string& f = frames[static_cast<size_t>(tick / phases) % frames.size()];
+    ++tick;
     const auto data = static_cast<int64_t>(f.size() - 9);
-    for (auto& c : calls) {
-      if (c.ended) continue;
+    for (size_t i = 0; i < calls.size(); ++i) {
+      RawCall& c = calls[i];
+      if (c.ended || static_cast<int>(i * static_cast<size_t>(phases) / calls.size()) != phase) continue;
       if (c.sent < c.out.size() || c.send_window < data || c.conn_window < data) {
         ++held_back;
         continue;
@@ -513,7 +534,8 @@ Result<json> RunNoRead(const HostileOptions& o, const Target& t) {
   for (const auto& c : calls) answer_bytes += c.answer_bytes;
   return json{{"calls", o.clients}, {"ended", outcomes.ToJson()}, {"still_open_at_end", still_open},
               {"frames_sent", frames_sent}, {"frames_held_by_flow_control", held_back},
-              {"answer_bytes_received_unread", answer_bytes}};
+              {"answer_bytes_received_unread", answer_bytes},
+              {"sends", o.in_step ? "in step" : "spread over the frame period"}};
 }
 
 // ---- cancel-storm ---------------------------------------------------------------------
@@ -815,6 +837,9 @@ void AddBenchHostileCommand(CLI::App& app, int* exit_code) {
       ->capture_default_str();
   cmd->add_option("--max-frames", o->max_frames, "max-messages: frames per request at most (the server's --max-frames)")
       ->capture_default_str();
+  cmd->add_flag("--in-step", o->in_step,
+                "no-read, over-limit: every client sends its frame on the same tick (a burst of --clients "
+                "frames every period) instead of at its own phase of it");
   cmd->add_flag("--json", o->json, "Print JSON");
   cmd->callback([o, exit_code] { *exit_code = RunHostile(*o); });
 }

@@ -44,6 +44,7 @@ struct BenchLoadOptions {
   int multiplex = 0;     // logical streams per StreamScoreMany call; 0 = one StreamScore call each
   double tick_ms = 1.0;  // with --multiplex: frames due within a tick travel in one message
   std::string phases = "grouped";  // with --multiplex: how streams' phases map to calls (CallOf)
+  bool in_step = false;             // StreamScore streams all send on one tick (a burst a period)
   double warmup_seconds = 0;
   bool json = false;
 };
@@ -399,11 +400,13 @@ int RunBenchLoad(const BenchLoadOptions& o) {
       unary_ms.Add(mine);
     });
 
-  // The scheduler: stream i sends at t0 + (k + i / N) * period, spreading sends evenly.
+  // The scheduler: stream i sends at t0 + (k + i / N) * period, spreading sends evenly
+  // (with --in-step at t0 + k * period, every stream at once).
   if (!streams.empty()) {
     for (size_t k = 0; k < ticks; ++k)
       for (size_t i = 0; i < streams.size(); ++i) {
-        const double at = (k + static_cast<double>(i) / streams.size()) * period;
+        const double phase = o.in_step ? 0.0 : static_cast<double>(i) / static_cast<double>(streams.size());
+        const double at = (static_cast<double>(k) + phase) * period;
         std::this_thread::sleep_until(t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(at)));
         streams[i]->SendNext();
       }
@@ -494,6 +497,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
                       {"summaries", summaries}, {"errors", stream_errors}, {"queued_behind_a_write", queued},
                       {"frame_latency", Summarize(frame_ms, elapsed, frame_ms.size())},
                       {"timeline", Timeline(samples, t0)}};
+    if (many_calls == 0) out["streams"]["sends"] = o.in_step ? "in step" : "spread over the frame period";
     if (o.warmup_seconds > 0)
       out["streams"]["warmup_frame_latency"] = Summarize(warmup_ms, o.warmup_seconds, warmup_ms.size());
     if (many_calls > 0) {
@@ -586,6 +590,9 @@ void AddBenchLoadCommand(CLI::App& app, int* exit_code) {
                   "message a tick on every call)")
       ->check(CLI::IsMember({"grouped", "spread"}))
       ->capture_default_str();
+  cmd->add_flag("--in-step", o->in_step,
+                "StreamScore streams all send their frame on the same tick (a burst of --streams frames every "
+                "period) instead of each at its own phase of it");
   AddMotionFileOptions(cmd, &o->motion);
   cmd->add_flag("--json", o->json, "Print JSON");
   cmd->callback([o, exit_code] { *exit_code = RunBenchLoad(*o); });
