@@ -97,6 +97,8 @@ grpc::ServerUnaryReactor* NaturalnessService::Run(grpc::CallbackServerContext* c
 
 Status NaturalnessService::DoScoreSequence(grpc::CallbackServerContext* ctx, const v1::ScoreSequenceRequest& req,
                                            v1::ScoreSequenceResponse* resp) {
+  // A call cancelled before it got here (a client that gave up) costs no parsing.
+  NATMO_RETURN_IF_ERROR(CheckDeadline(ctx));
   NATMO_RETURN_IF_ERROR(AdmitUnderMemory("ScoreSequence"));
   NATMO_ASSIGN_OR_RETURN(auto model, registry_->Get(req.model()));
   NATMO_ASSIGN_OR_RETURN(RiggedClip clip, ClipFrames(req.clip(), *model->ensemble, limits_));
@@ -116,6 +118,7 @@ grpc::ServerUnaryReactor* NaturalnessService::ScoreSequence(grpc::CallbackServer
 
 Status NaturalnessService::DoScoreTransitions(grpc::CallbackServerContext* ctx, const v1::ScoreTransitionsRequest& req,
                                               v1::ScoreTransitionsResponse* resp) {
+  NATMO_RETURN_IF_ERROR(CheckDeadline(ctx));
   NATMO_RETURN_IF_ERROR(AdmitUnderMemory("ScoreTransitions"));
   NATMO_ASSIGN_OR_RETURN(auto model, registry_->Get(req.model()));
   if (req.transitions_size() > limits_.max_transitions)

@@ -291,8 +291,7 @@ Result<ClipScore> ScoreCanonicalFrames(const Ensemble& ensemble, const std::vect
 
 Result<ClipScore> ScoreCanonicalFramesFromFeatures(const Ensemble& ensemble, const FeatureSequence& fs,
                                                    const CancelFn& cancel) {
-  if (cancel && cancel()) return Cancelled("scoring cancelled");
-  NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(ensemble, fs));
+  NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(ensemble, fs, cancel));
   if (cancel && cancel()) return Cancelled("scoring cancelled");
   ClipStatisticsAccumulator stats(ensemble);
   stats.Add(fs);

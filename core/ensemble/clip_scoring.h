@@ -160,9 +160,6 @@ class WindowMinima {
   std::vector<WindowScoreMinimum> members_;
 };
 
-// Optional cooperative cancellation: checked between members and pieces.
-using CancelFn = std::function<bool()>;
-
 // How a clip's rig reaches `ensemble`'s features: retargeted onto the canonical body
 // (layout-2 models: any humanoid rig, mapped automatically or by `profile`), or bound by
 // the profile a layout-1 model file carries (FAILED_PRECONDITION naming what the skeleton

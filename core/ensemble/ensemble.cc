@@ -26,7 +26,7 @@ Ensemble::Ensemble(EnsembleInfo info, SkeletonProfile profile, std::vector<Membe
   });
 }
 
-Result<SequenceScore> ScoreFeatures(const Ensemble& ensemble, const FeatureSequence& features) {
+Result<SequenceScore> ScoreFeatures(const Ensemble& ensemble, const FeatureSequence& features, const CancelFn& cancel) {
   const auto& members = ensemble.members();
   SequenceScore out;
   out.frames = features.num_frames;
@@ -41,6 +41,7 @@ Result<SequenceScore> ScoreFeatures(const Ensemble& ensemble, const FeatureSeque
       ms.normalized = std::numeric_limits<double>::infinity();
       continue;
     }
+    if (cancel && cancel()) return Cancelled("scoring cancelled");
     for (const FeaturePiece& piece : features.pieces) {
       const Eigen::MatrixXd x = m.pca.Project(SelectColumns(piece.data, m.columns));
       ms.log_likelihood += m.model->LogLikelihood(x, &per_frame);

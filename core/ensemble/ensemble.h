@@ -4,6 +4,7 @@
 // immutable once built and is one servable (STYLE.md §5): it loads and swaps whole.
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -116,9 +117,15 @@ struct SequenceScore {
   Eigen::MatrixXd frame_log_likelihood;
 };
 
+// Optional cooperative cancellation (a call its client cancelled, a deadline passed):
+// polled between members, so that a cancelled clip stops within one member's cost.
+using CancelFn = std::function<bool()>;
+
 // Scores a clip's features. Pieces (hemisphere splits) are scored independently and
 // summed. Cost O(T * members * model cost). Thread-safe on a shared const Ensemble.
-Result<SequenceScore> ScoreFeatures(const Ensemble& ensemble, const FeatureSequence& features);
+// CANCELLED when `cancel` says so between members.
+Result<SequenceScore> ScoreFeatures(const Ensemble& ensemble, const FeatureSequence& features,
+                                    const CancelFn& cancel = {});
 
 // Member normalized score from a member's total log-likelihood over T frames.
 inline double Normalize(const Normalization& n, double log_likelihood, int frames) {

@@ -7,6 +7,7 @@
 // leaves out each piece's start-up windows, streamed or offline.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "core/bundle/bundle_io.h"
@@ -235,6 +236,36 @@ TEST(StreamSummaryTest, EqualsOfflineScoreWithoutPerFrameHistory) {
             static_cast<long>(answers.size()) - ensemble->members()[0].norm.window_frames);
   EXPECT_TRUE(streamed->frame_score.empty());
   EXPECT_EQ(streamed->windowed.size(), 0);
+}
+
+// A cancelled clip stops between members (a server call its client cancelled costs at
+// most one member's work, not the ensemble's), and a cancel that never fires changes no
+// bit of the score.
+TEST(CancelledScoringTest, StopsBetweenMembersAndOtherwiseChangesNothing) {
+  const auto ensemble = SmallEnsemble("small");
+  const auto frames = Streams()[1].frames;
+  auto fs = ExtractFeaturesFromFrames(frames, 30.0);
+  ASSERT_TRUE(fs.ok()) << fs.status().ToString();
+  ASSERT_GT(ensemble->members().size(), 4u);
+  int polls = 0;
+  auto cancelled = ScoreFeatures(*ensemble, *fs, [&] { return ++polls > 3; });
+  ASSERT_FALSE(cancelled.ok());
+  EXPECT_EQ(cancelled.status().code(), StatusCode::kCancelled);
+  EXPECT_EQ(polls, 4);  // three members scored, then the fourth poll stopped it
+  int never = 0;
+  auto plain = ScoreFeatures(*ensemble, *fs);
+  auto polled = ScoreFeatures(*ensemble, *fs, [&] { return ++never < 0; });
+  ASSERT_TRUE(plain.ok() && polled.ok());
+  const auto active = std::count_if(ensemble->members().begin(), ensemble->members().end(),
+                                    [](const auto& m) { return m.active && m.model; });
+  EXPECT_EQ(never, active);  // once before each member that scores
+  EXPECT_EQ(plain->score, polled->score);
+  EXPECT_EQ(plain->worst_member, polled->worst_member);
+  EXPECT_TRUE(plain->frame_log_likelihood == polled->frame_log_likelihood);
+  // The same through the clip entry point the server calls.
+  auto clip = ScoreCanonicalFrames(*ensemble, frames, [] { return true; });
+  ASSERT_FALSE(clip.ok());
+  EXPECT_EQ(clip.status().code(), StatusCode::kCancelled);
 }
 
 // The clip's window score leaves out each piece's start-up windows (CountsTowardWindowScore):
