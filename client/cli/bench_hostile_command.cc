@@ -225,14 +225,10 @@ json RunScripted(const HostileOptions& o, Target& t, bool send_start, double sen
     calls.push_back(std::make_unique<ScriptedStream>(t.stub(i), t.start, &t.frames, send_start, &outcomes));
   const auto t0 = Clock::now();
   if (send_hz > 0) {
-    // Call i sends at t0 + (k + i / N) / send_hz, as bench-load's streams do (with
-    // --in-step all at t0 + k / send_hz: a burst of N frames every period).
-    const double period = 1.0 / send_hz;
+    // Each call at its own phase of the period, as bench-load's streams send (SendTime).
     for (int64_t k = 1; SecondsSince(t0) < o.seconds; ++k)
       for (size_t i = 0; i < calls.size() && SecondsSince(t0) < o.seconds; ++i) {
-        const double phase = o.in_step ? 0.0 : static_cast<double>(i) / static_cast<double>(calls.size());
-        std::this_thread::sleep_until(t0 + std::chrono::duration_cast<Clock::duration>(
-                                               std::chrono::duration<double>((static_cast<double>(k) + phase) * period)));
+        std::this_thread::sleep_until(SendTime(t0, static_cast<double>(k), i, calls.size(), 1.0 / send_hz, o.in_step));
         calls[i]->SendNext();  // a call whose last write is stuck skips this one
       }
   } else {

@@ -405,9 +405,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
   if (!streams.empty()) {
     for (size_t k = 0; k < ticks; ++k)
       for (size_t i = 0; i < streams.size(); ++i) {
-        const double phase = o.in_step ? 0.0 : static_cast<double>(i) / static_cast<double>(streams.size());
-        const double at = (static_cast<double>(k) + phase) * period;
-        std::this_thread::sleep_until(t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(at)));
+        std::this_thread::sleep_until(SendTime(t0, static_cast<double>(k), i, streams.size(), period, o.in_step));
         streams[i]->SendNext();
       }
   } else if (!calls.empty()) {
@@ -425,8 +423,7 @@ int RunBenchLoad(const BenchLoadOptions& o) {
         const double offset = static_cast<double>(g) / static_cast<double>(next.size());
         const auto [c, local] = call_of[g];
         while (next[g] < ticks && (static_cast<double>(next[g]) + offset) * period <= now_s) {
-          const auto due = t0 + std::chrono::duration_cast<Clock::duration>(
-                                    std::chrono::duration<double>((static_cast<double>(next[g]) + offset) * period));
+          const auto due = SendTime(t0, static_cast<double>(next[g]), g, next.size(), period, /*in_step=*/false);
           calls[c]->Add(local, (*frames)[next[g] % frames->size()], due);
           ++next[g];
           --remaining;

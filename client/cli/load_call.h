@@ -11,6 +11,16 @@
 
 namespace natmo::cli {
 
+// When client i of n sends its k-th frame, one frame a `period` seconds from t0: at phase
+// i / n of the period, so that the clients' sends spread evenly; with `in_step` every
+// client at the period's start (a burst of n frames each period).
+inline std::chrono::steady_clock::time_point SendTime(std::chrono::steady_clock::time_point t0, double k, size_t i,
+                                                      size_t n, double period, bool in_step) {
+  const double phase = in_step ? 0.0 : static_cast<double>(i) / static_cast<double>(n);
+  return t0 + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                  std::chrono::duration<double>((k + phase) * period));
+}
+
 // What both load calls share: one write at a time (the next message is taken when the
 // last is out), the half-close after the last, the call's end (status, a waiter) and its
 // cancellation. Decisions are made under the lock, gRPC operations started outside it.
