@@ -20,6 +20,7 @@ add_library(natmo_service
   memory_guard.cc
   heap_reserve.cc
   bulk_lane.cc
+  client_error_log.cc
   naturalness_service.cc
 )
 target_link_libraries(natmo_service PUBLIC natmo_runtime natmo_grpc_proto prometheus-cpp::pull spdlog::spdlog)

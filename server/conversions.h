@@ -30,6 +30,8 @@ struct Limits {
   double stream_idle_seconds = 120;
   // Unary requests this large are scored on the bulk lane (BulkLane), at low priority.
   size_t bulk_request_bytes = size_t{1} << 20;
+  // Log lines a second for failed calls (ClientErrorLog); 0: every one.
+  int client_error_log_rate = 20;
 };
 
 // A request frame as a CanonicalFrame: 18 joints, finite, unit (normalised when within

@@ -69,7 +69,7 @@ std::vector<CanonicalFrame> FromCanonicalMotion(const Motion& m) {
 void NaturalnessService::Complete(grpc::ServerUnaryReactor* reactor, grpc::CallbackServerContext* ctx,
                                   const char* method, const Status& s, double t0) {
   metrics_->Request(method, CodeName(s), Now() - t0);
-  if (!s.ok() && s.code() != StatusCode::kCancelled) spdlog::info("{} from {}: {}", method, ctx->peer(), s.ToString());
+  if (!s.ok() && s.code() != StatusCode::kCancelled) error_log_.Info("{} from {}: {}", method, ctx->peer(), s.ToString());
   reactor->Finish(ToGrpcStatus(s));
 }
 
@@ -338,11 +338,22 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
     }
   }
 
+  void OnCancel() override { cancelled_.store(true, std::memory_order_relaxed); }
+
  protected:
   // `max_queued`: answers that may wait for a client before reading pauses (ReadNextLocked);
   // `method` names the call in logs.
   AnsweringReactor(Metrics* metrics, grpc::CallbackServerContext* ctx, const char* method, size_t max_queued)
       : metrics_(metrics), ctx_(ctx), peer_(ctx->peer()), method_(method), max_queued_(max_queued), last_activity_(Now()) {}
+
+  // The client cancelled the call (or it broke): nothing more can reach it, so a failed
+  // read is no close to summarize and its errors are not the client's to be told.
+  // In reactions only (gRPC's context is read).
+  bool CallCancelled() const { return cancelled_.load(std::memory_order_relaxed) || ctx_->IsCancelled(); }
+  // With mu_ held: a cancelled call ends at once, with what was queued dropped by gRPC.
+  void FinishCancelledLocked() { RequestFinish(Status(StatusCode::kCancelled, "the client cancelled the call")); }
+  // Anywhere: whether OnCancel has run (errors found after it are not logged).
+  bool cancel_seen() const { return cancelled_.load(std::memory_order_relaxed); }
 
   // A message arrived or an answer went out.
   void Touch() { last_activity_.store(Now(), std::memory_order_relaxed); }
@@ -498,6 +509,7 @@ class AnsweringReactor : public grpc::ServerBidiReactor<Request, Response>, publ
   const char* method_;
   const size_t max_queued_;
   std::atomic<double> last_activity_;
+  std::atomic<bool> cancelled_{false};  // OnCancel ran
   IdleStreams* idle_ = nullptr;
   bool expired_ = false;
   bool read_paused_ = false, paused_before_ = false;
@@ -536,6 +548,11 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
   void OnReadDone(bool ok) override {
     const double arrived = Now();
     Touch();
+    if (!ok && CallCancelled()) {  // cancelled: no summary, and no lane task to wait for
+      std::lock_guard<std::mutex> lock(mu_);
+      FinishCancelledLocked();
+      return;
+    }
     if (!ok) {  // the client half-closed: last frame, then the summary
       OnClientDone();
       return;
@@ -560,7 +577,7 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
     DeleteWhenIdle();
   }
 
-  void OnCancel() override {}
+
 
  private:
   // The stream's slot under --max-streams is freed when the server finishes the call, not
@@ -620,7 +637,8 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
   }
 
   void Fail(const Status& s) {
-    if (s.code() != StatusCode::kCancelled) spdlog::info("StreamScore from {}: {}", peer_, s.ToString());
+    if (s.code() != StatusCode::kCancelled && !cancel_seen())
+      service_->error_log_.Info("StreamScore from {}: {}", peer_, s.ToString());
     std::lock_guard<std::mutex> lock(mu_);
     RequestFinish(s);
   }
@@ -673,6 +691,12 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   void OnReadDone(bool ok) override {
     const double arrived = Now();
     Touch();
+    if (!ok && CallCancelled()) {  // cancelled: the open logical streams get no summaries
+      CloseAll();
+      std::lock_guard<std::mutex> lock(mu_);
+      FinishCancelledLocked();
+      return;
+    }
     // A message that ends logical streams computes their summaries: on the summary lane,
     // as StreamScore's are. The next read waits for it, so the order is unchanged.
     if (EndsStreams(ok)) return RunOnLane(service_->summaries_, [this, ok, arrived] { HandleMessage(ok, arrived); });
@@ -685,7 +709,7 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     DeleteWhenIdle();
   }
 
-  void OnCancel() override {}
+
 
  private:
   bool EndsStreams(bool ok) const {
@@ -818,7 +842,8 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
   void Error(uint64_t id, const Status& s) {
     auto it = streams_.find(id);
     if (it != streams_.end()) Flush();
-    if (s.code() != StatusCode::kCancelled) spdlog::info("StreamScoreMany from {}: stream {}: {}", peer_, id, s.ToString());
+    if (s.code() != StatusCode::kCancelled && !cancel_seen())
+      service_->error_log_.Info("StreamScoreMany from {}: stream {}: {}", peer_, id, s.ToString());
     auto* a = resp_->get()->add_answers();
     a->set_stream(id);
     FillError(s, a->mutable_error());

@@ -11,6 +11,7 @@
 #include "natmo/v1/naturalness.grpc.pb.h"
 #include "server/arena_allocator.h"
 #include "server/bulk_lane.h"
+#include "server/client_error_log.h"
 #include "server/conversions.h"
 #include "server/memory_guard.h"
 #include "server/metrics.h"
@@ -101,7 +102,8 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
         bulk_(bulk),
         summaries_(summaries),
         scoring_pool_(scoring_workers),
-        history_budget_(limits.max_stream_history_bytes, metrics) {
+        history_budget_(limits.max_stream_history_bytes, metrics),
+        error_log_(limits.client_error_log_rate) {
     SetMessageAllocatorFor_ScoreSequence(&score_allocator_);
     SetMessageAllocatorFor_ScoreTransitions(&transitions_allocator_);
   }
@@ -162,6 +164,7 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
   std::atomic<int> open_streams_{0};
   std::atomic<int> open_many_calls_{0};  // StreamScoreMany calls, under limits_.max_many_calls
   StreamHistoryBudget history_budget_;
+  ClientErrorLog error_log_;
 };
 
 }  // namespace natmo::server

@@ -54,6 +54,7 @@ struct Flags {
   int max_transitions = 10000;
   int max_stream_history_mb = 4096;
   double stream_idle_seconds = 120;
+  int client_error_log_rate = 20;
   double handshake_seconds = 20;
   int bulk_threads = -1;
   int bulk_queue = 16;
@@ -155,6 +156,11 @@ int main(int argc, char** argv) {
                  "this long (DEADLINE_EXCEEDED; a client that never reads is cancelled); 0: never")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1e7));
+  app.add_option("--client-error-log-rate", f.client_error_log_rate,
+                 "Log lines a second for calls that fail on the client's account (bad input, idle, over a limit); "
+                 "more are counted and reported in the next line (metrics count every call); 0: every one")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1 << 20));
   app.add_option("--handshake-seconds", f.handshake_seconds,
                  "A new connection must finish its HTTP/2 (and TLS) handshake in this long (gRPC's default: "
                  "120): a client that trickles bytes holds a connection no longer")
@@ -242,6 +248,7 @@ int main(int argc, char** argv) {
   limits.max_transitions = f.max_transitions;
   limits.max_stream_history_bytes = int64_t{f.max_stream_history_mb} << 20;
   limits.stream_idle_seconds = f.stream_idle_seconds;
+  limits.client_error_log_rate = f.client_error_log_rate;
   limits.bulk_request_bytes = static_cast<size_t>(f.bulk_kib) << 10;
   // Histories are the one store that grows with streams' length: under a known limit they
   // get half of the headroom at most, so that a long-stream load meets the budget before

@@ -813,6 +813,101 @@ TEST_F(ServerTest, IdleCallsAreEndedByTheSweepAndTheServerKeepsServing) {
   EXPECT_EQ(log.find("the stream had no frames"), std::string::npos) << log;
 }
 
+// A client that cancels its calls (before any message, after StreamStart, after frames;
+// StreamScoreMany with a logical stream open) gets CANCELLED, and the daemon spends no
+// summary on them and writes no log line for them; calls that fail on the client's
+// account are logged at --client-error-log-rate lines a second, the rest counted.
+TEST_F(ServerTest, CancelledCallsGetNoSummaryAndFailedCallsAreLoggedAtARate) {
+  TempDir dir;
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--max-streams",
+                        "256", "--client-error-log-rate", "5"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  auto c = Connect(server);
+  auto stub = v1::Naturalness::NewStub(c->channel());
+  double rate = 0;
+  const auto inputs = ClipInputs(&rate);
+  ASSERT_FALSE(inputs.empty());
+  constexpr int kEach = 16, kFrames = 20;
+  struct Call {
+    grpc::ClientContext ctx;
+    std::unique_ptr<grpc::ClientReaderWriter<v1::StreamScoreRequest, v1::StreamScoreResponse>> rw;
+  };
+  for (int stage = 0; stage < 3; ++stage) {  // 0: no message, 1: StreamStart, 2: and frames
+    std::vector<std::unique_ptr<Call>> calls;
+    for (int i = 0; i < kEach; ++i) {
+      auto call = std::make_unique<Call>();
+      call->rw = stub->StreamScore(&call->ctx);
+      if (stage >= 1) {
+        v1::StreamScoreRequest start;
+        start.mutable_start()->set_frame_rate(rate);
+        ASSERT_TRUE(call->rw->Write(start));
+      }
+      if (stage == 2) {
+        v1::StreamScoreRequest frame;
+        for (int f = 0; f < kFrames; ++f) {
+          *frame.mutable_frame() = inputs[0][f];
+          ASSERT_TRUE(call->rw->Write(frame));
+        }
+        v1::StreamScoreResponse resp;
+        ASSERT_TRUE(call->rw->Read(&resp)) << "frames are answered before the cancel";
+        EXPECT_TRUE(resp.has_frame());
+      }
+      calls.push_back(std::move(call));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));  // the starts reach the daemon
+    for (auto& call : calls) call->ctx.TryCancel();
+    for (auto& call : calls) EXPECT_EQ(call->rw->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  }
+  for (int i = 0; i < 4; ++i) {
+    auto many = c->OpenStreamMany();
+    v1::StreamManyRequest req;
+    auto* start = req.add_items();
+    start->set_stream(7);
+    start->mutable_start()->set_frame_rate(rate);
+    for (int f = 0; f < kFrames; ++f) {
+      auto* item = req.add_items();
+      item->set_stream(7);
+      *item->mutable_frame() = inputs[1][f];
+    }
+    ASSERT_TRUE(many->Send(req));
+    v1::StreamManyResponse resp;
+    ASSERT_TRUE(many->Read(&resp));
+    many->Cancel();
+    EXPECT_FALSE(many->Read(&resp)) << "no summary follows the cancel";
+    EXPECT_EQ(many->Finish().code(), StatusCode::kCancelled);
+  }
+  auto scored = c->ScoreFile(clips_[0]);
+  ASSERT_TRUE(scored.ok()) << scored.status().ToString() << server.log();
+  EXPECT_NEAR(scored->score(), OfflineScore(clips_[0]), 1e-6);
+  std::string log = server.log();
+  EXPECT_EQ(log.find("closed before StreamStart"), std::string::npos) << log;
+  EXPECT_EQ(log.find("had no frames"), std::string::npos) << log;
+  EXPECT_EQ(log.find("CANCELLED"), std::string::npos) << log;
+
+  // 40 calls that fail on the client's account, as fast as they go: each gets its status,
+  // the log holds a few seconds' rate of them, and the next line written says how many it left out.
+  v1::ScoreSequenceRequest unknown;
+  unknown.mutable_model()->set_name("no-such-model");
+  unknown.mutable_clip()->mutable_file()->set_name("walk.bvh");
+  unknown.mutable_clip()->mutable_file()->set_text(WriteBvh(natmo::testing::SyntheticWalk(3, 40)));
+  auto count = [](const std::string& text, const std::string& what) {
+    int n = 0;
+    for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+    return n;
+  };
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int i = 0; i < 40; ++i) EXPECT_EQ(c->Score(unknown).status().code(), StatusCode::kNotFound);
+  const double burst_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::this_thread::sleep_for(std::chrono::milliseconds(1100));
+  EXPECT_EQ(c->Score(unknown).status().code(), StatusCode::kNotFound);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  log = server.log();
+  const int written = count(log, "no-such-model");
+  EXPECT_GE(written, 6) << log;  // the burst's first second, and the last call
+  EXPECT_LE(written, 5 * (static_cast<int>(burst_seconds) + 2) + 1) << log;
+  EXPECT_NE(log.find("more client error(s) not logged"), std::string::npos) << log;
+}
+
 TEST_F(ServerTest, StreamScorePausesForASlowReader) {
   TempDir dir;
   ServerProcess server(
