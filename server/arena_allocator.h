@@ -9,6 +9,15 @@
 
 namespace natmo::server {
 
+// Blocks for one unary call's messages: a small request fits the first, a 62 MiB one takes
+// a few dozen.
+inline google::protobuf::ArenaOptions UnaryArenaOptions() {
+  google::protobuf::ArenaOptions o;
+  o.start_block_size = 4 << 10;
+  o.max_block_size = 8 << 20;
+  return o;
+}
+
 template <class Request, class Response>
 class ArenaMessageAllocator final : public grpc::MessageAllocator<Request, Response> {
  public:
@@ -24,12 +33,7 @@ class ArenaMessageAllocator final : public grpc::MessageAllocator<Request, Respo
     void Release() override { delete this; }
 
    private:
-    static google::protobuf::ArenaOptions Options() {
-      google::protobuf::ArenaOptions o;
-      o.start_block_size = 4 << 10;  // a small request: one block
-      o.max_block_size = 8 << 20;    // a 62 MiB one: a few dozen
-      return o;
-    }
+    static google::protobuf::ArenaOptions Options() { return UnaryArenaOptions(); }
     google::protobuf::Arena arena_;
   };
 };

@@ -110,10 +110,31 @@ Status NaturalnessService::DoScoreSequence(grpc::CallbackServerContext* ctx, con
   return Status::Ok();
 }
 
+Status NaturalnessService::ParsedScoreSequence(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer& request,
+                                               grpc::ByteBuffer* response) {
+  NATMO_RETURN_IF_ERROR(CheckDeadline(ctx));  // a cancelled call costs no parsing
+  // A clip sent as frames is ~20 messages a frame: in an arena they are a few dozen blocks,
+  // not 1.8 million mallocs behind every stream's (the daemon runs one malloc arena).
+  google::protobuf::Arena arena(UnaryArenaOptions());
+  auto* req = google::protobuf::Arena::CreateMessage<v1::ScoreSequenceRequest>(&arena);
+  auto* resp = google::protobuf::Arena::CreateMessage<v1::ScoreSequenceResponse>(&arena);
+  grpc::ByteBuffer bytes(request);  // shares the slices
+  if (!grpc::SerializationTraits<v1::ScoreSequenceRequest>::Deserialize(&bytes, req).ok())
+    return InvalidArgument(fmt::format("ScoreSequence: the request ({} bytes) is not a ScoreSequenceRequest message",
+                                       request.Length()));
+  NATMO_RETURN_IF_ERROR(DoScoreSequence(ctx, *req, resp));
+  bool own_buffer = false;
+  if (!grpc::SerializationTraits<v1::ScoreSequenceResponse>::Serialize(*resp, response, &own_buffer).ok())
+    return Internal("ScoreSequence: the response could not be serialized");
+  return Status::Ok();
+}
+
 grpc::ServerUnaryReactor* NaturalnessService::ScoreSequence(grpc::CallbackServerContext* ctx,
-                                                            const v1::ScoreSequenceRequest* req,
-                                                            v1::ScoreSequenceResponse* resp) {
-  return Run(ctx, "ScoreSequence", req->ByteSizeLong(), [=, this] { return DoScoreSequence(ctx, *req, resp); });
+                                                            const grpc::ByteBuffer* request,
+                                                            grpc::ByteBuffer* response) {
+  // The size decides the lane before anything is parsed.
+  return Run(ctx, "ScoreSequence", request->Length(),
+             [=, this] { return ParsedScoreSequence(ctx, *request, response); });
 }
 
 Status NaturalnessService::DoScoreTransitions(grpc::CallbackServerContext* ctx, const v1::ScoreTransitionsRequest& req,

@@ -84,7 +84,10 @@ class IdleStreams {
   std::unordered_set<IdleExpirable*> calls_;
 };
 
-class NaturalnessService final : public v1::Naturalness::CallbackService {
+// ScoreSequence is a raw method: its request arrives as bytes and is parsed by the handler
+// (ParsedScoreSequence), on the bulk lane when it is large, so that parsing a 62 MiB clip
+// never holds one of the two gRPC threads every stream's frames need.
+class NaturalnessService final : public v1::Naturalness::WithRawCallbackMethod_ScoreSequence<v1::Naturalness::CallbackService> {
  public:
   // `scoring_workers`: threads that help score a StreamScoreMany message's frames
   // (StreamBatch::Run), besides the gRPC thread that read it; 0: none.
@@ -104,12 +107,11 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
         scoring_pool_(scoring_workers),
         history_budget_(limits.max_stream_history_bytes, metrics),
         error_log_(limits.client_error_log_rate) {
-    SetMessageAllocatorFor_ScoreSequence(&score_allocator_);
     SetMessageAllocatorFor_ScoreTransitions(&transitions_allocator_);
   }
 
-  grpc::ServerUnaryReactor* ScoreSequence(grpc::CallbackServerContext* ctx, const v1::ScoreSequenceRequest* req,
-                                          v1::ScoreSequenceResponse* resp) override;
+  grpc::ServerUnaryReactor* ScoreSequence(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
+                                          grpc::ByteBuffer* response) override;
   grpc::ServerBidiReactor<v1::StreamScoreRequest, v1::StreamScoreResponse>* StreamScore(
       grpc::CallbackServerContext* ctx) override;
   grpc::ServerBidiReactor<v1::StreamManyRequest, v1::StreamManyResponse>* StreamScoreMany(
@@ -132,6 +134,9 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
  private:
   friend class StreamReactor;
   friend class StreamManyReactor;
+  // Parses `request` into an arena, scores it, and serializes the answer into `response`.
+  Status ParsedScoreSequence(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer& request,
+                             grpc::ByteBuffer* response);
   Status DoScoreSequence(grpc::CallbackServerContext* ctx, const v1::ScoreSequenceRequest& req,
                          v1::ScoreSequenceResponse* resp);
   Status DoScoreTransitions(grpc::CallbackServerContext* ctx, const v1::ScoreTransitionsRequest& req,
@@ -157,7 +162,6 @@ class NaturalnessService final : public v1::Naturalness::CallbackService {
   const MemoryGuard* memory_;
   BulkLane* bulk_;
   BulkLane* summaries_;
-  ArenaMessageAllocator<v1::ScoreSequenceRequest, v1::ScoreSequenceResponse> score_allocator_;
   ArenaMessageAllocator<v1::ScoreTransitionsRequest, v1::ScoreTransitionsResponse> transitions_allocator_;
   IdleStreams idle_;
   ForkJoinPool scoring_pool_;

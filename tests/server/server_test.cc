@@ -1,6 +1,7 @@
 // The real daemon on loopback, spoken to over gRPC: every RPC, every error, the CLI
 // commands, reload (including a failed load and reload under load), TLS and mutual TLS,
 // SIGTERM drain, and 64 concurrent streams whose scores equal the offline scores.
+#include <grpcpp/generic/generic_stub.h>
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -304,6 +305,48 @@ void ServerTest::StreamConcurrentlyAndCompareWithUnary(const std::vector<std::st
 }
 
 // Summaries on the summary lane (the daemon's default).
+// ScoreSequence's request is parsed by the daemon's handler, not by gRPC: on the gRPC thread
+// when small, on the bulk lane from --bulk-kib (here 1 KiB, so every clip goes there). Both
+// score as offline; bytes that are no ScoreSequenceRequest get INVALID_ARGUMENT saying so.
+TEST_F(ServerTest, ScoreSequenceIsParsedByTheDaemonOnEitherLane) {
+  for (const char* bulk_kib : {"1024", "1"}) {
+    SCOPED_TRACE(std::string("--bulk-kib ") + bulk_kib);
+    TempDir dir;
+    ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic", "--bulk-kib", bulk_kib});
+    ASSERT_GT(server.port(), 0) << server.log();
+    auto c = Connect(server);
+    for (const auto& clip : clips_) {
+      auto scored = c->ScoreFile(clip);
+      ASSERT_TRUE(scored.ok()) << scored.status().ToString() << server.log();
+      EXPECT_NEAR(scored->score(), OfflineScore(clip), 1e-6);
+    }
+    grpc::TemplatedGenericStub<grpc::ByteBuffer, grpc::ByteBuffer> generic(c->channel());
+    for (size_t size : {size_t{40}, size_t{4000}}) {  // under and over 1 KiB
+      const std::string junk(size, '\xff');
+      grpc::Slice slice(junk);
+      grpc::ByteBuffer request(&slice, 1), response;
+      grpc::ClientContext ctx;
+      grpc::CompletionQueue cq;
+      auto call = generic.PrepareUnaryCall(&ctx, "/natmo.v1.Naturalness/ScoreSequence", request, &cq);
+      call->StartCall();
+      grpc::Status st;
+      call->Finish(&response, &st, reinterpret_cast<void*>(1));
+      void* tag = nullptr;
+      bool ok = false;
+      ASSERT_TRUE(cq.Next(&tag, &ok));
+      EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+      EXPECT_NE(st.error_message().find("is not a ScoreSequenceRequest"), std::string::npos) << st.error_message();
+      EXPECT_NE(st.error_message().find(std::to_string(size) + " bytes"), std::string::npos) << st.error_message();
+      cq.Shutdown();
+      while (cq.Next(&tag, &ok)) {
+      }
+    }
+    auto again = c->ScoreFile(clips_[0]);
+    ASSERT_TRUE(again.ok()) << again.status().ToString();
+    EXPECT_FALSE(server.Exited());
+  }
+}
+
 TEST_F(ServerTest, StreamingAnswersEveryFrameAndAgreesWithUnaryFor64ConcurrentStreams) {
   StreamConcurrentlyAndCompareWithUnary({}, 64);
 }
