@@ -97,7 +97,7 @@ grpc::ServerUnaryReactor* NaturalnessService::Run(grpc::CallbackServerContext* c
 
 Status NaturalnessService::DoScoreSequence(grpc::CallbackServerContext* ctx, const v1::ScoreSequenceRequest& req,
                                            v1::ScoreSequenceResponse* resp) {
-  // A call cancelled before it got here (a client that gave up) costs no parsing.
+  // A call cancelled while it was parsed (a client that gave up) costs no clip reading.
   NATMO_RETURN_IF_ERROR(CheckDeadline(ctx));
   NATMO_RETURN_IF_ERROR(AdmitUnderMemory("ScoreSequence"));
   NATMO_ASSIGN_OR_RETURN(auto model, registry_->Get(req.model()));
@@ -110,22 +110,28 @@ Status NaturalnessService::DoScoreSequence(grpc::CallbackServerContext* ctx, con
   return Status::Ok();
 }
 
-Status NaturalnessService::ParsedScoreSequence(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer& request,
-                                               grpc::ByteBuffer* response) {
+template <class Request, class Response>
+Status NaturalnessService::ParsedUnary(grpc::CallbackServerContext* ctx, const char* method,
+                                       const grpc::ByteBuffer& request, grpc::ByteBuffer* response,
+                                       Status (NaturalnessService::*work)(grpc::CallbackServerContext*, const Request&,
+                                                                         Response*)) {
   NATMO_RETURN_IF_ERROR(CheckDeadline(ctx));  // a cancelled call costs no parsing
   // A clip sent as frames is ~20 messages a frame: in an arena they are a few dozen blocks,
-  // not 1.8 million mallocs behind every stream's (the daemon runs one malloc arena).
-  google::protobuf::Arena arena(UnaryArenaOptions());
-  auto* req = google::protobuf::Arena::CreateMessage<v1::ScoreSequenceRequest>(&arena);
-  auto* resp = google::protobuf::Arena::CreateMessage<v1::ScoreSequenceResponse>(&arena);
+  // not 1.8 million mallocs that every stream's wait behind (the daemon runs one malloc arena).
+  google::protobuf::ArenaOptions options;
+  options.start_block_size = 4 << 10;  // a small request: one block
+  options.max_block_size = 8 << 20;    // a 62 MiB one: a few dozen
+  google::protobuf::Arena arena(options);
+  auto* req = google::protobuf::Arena::CreateMessage<Request>(&arena);
+  auto* resp = google::protobuf::Arena::CreateMessage<Response>(&arena);
   grpc::ByteBuffer bytes(request);  // shares the slices
-  if (!grpc::SerializationTraits<v1::ScoreSequenceRequest>::Deserialize(&bytes, req).ok())
-    return InvalidArgument(fmt::format("ScoreSequence: the request ({} bytes) is not a ScoreSequenceRequest message",
-                                       request.Length()));
-  NATMO_RETURN_IF_ERROR(DoScoreSequence(ctx, *req, resp));
+  if (!grpc::SerializationTraits<Request>::Deserialize(&bytes, req).ok())
+    return InvalidArgument(fmt::format("{}: the request ({} bytes) is not a {} message", method, request.Length(),
+                                       Request::descriptor()->name()));
+  NATMO_RETURN_IF_ERROR((this->*work)(ctx, *req, resp));
   bool own_buffer = false;
-  if (!grpc::SerializationTraits<v1::ScoreSequenceResponse>::Serialize(*resp, response, &own_buffer).ok())
-    return Internal("ScoreSequence: the response could not be serialized");
+  if (!grpc::SerializationTraits<Response>::Serialize(*resp, response, &own_buffer).ok())
+    return Internal(std::string(method) + ": the response could not be serialized");
   return Status::Ok();
 }
 
@@ -133,8 +139,9 @@ grpc::ServerUnaryReactor* NaturalnessService::ScoreSequence(grpc::CallbackServer
                                                             const grpc::ByteBuffer* request,
                                                             grpc::ByteBuffer* response) {
   // The size decides the lane before anything is parsed.
-  return Run(ctx, "ScoreSequence", request->Length(),
-             [=, this] { return ParsedScoreSequence(ctx, *request, response); });
+  return Run(ctx, "ScoreSequence", request->Length(), [=, this] {
+    return ParsedUnary(ctx, "ScoreSequence", *request, response, &NaturalnessService::DoScoreSequence);
+  });
 }
 
 Status NaturalnessService::DoScoreTransitions(grpc::CallbackServerContext* ctx, const v1::ScoreTransitionsRequest& req,
@@ -197,9 +204,11 @@ Status NaturalnessService::DoScoreTransitions(grpc::CallbackServerContext* ctx, 
 }
 
 grpc::ServerUnaryReactor* NaturalnessService::ScoreTransitions(grpc::CallbackServerContext* ctx,
-                                                               const v1::ScoreTransitionsRequest* req,
-                                                               v1::ScoreTransitionsResponse* resp) {
-  return Run(ctx, "ScoreTransitions", req->ByteSizeLong(), [=, this] { return DoScoreTransitions(ctx, *req, resp); });
+                                                               const grpc::ByteBuffer* request,
+                                                               grpc::ByteBuffer* response) {
+  return Run(ctx, "ScoreTransitions", request->Length(), [=, this] {
+    return ParsedUnary(ctx, "ScoreTransitions", *request, response, &NaturalnessService::DoScoreTransitions);
+  });
 }
 
 grpc::ServerUnaryReactor* NaturalnessService::ListModels(grpc::CallbackServerContext* ctx, const v1::ListModelsRequest*,

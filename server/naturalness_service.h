@@ -9,7 +9,6 @@
 
 #include "core/common/fork_join.h"
 #include "natmo/v1/naturalness.grpc.pb.h"
-#include "server/arena_allocator.h"
 #include "server/bulk_lane.h"
 #include "server/client_error_log.h"
 #include "server/conversions.h"
@@ -84,10 +83,13 @@ class IdleStreams {
   std::unordered_set<IdleExpirable*> calls_;
 };
 
-// ScoreSequence is a raw method: its request arrives as bytes and is parsed by the handler
-// (ParsedScoreSequence), on the bulk lane when it is large, so that parsing a 62 MiB clip
-// never holds one of the two gRPC threads every stream's frames need.
-class NaturalnessService final : public v1::Naturalness::WithRawCallbackMethod_ScoreSequence<v1::Naturalness::CallbackService> {
+// ScoreSequence and ScoreTransitions, the methods whose requests carry clips, are raw: the
+// request arrives as bytes and the handler parses it (ParsedUnary), on the bulk lane when
+// it is large, so that parsing a 62 MiB clip never holds one of the gRPC threads that
+// every stream's frames need.
+class NaturalnessService final
+    : public v1::Naturalness::WithRawCallbackMethod_ScoreSequence<
+          v1::Naturalness::WithRawCallbackMethod_ScoreTransitions<v1::Naturalness::CallbackService>> {
  public:
   // `scoring_workers`: threads that help score a StreamScoreMany message's frames
   // (StreamBatch::Run), besides the gRPC thread that read it; 0: none.
@@ -107,7 +109,6 @@ class NaturalnessService final : public v1::Naturalness::WithRawCallbackMethod_S
         scoring_pool_(scoring_workers),
         history_budget_(limits.max_stream_history_bytes, metrics),
         error_log_(limits.client_error_log_rate) {
-    SetMessageAllocatorFor_ScoreTransitions(&transitions_allocator_);
   }
 
   grpc::ServerUnaryReactor* ScoreSequence(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
@@ -116,8 +117,8 @@ class NaturalnessService final : public v1::Naturalness::WithRawCallbackMethod_S
       grpc::CallbackServerContext* ctx) override;
   grpc::ServerBidiReactor<v1::StreamManyRequest, v1::StreamManyResponse>* StreamScoreMany(
       grpc::CallbackServerContext* ctx) override;
-  grpc::ServerUnaryReactor* ScoreTransitions(grpc::CallbackServerContext* ctx, const v1::ScoreTransitionsRequest* req,
-                                             v1::ScoreTransitionsResponse* resp) override;
+  grpc::ServerUnaryReactor* ScoreTransitions(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* request,
+                                             grpc::ByteBuffer* response) override;
   grpc::ServerUnaryReactor* ListModels(grpc::CallbackServerContext* ctx, const v1::ListModelsRequest* req,
                                        v1::ListModelsResponse* resp) override;
   grpc::ServerUnaryReactor* GetModel(grpc::CallbackServerContext* ctx, const v1::GetModelRequest* req,
@@ -134,9 +135,12 @@ class NaturalnessService final : public v1::Naturalness::WithRawCallbackMethod_S
  private:
   friend class StreamReactor;
   friend class StreamManyReactor;
-  // Parses `request` into an arena, scores it, and serializes the answer into `response`.
-  Status ParsedScoreSequence(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer& request,
-                             grpc::ByteBuffer* response);
+  // Parses `request` as a Request into an arena, runs `work` on it, and serializes the
+  // Response into `response`. INVALID_ARGUMENT for bytes that are no Request.
+  template <class Request, class Response>
+  Status ParsedUnary(grpc::CallbackServerContext* ctx, const char* method, const grpc::ByteBuffer& request,
+                     grpc::ByteBuffer* response,
+                     Status (NaturalnessService::*work)(grpc::CallbackServerContext*, const Request&, Response*));
   Status DoScoreSequence(grpc::CallbackServerContext* ctx, const v1::ScoreSequenceRequest& req,
                          v1::ScoreSequenceResponse* resp);
   Status DoScoreTransitions(grpc::CallbackServerContext* ctx, const v1::ScoreTransitionsRequest& req,
@@ -162,7 +166,6 @@ class NaturalnessService final : public v1::Naturalness::WithRawCallbackMethod_S
   const MemoryGuard* memory_;
   BulkLane* bulk_;
   BulkLane* summaries_;
-  ArenaMessageAllocator<v1::ScoreTransitionsRequest, v1::ScoreTransitionsResponse> transitions_allocator_;
   IdleStreams idle_;
   ForkJoinPool scoring_pool_;
   std::atomic<int> open_streams_{0};

@@ -305,9 +305,10 @@ void ServerTest::StreamConcurrentlyAndCompareWithUnary(const std::vector<std::st
 }
 
 // Summaries on the summary lane (the daemon's default).
-// ScoreSequence's request is parsed by the daemon's handler, not by gRPC: on the gRPC thread
-// when small, on the bulk lane from --bulk-kib (here 1 KiB, so every clip goes there). Both
-// score as offline; bytes that are no ScoreSequenceRequest get INVALID_ARGUMENT saying so.
+// ScoreSequence's and ScoreTransitions' requests are parsed by the daemon's handler, not by
+// gRPC: on the gRPC thread when small, on the bulk lane from --bulk-kib (here 1 KiB, so
+// every clip goes there). Both score as offline; bytes that are no request message get
+// INVALID_ARGUMENT saying so.
 TEST_F(ServerTest, ScoreSequenceIsParsedByTheDaemonOnEitherLane) {
   for (const char* bulk_kib : {"1024", "1"}) {
     SCOPED_TRACE(std::string("--bulk-kib ") + bulk_kib);
@@ -321,13 +322,15 @@ TEST_F(ServerTest, ScoreSequenceIsParsedByTheDaemonOnEitherLane) {
       EXPECT_NEAR(scored->score(), OfflineScore(clip), 1e-6);
     }
     grpc::TemplatedGenericStub<grpc::ByteBuffer, grpc::ByteBuffer> generic(c->channel());
+    for (const std::string method : {"ScoreSequence", "ScoreTransitions"})
     for (size_t size : {size_t{40}, size_t{4000}}) {  // under and over 1 KiB
+      SCOPED_TRACE(method);
       const std::string junk(size, '\xff');
       grpc::Slice slice(junk);
       grpc::ByteBuffer request(&slice, 1), response;
       grpc::ClientContext ctx;
       grpc::CompletionQueue cq;
-      auto call = generic.PrepareUnaryCall(&ctx, "/natmo.v1.Naturalness/ScoreSequence", request, &cq);
+      auto call = generic.PrepareUnaryCall(&ctx, "/natmo.v1.Naturalness/" + method, request, &cq);
       call->StartCall();
       grpc::Status st;
       call->Finish(&response, &st, reinterpret_cast<void*>(1));
@@ -335,7 +338,8 @@ TEST_F(ServerTest, ScoreSequenceIsParsedByTheDaemonOnEitherLane) {
       bool ok = false;
       ASSERT_TRUE(cq.Next(&tag, &ok));
       EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
-      EXPECT_NE(st.error_message().find("is not a ScoreSequenceRequest"), std::string::npos) << st.error_message();
+      EXPECT_NE(st.error_message().find("is not a " + method + "Request message"), std::string::npos)
+          << st.error_message();
       EXPECT_NE(st.error_message().find(std::to_string(size) + " bytes"), std::string::npos) << st.error_message();
       cq.Shutdown();
       while (cq.Next(&tag, &ok)) {
