@@ -121,7 +121,8 @@ spec:
     - type: Resource
       resource:
         name: cpu
-        target: {type: Utilization, averageUtilization: 70}
+        # Of the 2-CPU request: out at 0.7 of a core a pod, while a burst still has headroom.
+        target: {type: Utilization, averageUtilization: 35}
 ---
 apiVersion: v1
 kind: PersistentVolumeClaim
