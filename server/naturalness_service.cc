@@ -607,8 +607,6 @@ class StreamReactor final : public AnsweringReactor<v1::StreamScoreRequest, v1::
     DeleteWhenIdle();
   }
 
-
-
  private:
   // The stream's slot under --max-streams is freed when the server finishes the call, not
   // in OnDone: the client can see the status (and open its next stream) before gRPC runs
@@ -738,8 +736,6 @@ class StreamManyReactor final : public AnsweringReactor<v1::StreamManyRequest, v
     metrics_->Request("StreamScoreMany", CodeName(final_status()), Now() - t0_);
     DeleteWhenIdle();
   }
-
-
 
  private:
   bool EndsStreams(bool ok) const {
