@@ -1,5 +1,5 @@
-// One log line per failed call, up to a rate: a client that sends thousands of bad or
-// cancelled calls a second must not turn the daemon's log into its own flood (disk,
+// One log line per failed call, up to a rate: a client that sends thousands of bad
+// calls a second must not turn the daemon's log into its own flood (disk,
 // and the CPU of formatting every line). Beyond `per_second` lines in a second the
 // rest are counted, and the next line that is written says how many were not; the
 // metrics (natmo_requests_total by code) still count every one.
@@ -10,7 +10,7 @@
 #include <cstdint>
 #include <functional>
 #include <mutex>
-#include <string>
+#include <utility>
 
 namespace natmo::server {
 
