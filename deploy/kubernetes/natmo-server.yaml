@@ -69,9 +69,10 @@ spec:
             initialDelaySeconds: 10
             periodSeconds: 10
           # Requests = limits, in whole CPUs: Guaranteed QoS, and under the kubelet's static CPU
-          # manager policy cores of the daemon's own. A neighbour that takes a core the streams
-          # need raises their p99 past 5 ms whatever the daemon's priority (docs/RELIABILITY.md,
-          # Session 22); a limit above the request would also let CFS quota throttle it mid-burst.
+          # manager policy cores of the daemon's own. Under a hostile load, a neighbour that takes
+          # a core the streams need raises their p99 past 5 ms whatever the daemon's priority
+          # (docs/RELIABILITY.md, Session 22); a limit above the request would also let CFS quota
+          # throttle it mid-burst.
           resources:
             requests: {cpu: "2", memory: 2Gi}
             limits: {cpu: "2", memory: 2Gi}
