@@ -157,7 +157,7 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1e7));
   app.add_option("--client-error-log-rate", f.client_error_log_rate,
-                 "Log lines a second for calls that fail on the client's account (bad input, idle, over a limit); "
+                 "Log lines a second for calls that fail on the client's account (bad input, an unknown model, over a limit); "
                  "more are counted and reported in the next line (metrics count every call); 0: every one")
       ->capture_default_str()
       ->check(CLI::Range(0, 1 << 20));
