@@ -417,13 +417,14 @@ int RunBenchLoad(const BenchLoadOptions& o) {
     for (size_t g = 0; g < next.size(); ++g) call_of[g] = CallOf(o, many_calls, static_cast<int>(g));
     size_t remaining = next.size() * ticks;
     for (size_t tk = 1; remaining > 0; ++tk) {
-      const double now_s = static_cast<double>(tk) * tick;
-      std::this_thread::sleep_until(t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(now_s)));
+      const auto now = t0 + std::chrono::duration_cast<Clock::duration>(
+                                std::chrono::duration<double>(static_cast<double>(tk) * tick));
+      std::this_thread::sleep_until(now);
       for (size_t g = 0; g < next.size(); ++g) {
-        const double offset = static_cast<double>(g) / static_cast<double>(next.size());
         const auto [c, local] = call_of[g];
-        while (next[g] < ticks && (static_cast<double>(next[g]) + offset) * period <= now_s) {
+        while (next[g] < ticks) {
           const auto due = SendTime(t0, static_cast<double>(next[g]), g, next.size(), period, /*in_step=*/false);
+          if (due > now) break;
           calls[c]->Add(local, (*frames)[next[g] % frames->size()], due);
           ++next[g];
           --remaining;
