@@ -48,7 +48,10 @@ class ServerProcess {
       _exit(127);
     }
     if (!expect_start) return;
-    for (int i = 0; i < 200 && port_ == 0; ++i) {
+    // Up to a minute: under the sanitizers, beside a parallel ctest, loading a model and
+    // reserving the heap has taken over the 5 s this once allowed (a CI failure).
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (port_ == 0 && std::chrono::steady_clock::now() < until) {
       std::this_thread::sleep_for(std::chrono::milliseconds(25));
       std::ifstream in(port_file_);
       in >> port_;

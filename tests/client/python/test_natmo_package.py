@@ -31,7 +31,8 @@ def start_server(tmp, *flags):
     log = open(os.path.join(tmp, "server.log"), "ab")
     proc = subprocess.Popen([os.path.join(BUILD, "server", "natmo-server"), "--listen", "127.0.0.1:0", "--port-file",
                              port_file, "--metrics-listen", "", *flags], stdout=log, stderr=log)
-    for _ in range(400):
+    deadline = time.monotonic() + 60  # the sanitizer tree beside a parallel ctest starts slowly
+    while time.monotonic() < deadline:
         if os.path.exists(port_file) and os.path.getsize(port_file):
             return proc, f"127.0.0.1:{open(port_file).read().strip()}"
         if proc.poll() is not None:
