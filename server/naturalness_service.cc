@@ -20,14 +20,15 @@ namespace {
 
 double Now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
-CancelFn CancelOf(grpc::CallbackServerContext* ctx) {
-  return [ctx] { return ctx->IsCancelled() || ctx->deadline() < std::chrono::system_clock::now(); };
-}
-
 Status CheckDeadline(grpc::CallbackServerContext* ctx) {
   if (ctx->IsCancelled()) return Cancelled("the client cancelled the call");
   if (ctx->deadline() < std::chrono::system_clock::now()) return Status(StatusCode::kDeadlineExceeded, "deadline exceeded");
   return Status::Ok();
+}
+
+// The same test, as the scorer's poll between members (the scorer returns CANCELLED).
+CancelFn CancelOf(grpc::CallbackServerContext* ctx) {
+  return [ctx] { return !CheckDeadline(ctx).ok(); };
 }
 
 std::string CodeName(const Status& s) { return std::string(StatusCodeName(s.code())); }
