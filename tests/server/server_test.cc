@@ -434,9 +434,10 @@ TEST_F(ServerTest, StreamHistoriesShareOneBudget) {
   }
   EXPECT_TRUE(after.second.ok()) << after.second.ToString();
   EXPECT_EQ(after.first, 2500);
-  // Both streams' shares given back (the gauge falls to 0 once the server lets them go).
+  // Both streams' shares given back (the gauge falls to 0 once the server lets them go;
+  // up to 10 s, for the sanitizer tree beside a parallel ctest).
   double held = -1;
-  for (int attempt = 0; attempt < 50 && held != 0; ++attempt) {
+  for (int attempt = 0; attempt < 200 && held != 0; ++attempt) {
     if (attempt) std::this_thread::sleep_for(std::chrono::milliseconds(50));
     held = server.Metric("natmo_stream_history_bytes");
   }
