@@ -117,6 +117,7 @@ Result<RiggedClip> ClipFrames(const v1::Clip& clip, const Ensemble& ensemble, co
     }
     RiggedClip out;
     NATMO_ASSIGN_OR_RETURN(out.frames, ResampleCanonicalFrames(in, sm.frame_rate()));
+    out.source_pop = SourceRatePopFor(ensemble, in, sm.frame_rate());
     return out;
   }
   return InvalidArgument("the clip has neither a motion file nor frames");

@@ -359,6 +359,7 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
       cal.pop.joint_stddev.assign(c.pop_joint_stddev().begin(), c.pop_joint_stddev().end());
       cal.pop.clip_mean = c.pop_clip_mean();
       cal.pop.clip_stddev = c.pop_clip_stddev();
+      cal.pop.source_rate = c.pop_source_rate();
     }
     if (c.has_tempo_model()) {
       TempoModel& t = info.calibration.tempo;

@@ -283,19 +283,25 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
 }
 
 Result<ClipScore> ScoreCanonicalFrames(const Ensemble& ensemble, const std::vector<CanonicalFrame>& frames,
-                                       const CancelFn& cancel) {
+                                       const CancelFn& cancel, const Pop& source_pop) {
   if (frames.empty()) return InvalidArgument("the clip has no frames");
   NATMO_ASSIGN_OR_RETURN(FeatureSequence fs, ExtractFeaturesFromFrames(frames, kFeatureRate));
-  return ScoreCanonicalFramesFromFeatures(ensemble, fs, cancel);
+  return ScoreCanonicalFramesFromFeatures(ensemble, fs, cancel, source_pop);
 }
 
 Result<ClipScore> ScoreCanonicalFramesFromFeatures(const Ensemble& ensemble, const FeatureSequence& fs,
-                                                   const CancelFn& cancel) {
+                                                   const CancelFn& cancel, const Pop& source_pop) {
   NATMO_ASSIGN_OR_RETURN(SequenceScore s, ScoreFeatures(ensemble, fs, cancel));
   if (cancel && cancel()) return Cancelled("scoring cancelled");
   ClipStatisticsAccumulator stats(ensemble);
   stats.Add(fs);
-  return Summarize(ensemble, std::move(s), fs.splits, stats.Get());
+  ClipStatistics st = stats.Get();
+  st.pop.KeepLarger(source_pop);
+  return Summarize(ensemble, std::move(s), fs.splits, st);
+}
+
+Pop SourceRatePopFor(const Ensemble& ensemble, const std::vector<CanonicalFrame>& frames, double rate) {
+  return ensemble.info().calibration.pop.source_rate ? SourceRatePop(frames, rate) : Pop();
 }
 
 namespace {
@@ -337,6 +343,10 @@ Result<RiggedClip> PrepareMotion(const Ensemble& ensemble, const Motion& motion,
   out.warnings = motion.warnings;
   NATMO_ASSIGN_OR_RETURN(Motion at_rate, Resample(motion, kFeatureRate));
   NATMO_ASSIGN_OR_RETURN(out.frames, rig.Frames(at_rate, &out.warnings));
+  if (ensemble.info().calibration.pop.source_rate && SourceRatePopAccumulator::Applies(motion.frame_rate)) {
+    NATMO_ASSIGN_OR_RETURN(const std::vector<CanonicalFrame> source, rig.Frames(motion));  // warned above
+    out.source_pop = SourceRatePop(source, motion.frame_rate);
+  }
   if (rig.rest_source() == RestSource::kEstimated) out.warnings.push_back("rest pose " + rig.rest_detail());
   return out;
 }
@@ -371,7 +381,8 @@ Result<ClipScore> ScoreRiggedClip(const Ensemble& ensemble, const RiggedClip& cl
   if (masked && masked->active_by_cost().empty())
     return FailedPrecondition("model '" + ensemble.info().name + "' has no member that reads only joints this rig has (" +
                               warnings.back() + ")");
-  NATMO_ASSIGN_OR_RETURN(ClipScore out, ScoreCanonicalFrames(masked ? *masked : ensemble, clip.frames, cancel));
+  NATMO_ASSIGN_OR_RETURN(ClipScore out,
+                         ScoreCanonicalFrames(masked ? *masked : ensemble, clip.frames, cancel, clip.source_pop));
   out.warnings = std::move(warnings);
   return out;
 }
@@ -407,6 +418,8 @@ StreamScorer::StreamScorer(std::shared_ptr<const Ensemble> ensemble, double inpu
   ll_rows_ = LargestWindow(*ensemble_);
   windows_ = WindowMinima(ll_rows_, members.size());
   recent_ll_.assign(static_cast<size_t>(ll_rows_) * members.size(), 0.0);
+  if (ensemble_->info().calibration.pop.source_rate && SourceRatePopAccumulator::Applies(input_rate))
+    source_pop_.emplace(input_rate);
 }
 
 
@@ -415,6 +428,7 @@ Status StreamScorer::Push(const CanonicalFrame& f, std::vector<FrameResult>* rea
   if (batch && batch->ensemble() != ensemble_.get())
     return InvalidArgument("a stream's frames can only join a batch of its own model");
   if (!batch && prepared_ != scored_) return FailedPrecondition(kWaitingInBatch);
+  if (source_pop_) source_pop_->Add(f);
   // Resample: output frame k sits at input index k * step_; emit every one in (n-1, n].
   const long long n = in_count_++;
   while (next_out_ <= static_cast<double>(n) + 1e-9) {
@@ -621,7 +635,9 @@ Result<ClipScore> StreamScorer::Summary() const {
       s.worst_member = static_cast<int>(i);
     }
   }
-  return SummarizeTotals(*ensemble_, std::move(s), splits_, stats_.Get(), windows_);
+  ClipStatistics stats = stats_.Get();
+  if (source_pop_) stats.pop.KeepLarger(source_pop_->Get());
+  return SummarizeTotals(*ensemble_, std::move(s), splits_, stats, windows_);
 }
 
 }  // namespace natmo

@@ -9,6 +9,7 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "core/common/fork_join.h"
@@ -173,11 +174,15 @@ Result<Retargeter> BindRigForModel(std::string_view model_name, int feature_layo
 // A clip on the canonical body, ready to score: 30 Hz frames and which joints its rig has.
 struct RiggedClip {
   std::vector<CanonicalFrame> frames;
+  // The pop test at the clip's own rate (SourceRatePop; for models calibrated with it, and
+  // clips faster than 30 Hz): what the 30-Hz frames no longer have.
+  Pop source_pop;
   std::array<bool, kNumCanonicalJoints> present;
   std::vector<std::string> warnings;
   RiggedClip() { present.fill(true); }
 };
-// Binds, checks non-finite values (Retargeter::Frames), resamples to 30 Hz.
+// Binds, checks non-finite values (Retargeter::Frames), resamples to 30 Hz (and reads the
+// pops of the frames in between, for a model that wants them).
 Result<RiggedClip> PrepareMotion(const Ensemble& ensemble, const Motion& motion, const SkeletonProfile* profile = nullptr);
 
 // `ensemble` as a rig that lacks some canonical joints is scored by: the members reading an
@@ -192,12 +197,16 @@ Result<ClipScore> ScoreMotion(const Ensemble& ensemble, const Motion& motion, co
                               const SkeletonProfile* profile = nullptr);
 // Scores a rigged clip (ForAbsentJoints where joints are absent); its warnings come along.
 Result<ClipScore> ScoreRiggedClip(const Ensemble& ensemble, const RiggedClip& clip, const CancelFn& cancel = {});
-// The same from canonical frames at 30 Hz with every joint present.
+// The same from canonical frames at 30 Hz with every joint present (`source_pop`: the
+// pops of the clip at its own rate, RiggedClip::source_pop).
 Result<ClipScore> ScoreCanonicalFrames(const Ensemble& ensemble, const std::vector<CanonicalFrame>& frames,
-                                       const CancelFn& cancel = {});
+                                       const CancelFn& cancel = {}, const Pop& source_pop = Pop());
 // The same from already extracted features (training, evaluation).
 Result<ClipScore> ScoreCanonicalFramesFromFeatures(const Ensemble& ensemble, const FeatureSequence& features,
-                                                   const CancelFn& cancel = {});
+                                                   const CancelFn& cancel = {}, const Pop& source_pop = Pop());
+// SourceRatePop of `frames` at `rate` when `ensemble`'s pop test reads the source rate
+// (PopModel::source_rate), else no spans.
+Pop SourceRatePopFor(const Ensemble& ensemble, const std::vector<CanonicalFrame>& frames, double rate);
 // The clip-level statistics that are not ensemble members, gathered frame by frame.
 struct ClipStatistics {
   double tempo = 0.0;
@@ -320,6 +329,8 @@ class StreamScorer {
   bool finished_ = false;
   std::vector<int> splits_;
   ClipStatisticsAccumulator stats_;
+  // The input frames' pops, for a model whose pop test reads the source rate.
+  std::optional<SourceRatePopAccumulator> source_pop_;
   // The last ll_rows_ frames' log-likelihoods (members per row, frame t in row t % ll_rows_):
   // the trailing windows read them, and the summary needs only their running minimum.
   int ll_rows_ = 1;

@@ -29,6 +29,18 @@ void PopAccumulator::Add(const FeatureRow& row) {
     const Eigen::Quaterniond q(row[at], row[at + 1], row[at + 2], row[at + 3]);
     directions_[t % kRing][j] = (q * bones[j]).cast<float>();
   }
+  Advance(t);
+}
+
+void PopAccumulator::Add(const CanonicalFrame& frame) {
+  const int t = frames_++;
+  const auto& bones = BoneDirections();
+  // The feature row's rotation up to sign, which a direction does not see.
+  for (int j = 0; j < kNumCanonicalJoints; ++j) directions_[t % kRing][j] = (frame.local[j].normalized() * bones[j]).cast<float>();
+  Advance(t);
+}
+
+void PopAccumulator::Advance(int t) {
   // The spans whose after-anchor is frame t - 2 now have the acceleration after it.
   if (t >= 2) Evaluate(t - 2, t, &best_);
 }
@@ -80,6 +92,32 @@ int Pop::Largest() const {
   for (int j = 0; j < kNumCanonicalJoints; ++j)
     if (joints[j].frame >= 0 && (best < 0 || joints[j].excess_deg > joints[best].excess_deg)) best = j;
   return best;
+}
+
+void Pop::KeepLarger(const Pop& other) {
+  for (int j = 0; j < kNumCanonicalJoints; ++j)
+    if (other.joints[j].frame >= 0 && (joints[j].frame < 0 || other.joints[j].excess_deg > joints[j].excess_deg))
+      joints[j] = other.joints[j];
+}
+
+Pop SourceRatePopAccumulator::Get() const {
+  Pop out = pops_.Get();
+  const double to_30hz = kFeatureRate / rate_;
+  for (PopSpan& span : out.joints) {
+    if (span.frame < 0) continue;
+    const int first = static_cast<int>(std::floor(span.frame * to_30hz + 1e-9));
+    const int end = static_cast<int>(std::ceil((span.frame + span.frames) * to_30hz - 1e-9));
+    span.frame = first;
+    span.frames = std::max(1, end - first);
+  }
+  return out;
+}
+
+Pop SourceRatePop(const std::vector<CanonicalFrame>& frames, double rate) {
+  if (!SourceRatePopAccumulator::Applies(rate)) return Pop();
+  SourceRatePopAccumulator pops(rate);
+  for (const CanonicalFrame& f : frames) pops.Add(f);
+  return pops.Get();
 }
 
 double PopModel::JointStatistic(const Pop& pop, int* joint) const {

@@ -27,6 +27,11 @@
 // Streaming: the last kMaxSpan + 6 directions per joint and each joint's best span so
 // far; O(joints x kMaxSpan^2) per frame, the spans that end at the last two frames
 // finished in Get().
+//
+// At the clip's own rate too (SourceRatePopAccumulator), when it is faster than the
+// features' 30 Hz: a glitch of one to three 120-Hz frames falls between the every-fourth
+// frames the features sample more often than not, and no 30-Hz statistic sees it, where a
+// person watching at the capture rate does (and so does any resampling at another phase).
 #pragma once
 
 #include <algorithm>
@@ -50,6 +55,9 @@ struct Pop {
   std::array<PopSpan, kNumCanonicalJoints> joints;  // each joint's largest pop
   // The largest over joints, in degrees, and its joint (-1: none).
   int Largest() const;
+  // Each joint keeps the larger span of this and `other` (the source rate's pops, in 30-Hz
+  // frames, merged into the 30-Hz ones).
+  void KeepLarger(const Pop& other);
 };
 
 class PopAccumulator {
@@ -62,9 +70,13 @@ class PopAccumulator {
   // Feature rows in frame order (pieces concatenated in time), at kFeatureRate.
   void Add(const FeatureRow& row);
   void Add(const FeatureSequence& seq);
+  // Canonical frames in order, at any rate (spans and frames count these frames).
+  void Add(const CanonicalFrame& frame);
   Pop Get() const;
 
  private:
+  // Frame t's directions are in; evaluates the spans that now can be.
+  void Advance(int t);
   static constexpr int kRing = kMaxSpan + 6;  // frames a-2 .. b+2 of the longest span
   const Eigen::Vector3f& direction(int frame, int joint) const { return directions_[frame % kRing][joint]; }
   // The spans of every length whose after-anchor is frame b (the first frame after the
@@ -75,6 +87,26 @@ class PopAccumulator {
   std::array<std::array<Eigen::Vector3f, kNumCanonicalJoints>, kRing> directions_;
   Pop best_;
 };
+
+// The pop test over the frames of a clip at its own rate, reported in 30-Hz frames (a
+// span's first frame is the 30-Hz frame it falls in, its length at least one), so that it
+// merges with the 30-Hz test's (Pop::KeepLarger). Models calibrated with it only
+// (PopModel::source_rate): the calibration clips' own pops at their rate set its scale.
+class SourceRatePopAccumulator {
+ public:
+  explicit SourceRatePopAccumulator(double rate) : rate_(rate) {}
+  // Whether a clip at `rate` has frames the 30-Hz features do not sample.
+  static bool Applies(double rate) { return rate > kFeatureRate * (1.0 + 1e-6); }
+  void Add(const CanonicalFrame& frame) { pops_.Add(frame); }
+  Pop Get() const;
+
+ private:
+  double rate_;
+  PopAccumulator pops_;
+};
+// SourceRatePopAccumulator over `frames` at `rate`; no spans (every frame -1) when the rate
+// is 30 Hz or slower.
+Pop SourceRatePop(const std::vector<CanonicalFrame>& frames, double rate);
 
 // The calibration of the clip statistic: each joint's largest pop on the calibration
 // clips (trimmed mean and spread of Scale(degrees)), then the clip statistic's (the
@@ -92,6 +124,9 @@ struct PopModel {
 
   std::vector<double> joint_mean, joint_stddev;  // per canonical joint
   double clip_mean = 0.0, clip_stddev = 1.0;
+  // Whether the pops of a clip faster than 30 Hz include its source rate's
+  // (SourceRatePopAccumulator), as the calibration clips' did. False: files before it.
+  bool source_rate = false;
   bool empty() const { return joint_mean.empty(); }
   // What the joint statistics are of: log(1 + pop / kVisiblePopDeg).
   static double Scale(double deg) { return std::log1p(std::max(deg, 0.0) / kVisiblePopDeg); }

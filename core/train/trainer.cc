@@ -216,7 +216,17 @@ Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, con
       loaded[i] = feats.status().WithContext(path);
       return Status::Ok();
     }
-    loaded[i] = TrainingClip{path, std::move(feats).value(), PerformerDigest(motion->skeleton), conventions[i]};
+    Pop source_pop;
+    if (SourceRatePopAccumulator::Applies(motion->frame_rate)) {
+      auto frames = rig->Frames(*motion);  // its warnings are the features' above
+      if (!frames.ok()) {
+        loaded[i] = frames.status().WithContext(path);
+        return Status::Ok();
+      }
+      source_pop = SourceRatePop(*frames, motion->frame_rate);
+    }
+    loaded[i] = TrainingClip{path, std::move(feats).value(), PerformerDigest(motion->skeleton), conventions[i],
+                             source_pop};
     const int d = ++done;
     if (d % 200 == 0 || d == static_cast<int>(files.size())) {
       const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -616,7 +626,9 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
     tempos.push_back(accumulated.tempo().Statistic());
     smoothness.push_back(accumulated.tempo().Smoothness());
     bursts.push_back(accumulated.burst().Get());
-    pops.push_back(accumulated.pop().Get());
+    Pop pop = accumulated.pop().Get();
+    pop.KeepLarger(clip.source_pop);
+    pops.push_back(pop);
   }
   for (size_t j = 0; j < joints.size(); ++j) {
     std::vector<double> offsets, energies;
@@ -702,6 +714,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   }
   cal->set_pop_clip_mean(TrimmedMeanStd(pop_statistics, 0.05, &psd));
   cal->set_pop_clip_stddev(std::max(psd, PopModel::kMinClipSpread));
+  cal->set_pop_source_rate(true);
   TempoModelToProto(tempo_model, cal->mutable_tempo_model());
   if (!coordination.empty()) {
     cal->set_coordination_mean(TrimmedMeanStd(coordinations, 0.05, &csd));

@@ -8,6 +8,7 @@
 
 #include "core/common/status.h"
 #include "core/features/features.h"
+#include "core/features/pop.h"
 #include "core/motion/motion_file.h"
 #include "core/motion/profile.h"
 #include "core/train/fit_common.h"
@@ -25,6 +26,9 @@ struct TrainingClip {
   // Which database it comes from, as far as its rig tells (the mapping's convention or
   // profile: "cmu-asf", "bandai-namco"): calibration clips are chosen within each.
   std::string database;
+  // The pop test at the file's own rate when it is faster than 30 Hz (SourceRatePop): the
+  // features keep only 30-Hz frames, and the calibration needs the pops of the rest.
+  Pop source_pop;
 };
 
 struct TrainingData {

@@ -3,7 +3,9 @@
 // in a walk the model knows falls under the threshold by it, named with its joint, frame and
 // length, and its member flagged, while the walk itself does not; a stream says what the
 // whole clip says; model files carry it and refuse a torn one; files from before it score
-// as they did.
+// as they did. At 120 Hz, a one-frame pop that the 30-Hz frames skip is caught at the
+// source rate, offline, streamed and from canonical frames alike, by models calibrated with
+// it and not by files from before it.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -85,6 +87,64 @@ TEST_F(PopVerdictTest, AStreamSaysWhatTheWholeClipSays) {
   EXPECT_EQ(streamed->pop_frames, offline.pop_frames);
 }
 
+// The training walk at 120 Hz with its left forearm thrown 40 degrees on input frame 241
+// alone: the 30-Hz frames are 240 and 244.
+Motion PoppedBetweenSamples() {
+  Motion m = natmo::testing::SyntheticWalk(5, 600, 120.0);
+  const int radius = m.skeleton.FindJoint("lradius");
+  EXPECT_GE(radius, 0);
+  m.rotation(241, radius) = (m.rotation(241, radius) * Eigen::Quaterniond(Eigen::AngleAxisd(40 * kDegToRad, Eigen::Vector3d::UnitZ()))).normalized();
+  return m;
+}
+
+TEST_F(PopVerdictTest, APopBetweenTheThirtyHertzFramesIsCaughtAtTheSourceRate) {
+  const auto e = Build(*bundle_);
+  ASSERT_TRUE(e);
+  ASSERT_TRUE(e->info().calibration.pop.source_rate);
+  const Motion popped = PoppedBetweenSamples();
+  auto offline = ScoreMotion(*e, popped);
+  ASSERT_TRUE(offline.ok()) << offline.status().ToString();
+  auto clean = ScoreMotion(*e, natmo::testing::SyntheticWalk(5, 600, 120.0));
+  ASSERT_TRUE(clean.ok()) << clean.status().ToString();
+  std::printf("120 Hz: clean pop z %.2f (%.1f deg); popped %.2f (%.1f deg, joint %d, frame %d); threshold %.2f\n",
+              clean->pop_z, clean->pop, offline->pop_z, offline->pop, offline->pop_joint, offline->pop_frame,
+              e->info().threshold);
+  EXPECT_GT(clean->pop_z, e->info().threshold);
+  EXPECT_LT(offline->pop_z, e->info().threshold);
+  EXPECT_EQ(offline->pop_joint, kLRadius);
+  EXPECT_EQ(offline->pop_frame, 60);
+  EXPECT_EQ(offline->pop_frames, 1);
+  EXPECT_GT(offline->pop, 25.0);
+
+  // Streamed at 120 Hz, and sent as canonical frames at 120 Hz: the same pop.
+  const auto frames = natmo::testing::CanonicalFramesOf(popped);
+  ASSERT_EQ(frames.size(), 600u);
+  StreamScorer stream(e, 120.0, /*member_scores=*/false);
+  std::vector<StreamScorer::FrameResult> ready;
+  for (const auto& f : frames) ASSERT_TRUE(stream.Push(f, &ready).ok());
+  ASSERT_TRUE(stream.Finish(&ready).ok());
+  auto streamed = stream.Summary();
+  ASSERT_TRUE(streamed.ok()) << streamed.status().ToString();
+  EXPECT_EQ(streamed->pop, offline->pop);
+  EXPECT_EQ(streamed->pop_joint, offline->pop_joint);
+  EXPECT_EQ(streamed->pop_frame, offline->pop_frame);
+  EXPECT_NEAR(streamed->pop_z, offline->pop_z, 1e-9);
+  const Pop source = SourceRatePopFor(*e, frames, 120.0);
+  EXPECT_EQ(source.joints[kLRadius].excess_deg, offline->pop);
+
+  // A file from before the source-rate test reads the 30-Hz frames only: no pop there.
+  v1::ModelBundle old = *bundle_;
+  old.mutable_calibration()->clear_pop_source_rate();
+  const auto before = Build(old);
+  ASSERT_TRUE(before);
+  EXPECT_FALSE(before->info().calibration.pop.source_rate);
+  auto old_score = ScoreMotion(*before, popped);
+  ASSERT_TRUE(old_score.ok());
+  EXPECT_LT(old_score->pop, PopModel::kVisiblePopDeg);
+  EXPECT_GE(old_score->pop_z, 0.0);
+  EXPECT_EQ(SourceRatePopFor(*before, frames, 120.0).Largest(), -1);
+}
+
 TEST_F(PopVerdictTest, ModelFilesCarryItAndRefuseATornOne) {
   const std::string path = dir_->File("pop.natmo");
   ASSERT_TRUE(WriteBundleFile(*bundle_, path).ok());
@@ -94,6 +154,7 @@ TEST_F(PopVerdictTest, ModelFilesCarryItAndRefuseATornOne) {
   ASSERT_EQ(pop.joint_mean.size(), static_cast<size_t>(kNumCanonicalJoints));
   for (int j = 0; j < kNumCanonicalJoints; ++j) EXPECT_EQ(pop.joint_mean[j], bundle_->calibration().pop_joint_mean(j));
   EXPECT_EQ(pop.clip_stddev, bundle_->calibration().pop_clip_stddev());
+  EXPECT_TRUE(pop.source_rate);
 
   v1::ModelBundle torn = *bundle_;
   torn.mutable_calibration()->mutable_pop_joint_stddev()->RemoveLast();

@@ -2,7 +2,8 @@
 // 30 degrees off its path for 1, 3 or 5 frames is found with its joint, first frame and
 // length, and measured at about its size; the walk itself has no pop; a twist about the
 // bone (which no viewer sees) is none; a joint that stops dead, or turns round, is none;
-// rows fed one at a time give what the whole sequence gives.
+// rows fed one at a time, or the frames themselves, give what the whole sequence gives; a one-frame pop of a 120-Hz
+// clip that the 30-Hz frames do not sample is found at the source rate, in 30-Hz frames.
 #include <gtest/gtest.h>
 
 #include "core/common/rotation.h"
@@ -110,7 +111,7 @@ TEST(PopTest, AJointThatStopsDeadOrTurnsRoundIsNoPop) {
   EXPECT_GT(pop.excess_deg, 12.0);
 }
 
-TEST(PopTest, RowsOneAtATimeGiveTheWholeSequencesPop) {
+TEST(PopTest, RowsOneAtATimeOrFramesGiveTheWholeSequencesPop) {
   const auto frames = Popped(CanonicalFramesOf(SyntheticWalk(5, 120)), kRHumerus, 117, 2, 25, Eigen::Vector3d::UnitY());
   auto seq = ExtractFeaturesFromFrames(frames, kFeatureRate);
   ASSERT_TRUE(seq.ok());
@@ -133,6 +134,15 @@ TEST(PopTest, RowsOneAtATimeGiveTheWholeSequencesPop) {
   EXPECT_EQ(a.joint, kRHumerus);
   EXPECT_EQ(a.frame, 117);
   EXPECT_GT(a.excess_deg, 15.0);
+  // The canonical frames themselves give the rows' pops (a direction does not see the
+  // rotation's sign, which a row's hemisphere may flip), to float rounding.
+  PopAccumulator from_frames;
+  for (const auto& f : frames) from_frames.Add(f);
+  const Pop pc = from_frames.Get();
+  for (int j = 0; j < kNumCanonicalJoints; ++j) {
+    EXPECT_EQ(pc.joints[j].frame, pa.joints[j].frame) << j;
+    EXPECT_NEAR(pc.joints[j].excess_deg, pa.joints[j].excess_deg, 1e-3) << j;
+  }
   // Too short a clip has no span.
   PopAccumulator short_clip;
   for (int i = 0; i < 3; ++i) short_clip.Add(FeatureRow(seq->pieces[0].data.row(i)));
@@ -142,6 +152,46 @@ TEST(PopTest, RowsOneAtATimeGiveTheWholeSequencesPop) {
 // Each joint's pop is weighed against the same joint's on the calibration clips: a wrist
 // that flips in every capture does not outweigh a smaller pop of a femur that never does,
 // and pops under what a person sees count as no worse than usual.
+// A 120-Hz walk with a one-frame pop on frame 241 (the 30-Hz frames sample every fourth,
+// 240 and 244): gone from the 30-Hz test, found at the source rate at its size, in 30-Hz
+// frame 60; merged, the larger span wins. At 30 Hz the source-rate test does nothing.
+TEST(PopTest, APopBetweenTheThirtyHertzFramesIsFoundAtTheSourceRate) {
+  const auto walk = CanonicalFramesOf(SyntheticWalk(77, 600, 120.0));
+  ASSERT_EQ(walk.size(), 600u);
+  const auto popped = Popped(walk, kLRadius, 241, 1, 30, Eigen::Vector3d::UnitZ());
+  std::vector<CanonicalFrame> sampled;
+  for (size_t f = 0; f < popped.size(); f += 4) sampled.push_back(popped[f]);
+  const Found at_30hz = PopOf(sampled);
+  EXPECT_LT(at_30hz.excess_deg, PopModel::kVisiblePopDeg);
+
+  const Pop source = SourceRatePop(popped, 120.0);
+  const Found found = Largest(source);
+  std::printf("120-Hz pop: %.2f deg (joint %d, 30-Hz frame %d, %d frames); at 30 Hz %.2f deg\n", found.excess_deg,
+              found.joint, found.frame, found.frames, at_30hz.excess_deg);
+  EXPECT_EQ(found.joint, kLRadius);
+  EXPECT_EQ(found.frame, 60);
+  EXPECT_EQ(found.frames, 1);
+  EXPECT_GT(found.excess_deg, 25.0);
+  EXPECT_LT(found.excess_deg, 31.0);
+  // The clean walk at 120 Hz has no visible pop either.
+  EXPECT_LT(Largest(SourceRatePop(walk, 120.0)).excess_deg, PopModel::kVisiblePopDeg);
+
+  auto seq = ExtractFeaturesFromFrames(sampled, kFeatureRate);
+  ASSERT_TRUE(seq.ok());
+  PopAccumulator p;
+  p.Add(*seq);
+  Pop merged = p.Get();
+  merged.KeepLarger(source);
+  EXPECT_EQ(merged.Largest(), kLRadius);
+  EXPECT_DOUBLE_EQ(merged.joints[kLRadius].excess_deg, found.excess_deg);
+  for (int j = 0; j < kNumCanonicalJoints; ++j)
+    EXPECT_GE(merged.joints[j].excess_deg, std::max(p.Get().joints[j].excess_deg, source.joints[j].excess_deg) - 1e-12);
+
+  EXPECT_EQ(SourceRatePop(sampled, 30.0).Largest(), -1);
+  EXPECT_FALSE(SourceRatePopAccumulator::Applies(kFeatureRate));
+  EXPECT_TRUE(SourceRatePopAccumulator::Applies(60.0));
+}
+
 TEST(PopTest, EachJointIsJudgedAgainstItsOwnCalibration) {
   PopModel model;
   model.joint_mean.assign(kNumCanonicalJoints, PopModel::Scale(1.0));
