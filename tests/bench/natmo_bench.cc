@@ -301,6 +301,24 @@ void BM_ClipStatistic(benchmark::State& state) {
 }
 BENCHMARK(BM_ClipStatistic)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
+// A 120-Hz clip (100 s, a file's frames) scored whole by the embedded CMU model:
+// binding, resampling to 30 Hz, the members and every clip statistic. Arg 0 as the model
+// file says (the pop test at the source rate too: a second pass of the retargeter over
+// every 120-Hz frame, and the pop test over them), 1 with the source-rate pop test off:
+// what it costs, measured in the same run. Items: 120-Hz frames.
+void BM_ScoreMotionAt120Hz(benchmark::State& state) {
+  std::shared_ptr<const Ensemble> ensemble = EmbeddedCmuEnsemble();
+  if (state.range(0) == 1) {
+    EnsembleInfo info = ensemble->info();
+    info.calibration.pop.source_rate = false;
+    ensemble = std::make_shared<Ensemble>(std::move(info), ensemble->profile(), ensemble->members());
+  }
+  const Motion m = natmo::testing::SyntheticWalk(99, 12000, 120.0);
+  for (auto _ : state) benchmark::DoNotOptimize(ScoreMotion(*ensemble, m));
+  state.SetItemsProcessed(state.iterations() * m.num_frames);
+}
+BENCHMARK(BM_ScoreMotionAt120Hz)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+
 // One stream's per-frame cost in the daemon: StreamScorer over the whole ensemble, frame by
 // frame (every member's transition matrix is touched once per frame).
 void BM_HmmEnsembleStreaming(benchmark::State& state) {
