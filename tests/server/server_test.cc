@@ -9,11 +9,13 @@
 #include <fstream>
 #include <limits>
 #include <map>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <thread>
 
 #include "client/lib/natmo_client.h"
 #include "core/bundle/bundle_io.h"
+#include "core/common/rotation.h"
 #include "core/ensemble/clip_scoring.h"
 #include "core/motion/bvh.h"
 #include "core/train/trainer.h"
@@ -130,6 +132,67 @@ TEST_F(ServerTest, ScoreSequenceMatchesOfflineAndReportsMembersAndFrames) {
   auto r2 = c->Score(req);
   ASSERT_TRUE(r2.ok()) << r2.status().ToString();
   EXPECT_NEAR(r2->score(), r->score(), 1e-9);
+}
+
+// A 120-Hz walk with its left forearm thrown 40 degrees on frame 241 alone, which the
+// 30-Hz frames (240, 244) skip: the daemon finds the pop at the source rate however the
+// clip reaches it (a file, frames at 120 Hz, a 120-Hz stream), where offline scoring does.
+TEST_F(ServerTest, APopBetweenTheThirtyHertzFramesIsFoundHoweverTheClipArrives) {
+  Motion walk = natmo::testing::SyntheticWalk(900, 480, 120.0);
+  const int radius = walk.skeleton.FindJoint("lradius");
+  ASSERT_GE(radius, 0);
+  walk.rotation(241, radius) =
+      (walk.rotation(241, radius) * Eigen::Quaterniond(Eigen::AngleAxisd(40 * kDegToRad, Eigen::Vector3d::UnitZ())))
+          .normalized();
+  TempDir dir;
+  const std::string path = dir.Write("popped.bvh", WriteBvh(walk));
+  auto motion = LoadMotionFile(path);
+  ASSERT_TRUE(motion.ok()) << motion.status().ToString();
+  auto e = BuildEnsemble(*bundle_, "offline");
+  ASSERT_TRUE(e.ok());
+  auto offline = ScoreMotion(**e, *motion);
+  ASSERT_TRUE(offline.ok()) << offline.status().ToString();
+  EXPECT_EQ(offline->pop_joint, kLRadius);
+  EXPECT_EQ(offline->pop_frame, 60);
+  EXPECT_GT(offline->pop, 25.0);
+  EXPECT_LT(offline->pop_z, (*e)->info().threshold);
+
+  ServerProcess server({"--model-dir", ModelDir(dir, *bundle_), "--default-model", "synthetic"});
+  ASSERT_GT(server.port(), 0) << server.log();
+  auto c = Connect(server);
+  const auto same_pop = [&](const v1::ScoreSequenceResponse& r, const char* how) {
+    EXPECT_EQ(r.pop_joint(), "lradius") << how;
+    EXPECT_EQ(r.pop_frame(), 60) << how;
+    EXPECT_NEAR(r.pop(), offline->pop, 1e-6) << how;
+    EXPECT_LT(r.pop_z(), r.threshold()) << how;
+  };
+  auto file = c->ScoreFile(path);
+  ASSERT_TRUE(file.ok()) << file.status().ToString();
+  same_pop(*file, "file");
+  EXPECT_DOUBLE_EQ(file->score(), offline->score);
+
+  auto request_frames = RequestFrames(*motion);
+  ASSERT_TRUE(request_frames.ok());
+  v1::ScoreSequenceRequest req;
+  req.mutable_clip()->mutable_frames()->set_frame_rate(motion->frame_rate);
+  for (const auto& fr : *request_frames) *req.mutable_clip()->mutable_frames()->add_frames() = fr;
+  auto frames = c->Score(req);
+  ASSERT_TRUE(frames.ok()) << frames.status().ToString();
+  same_pop(*frames, "frames");
+
+  v1::StreamStart start;
+  start.set_frame_rate(motion->frame_rate);
+  auto session = c->OpenStream(start);
+  ASSERT_TRUE(session.ok()) << session.status().ToString();
+  for (const auto& fr : *request_frames) ASSERT_TRUE((*session)->Send(fr));
+  (*session)->CloseSend();
+  v1::StreamScoreResponse resp;
+  std::optional<v1::ScoreSequenceResponse> summary;
+  while ((*session)->Read(&resp))
+    if (resp.has_summary()) summary = resp.summary();
+  ASSERT_TRUE((*session)->Finish().ok());
+  ASSERT_TRUE(summary.has_value());
+  same_pop(*summary, "stream");
 }
 
 TEST_F(ServerTest, ErrorsAreClearAndTheServerKeepsServing) {
