@@ -300,8 +300,12 @@ Result<ClipScore> ScoreCanonicalFramesFromFeatures(const Ensemble& ensemble, con
   return Summarize(ensemble, std::move(s), fs.splits, st);
 }
 
+bool ReadsSourceRatePops(const Ensemble& ensemble, double rate) {
+  return ensemble.info().calibration.pop.source_rate && SourceRatePopAccumulator::Applies(rate);
+}
+
 Pop SourceRatePopFor(const Ensemble& ensemble, const std::vector<CanonicalFrame>& frames, double rate) {
-  return ensemble.info().calibration.pop.source_rate ? SourceRatePop(frames, rate) : Pop();
+  return ReadsSourceRatePops(ensemble, rate) ? SourceRatePop(frames, rate) : Pop();
 }
 
 namespace {
@@ -343,7 +347,7 @@ Result<RiggedClip> PrepareMotion(const Ensemble& ensemble, const Motion& motion,
   out.warnings = motion.warnings;
   NATMO_ASSIGN_OR_RETURN(Motion at_rate, Resample(motion, kFeatureRate));
   NATMO_ASSIGN_OR_RETURN(out.frames, rig.Frames(at_rate, &out.warnings));
-  if (ensemble.info().calibration.pop.source_rate && SourceRatePopAccumulator::Applies(motion.frame_rate)) {
+  if (ReadsSourceRatePops(ensemble, motion.frame_rate)) {
     NATMO_ASSIGN_OR_RETURN(const std::vector<CanonicalFrame> source, rig.Frames(motion));  // warned above
     out.source_pop = SourceRatePop(source, motion.frame_rate);
   }
@@ -418,8 +422,7 @@ StreamScorer::StreamScorer(std::shared_ptr<const Ensemble> ensemble, double inpu
   ll_rows_ = LargestWindow(*ensemble_);
   windows_ = WindowMinima(ll_rows_, members.size());
   recent_ll_.assign(static_cast<size_t>(ll_rows_) * members.size(), 0.0);
-  if (ensemble_->info().calibration.pop.source_rate && SourceRatePopAccumulator::Applies(input_rate))
-    source_pop_.emplace(input_rate);
+  if (ReadsSourceRatePops(*ensemble_, input_rate)) source_pop_.emplace(input_rate);
 }
 
 

@@ -204,8 +204,10 @@ Result<ClipScore> ScoreCanonicalFrames(const Ensemble& ensemble, const std::vect
 // The same from already extracted features (training, evaluation).
 Result<ClipScore> ScoreCanonicalFramesFromFeatures(const Ensemble& ensemble, const FeatureSequence& features,
                                                    const CancelFn& cancel = {}, const Pop& source_pop = Pop());
-// SourceRatePop of `frames` at `rate` when `ensemble`'s pop test reads the source rate
-// (PopModel::source_rate), else no spans.
+// Whether `ensemble`'s pop test reads a clip at `rate` at its own rate too
+// (PopModel::source_rate, and a clip faster than 30 Hz).
+bool ReadsSourceRatePops(const Ensemble& ensemble, double rate);
+// SourceRatePop of `frames` at `rate` when ReadsSourceRatePops, else no spans.
 Pop SourceRatePopFor(const Ensemble& ensemble, const std::vector<CanonicalFrame>& frames, double rate);
 // The clip-level statistics that are not ensemble members, gathered frame by frame.
 struct ClipStatistics {

@@ -74,17 +74,12 @@ TEST_F(PopVerdictTest, AStreamSaysWhatTheWholeClipSays) {
   ASSERT_TRUE(e);
   const auto frames = Popped();
   const ClipScore offline = Score(*e, frames);
-  StreamScorer stream(e, kFeatureRate, /*member_scores=*/false);
-  std::vector<StreamScorer::FrameResult> ready;
-  for (const auto& f : frames) ASSERT_TRUE(stream.Push(f, &ready).ok());
-  ASSERT_TRUE(stream.Finish(&ready).ok());
-  auto streamed = stream.Summary();
-  ASSERT_TRUE(streamed.ok()) << streamed.status().ToString();
-  EXPECT_NEAR(streamed->pop_z, offline.pop_z, 1e-9);
-  EXPECT_EQ(streamed->pop, offline.pop);
-  EXPECT_EQ(streamed->pop_joint, offline.pop_joint);
-  EXPECT_EQ(streamed->pop_frame, offline.pop_frame);
-  EXPECT_EQ(streamed->pop_frames, offline.pop_frames);
+  const ClipScore streamed = StreamSummary(e, frames, kFeatureRate);
+  EXPECT_NEAR(streamed.pop_z, offline.pop_z, 1e-9);
+  EXPECT_EQ(streamed.pop, offline.pop);
+  EXPECT_EQ(streamed.pop_joint, offline.pop_joint);
+  EXPECT_EQ(streamed.pop_frame, offline.pop_frame);
+  EXPECT_EQ(streamed.pop_frames, offline.pop_frames);
 }
 
 // The training walk at 120 Hz with its left forearm thrown 40 degrees on input frame 241
@@ -119,16 +114,11 @@ TEST_F(PopVerdictTest, APopBetweenTheThirtyHertzFramesIsCaughtAtTheSourceRate) {
   // Streamed at 120 Hz, and sent as canonical frames at 120 Hz: the same pop.
   const auto frames = natmo::testing::CanonicalFramesOf(popped);
   ASSERT_EQ(frames.size(), 600u);
-  StreamScorer stream(e, 120.0, /*member_scores=*/false);
-  std::vector<StreamScorer::FrameResult> ready;
-  for (const auto& f : frames) ASSERT_TRUE(stream.Push(f, &ready).ok());
-  ASSERT_TRUE(stream.Finish(&ready).ok());
-  auto streamed = stream.Summary();
-  ASSERT_TRUE(streamed.ok()) << streamed.status().ToString();
-  EXPECT_EQ(streamed->pop, offline->pop);
-  EXPECT_EQ(streamed->pop_joint, offline->pop_joint);
-  EXPECT_EQ(streamed->pop_frame, offline->pop_frame);
-  EXPECT_NEAR(streamed->pop_z, offline->pop_z, 1e-9);
+  const ClipScore streamed = StreamSummary(e, frames, 120.0);
+  EXPECT_EQ(streamed.pop, offline->pop);
+  EXPECT_EQ(streamed.pop_joint, offline->pop_joint);
+  EXPECT_EQ(streamed.pop_frame, offline->pop_frame);
+  EXPECT_NEAR(streamed.pop_z, offline->pop_z, 1e-9);
   const Pop source = SourceRatePopFor(*e, frames, 120.0);
   EXPECT_EQ(source.joints[kLRadius].excess_deg, offline->pop);
 

@@ -40,6 +40,17 @@ class WalkEnsembleSuite : public ::testing::Test {
     EXPECT_TRUE(s.ok()) << s.status().ToString();
     return s.ok() ? *s : ClipScore{};
   }
+  // The summary of `frames` streamed one at a time at `rate` (no per-member frames).
+  static ClipScore StreamSummary(const std::shared_ptr<const Ensemble>& e, const std::vector<CanonicalFrame>& frames,
+                                 double rate) {
+    StreamScorer stream(e, rate, /*member_scores=*/false);
+    std::vector<StreamScorer::FrameResult> ready;
+    for (const auto& f : frames) EXPECT_TRUE(stream.Push(f, &ready).ok());
+    EXPECT_TRUE(stream.Finish(&ready).ok());
+    auto s = stream.Summary();
+    EXPECT_TRUE(s.ok()) << s.status().ToString();
+    return s.ok() ? *s : ClipScore{};
+  }
   // Training walk seed 5, as WriteSyntheticClips wrote it: motion the model knows.
   static std::vector<CanonicalFrame> Walk() { return CanonicalFramesOf(SyntheticWalk(5, 150)); }
   static inline TempDir* dir_ = nullptr;
