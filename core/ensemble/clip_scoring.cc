@@ -345,12 +345,9 @@ Result<RiggedClip> PrepareMotion(const Ensemble& ensemble, const Motion& motion,
   RiggedClip out;
   out.present = rig.present();
   out.warnings = motion.warnings;
-  NATMO_ASSIGN_OR_RETURN(Motion at_rate, Resample(motion, kFeatureRate));
-  NATMO_ASSIGN_OR_RETURN(out.frames, rig.Frames(at_rate, &out.warnings));
-  if (ReadsSourceRatePops(ensemble, motion.frame_rate)) {
-    NATMO_ASSIGN_OR_RETURN(const std::vector<CanonicalFrame> source, rig.Frames(motion));  // warned above
-    out.source_pop = SourceRatePop(source, motion.frame_rate);
-  }
+  NATMO_ASSIGN_OR_RETURN(out.frames,
+                         CanonicalFramesAtFeatureRate(motion, rig, &out.warnings,
+                                                      ReadsSourceRatePops(ensemble, motion.frame_rate) ? &out.source_pop : nullptr));
   if (rig.rest_source() == RestSource::kEstimated) out.warnings.push_back("rest pose " + rig.rest_detail());
   return out;
 }

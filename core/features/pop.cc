@@ -7,6 +7,7 @@
 #include <Eigen/Geometry>
 
 #include "core/common/rotation.h"
+#include "core/motion/resample.h"
 #include "core/retarget/canonical_body.h"
 
 namespace natmo {
@@ -41,6 +42,9 @@ void PopAccumulator::Add(const CanonicalFrame& frame) {
 }
 
 void PopAccumulator::Advance(int t) {
+  if (t >= 2)
+    for (int j = 0; j < kNumCanonicalJoints; ++j)
+      accelerations_[t % kRing][j] = (direction(t, j) - 2 * direction(t - 1, j) + direction(t - 2, j)).norm();
   // The spans whose after-anchor is frame t - 2 now have the acceleration after it.
   if (t >= 2) Evaluate(t - 2, t, &best_);
 }
@@ -60,21 +64,24 @@ void PopAccumulator::Evaluate(int b, int last, Pop* best) const {
     for (int j = 0; j < kNumCanonicalJoints; ++j) {
       const Eigen::Vector3f& ua = direction(a, j);
       const Eigen::Vector3f& ub = direction(b, j);
+      float acceleration = 0.0f;
+      if (before) acceleration = this->acceleration(a, j);
+      if (after) acceleration = std::max(acceleration, this->acceleration(b + 2, j));
+      const auto excess = [&](float least) { return (std::sqrt(least) - allowance * acceleration) * kRadToDeg; };
+      // The least distance only falls frame by frame: once the span cannot beat the joint's
+      // best, its other frames are not read (most spans of smooth motion stop at the first;
+      // the result is the same).
+      const double to_beat = best->joints[j].excess_deg;
       const Eigen::Vector3f chord = ub - ua;
       float least = std::numeric_limits<float>::infinity();
-      for (int k = 1; k <= n; ++k) {
+      for (int k = 1; k <= n && excess(least) > to_beat; ++k) {
         // Off the chord, and away from both anchors: a pop leaves and comes back; a knee
         // that locks straight leaves the chord but sits on its after-anchor.
         const Eigen::Vector3f& u = direction(a + k, j);
         least = std::min({least, (u - ua - chord * (static_cast<float>(k) / (n + 1))).squaredNorm(),
                           (u - ua).squaredNorm(), (u - ub).squaredNorm()});
       }
-      float acceleration = 0.0f;
-      if (before) acceleration = (ua - 2 * direction(a - 1, j) + direction(a - 2, j)).norm();
-      if (after)
-        acceleration = std::max(acceleration, (direction(b + 2, j) - 2 * direction(b + 1, j) + direction(b, j)).norm());
-      const double excess = (std::sqrt(least) - allowance * acceleration) * kRadToDeg;
-      if (excess > best->joints[j].excess_deg) best->joints[j] = PopSpan{excess, a + 1, n};
+      if (excess(least) > to_beat) best->joints[j] = PopSpan{excess(least), a + 1, n};
     }
   }
 }
@@ -118,6 +125,17 @@ Pop SourceRatePop(const std::vector<CanonicalFrame>& frames, double rate) {
   SourceRatePopAccumulator pops(rate);
   for (const CanonicalFrame& f : frames) pops.Add(f);
   return pops.Get();
+}
+
+Result<std::vector<CanonicalFrame>> CanonicalFramesAtFeatureRate(const Motion& motion, const Retargeter& rig,
+                                                                 std::vector<std::string>* warnings, Pop* source_pop) {
+  if (source_pop == nullptr || !SourceRatePopAccumulator::Applies(motion.frame_rate)) {
+    NATMO_ASSIGN_OR_RETURN(const Motion at_rate, Resample(motion, kFeatureRate));
+    return rig.Frames(at_rate, warnings);
+  }
+  NATMO_ASSIGN_OR_RETURN(const std::vector<CanonicalFrame> frames, rig.Frames(motion, warnings));
+  *source_pop = SourceRatePop(frames, motion.frame_rate);
+  return ResampleCanonicalFrames(frames, motion.frame_rate);
 }
 
 double PopModel::JointStatistic(const Pop& pop, int* joint) const {

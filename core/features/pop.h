@@ -24,9 +24,10 @@
 // distance from the chord; with or without the anchors) and its calibration among three
 // on natmo-testset's clips of Bandai-Namco and CMU (docs/RESULTS.md, session 19).
 //
-// Streaming: the last kMaxSpan + 6 directions per joint and each joint's best span so
-// far; O(joints x kMaxSpan^2) per frame, the spans that end at the last two frames
-// finished in Get().
+// Streaming: the last kMaxSpan + 6 directions and accelerations per joint and each
+// joint's best span so far; O(joints x kMaxSpan^2) per frame at worst (a span stops
+// reading frames once it cannot beat its joint's best), the spans that end at the last
+// two frames finished in Get().
 //
 // At the clip's own rate too (SourceRatePopAccumulator), when it is faster than the
 // features' 30 Hz: a glitch of one to three 120-Hz frames falls between the every-fourth
@@ -37,11 +38,15 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
 
+#include "core/common/status.h"
 #include "core/features/features.h"
+#include "core/motion/motion.h"
+#include "core/retarget/retarget.h"
 
 namespace natmo {
 
@@ -79,12 +84,16 @@ class PopAccumulator {
   void Advance(int t);
   static constexpr int kRing = kMaxSpan + 6;  // frames a-2 .. b+2 of the longest span
   const Eigen::Vector3f& direction(int frame, int joint) const { return directions_[frame % kRing][joint]; }
+  // |second difference| of the direction ending at `frame` (frame >= 2): the acceleration
+  // each span reads beside it, once per frame instead of once per span.
+  float acceleration(int frame, int joint) const { return accelerations_[frame % kRing][joint]; }
   // The spans of every length whose after-anchor is frame b (the first frame after the
   // span), reading frames up to `last` only.
   void Evaluate(int b, int last, Pop* best) const;
 
   int frames_ = 0;
   std::array<std::array<Eigen::Vector3f, kNumCanonicalJoints>, kRing> directions_;
+  std::array<std::array<float, kNumCanonicalJoints>, kRing> accelerations_{};
   Pop best_;
 };
 
@@ -107,6 +116,16 @@ class SourceRatePopAccumulator {
 // SourceRatePopAccumulator over `frames` at `rate`; no spans (every frame -1) when the rate
 // is 30 Hz or slower.
 Pop SourceRatePop(const std::vector<CanonicalFrame>& frames, double rate);
+
+// A clip's canonical frames at the features' 30 Hz, and with `source_pop` its pops at its
+// own rate (SourceRatePop) when it is faster. Then the retargeter runs once, over the
+// clip's own frames, and those are resampled (ResampleCanonicalFrames, as streams are):
+// the same frames as resampling the motion first wherever the rate is a multiple of 30 Hz,
+// and what a stream of the clip gets at any other. Without `source_pop`, or at 30 Hz or
+// slower: the motion resampled (Resample), then retargeted. Errors and warnings are
+// Retargeter::Frames's.
+Result<std::vector<CanonicalFrame>> CanonicalFramesAtFeatureRate(const Motion& motion, const Retargeter& rig,
+                                                                 std::vector<std::string>* warnings, Pop* source_pop);
 
 // The calibration of the clip statistic: each joint's largest pop on the calibration
 // clips (trimmed mean and spread of Scale(degrees)), then the clip statistic's (the

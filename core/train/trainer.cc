@@ -210,20 +210,13 @@ Result<TrainingData> LoadTrainingData(const std::vector<std::string>& roots, con
     present[i] = rig->present();
     conventions[i] = rig->mapping().profile.empty() ? rig->mapping().convention : rig->mapping().profile;
     std::vector<std::string> warnings;
-    auto feats = ExtractFeaturesAtModelRate(*motion, *rig, &warnings);
+    Pop source_pop;  // every model reads the pops of a clip faster than 30 Hz
+    auto frames = CanonicalFramesAtFeatureRate(*motion, *rig, &warnings, &source_pop);
     for (const auto& w : warnings) spdlog::warn("{}: {}", path, w);
+    auto feats = frames.ok() ? ExtractFeaturesFromFrames(*frames, kFeatureRate) : Result<FeatureSequence>(frames.status());
     if (!feats.ok()) {
       loaded[i] = feats.status().WithContext(path);
       return Status::Ok();
-    }
-    Pop source_pop;
-    if (SourceRatePopAccumulator::Applies(motion->frame_rate)) {
-      auto frames = rig->Frames(*motion);  // its warnings are the features' above
-      if (!frames.ok()) {
-        loaded[i] = frames.status().WithContext(path);
-        return Status::Ok();
-      }
-      source_pop = SourceRatePop(*frames, motion->frame_rate);
     }
     loaded[i] = TrainingClip{path, std::move(feats).value(), PerformerDigest(motion->skeleton), conventions[i],
                              source_pop};

@@ -5,7 +5,7 @@
 // whole clip says; model files carry it and refuse a torn one; files from before it score
 // as they did. At 120 Hz, a one-frame pop that the 30-Hz frames skip is caught at the
 // source rate, offline, streamed and from canonical frames alike, by models calibrated with
-// it and not by files from before it.
+// it and not by files from before it; at 100 Hz a file and its stream agree.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -133,6 +133,28 @@ TEST_F(PopVerdictTest, APopBetweenTheThirtyHertzFramesIsCaughtAtTheSourceRate) {
   EXPECT_LT(old_score->pop, PopModel::kVisiblePopDeg);
   EXPECT_GE(old_score->pop_z, 0.0);
   EXPECT_EQ(SourceRatePopFor(*before, frames, 120.0).Largest(), -1);
+}
+
+// At a rate that is no multiple of 30 Hz (100 Hz: the 30-Hz frames fall between the
+// clip's), a model that reads the source rate's pops retargets the clip's own frames and
+// resamples them, as a stream of the clip does: the file scored offline and the clip
+// streamed at its rate give one verdict, member by member. (A file from before it
+// resamples the motion first, and keeps doing so.)
+TEST_F(PopVerdictTest, AtARateThatIsNoMultipleOfThirtyAFileAndItsStreamAgree) {
+  const auto e = Build(*bundle_);
+  ASSERT_TRUE(e);
+  const Motion m = natmo::testing::SyntheticWalk(5, 500, 100.0);
+  auto offline = ScoreMotion(*e, m);
+  ASSERT_TRUE(offline.ok()) << offline.status().ToString();
+  const ClipScore streamed = StreamSummary(e, natmo::testing::CanonicalFramesOf(m), 100.0);
+  EXPECT_NEAR(streamed.score, offline->score, 1e-9);
+  EXPECT_NEAR(streamed.sequence.score, offline->sequence.score, 1e-9);
+  EXPECT_NEAR(streamed.window_z, offline->window_z, 1e-9);
+  EXPECT_NEAR(streamed.coordination_z, offline->coordination_z, 1e-9);
+  EXPECT_EQ(streamed.pop, offline->pop);
+  ASSERT_EQ(streamed.sequence.members.size(), offline->sequence.members.size());
+  for (size_t i = 0; i < offline->sequence.members.size(); ++i)
+    EXPECT_NEAR(streamed.sequence.members[i].normalized, offline->sequence.members[i].normalized, 1e-9) << i;
 }
 
 TEST_F(PopVerdictTest, ModelFilesCarryItAndRefuseATornOne) {

@@ -3,7 +3,8 @@
 // length, and measured at about its size; the walk itself has no pop; a twist about the
 // bone (which no viewer sees) is none; a joint that stops dead, or turns round, is none;
 // rows fed one at a time, or the frames themselves, give what the whole sequence gives; a one-frame pop of a 120-Hz
-// clip that the 30-Hz frames do not sample is found at the source rate, in 30-Hz frames.
+// clip that the 30-Hz frames do not sample is found at the source rate, in 30-Hz frames; the
+// accumulator finds each joint's best span of an exhaustive search.
 #include <gtest/gtest.h>
 
 #include "core/common/rotation.h"
@@ -190,6 +191,64 @@ TEST(PopTest, APopBetweenTheThirtyHertzFramesIsFoundAtTheSourceRate) {
   EXPECT_EQ(SourceRatePop(sampled, 30.0).Largest(), -1);
   EXPECT_FALSE(SourceRatePopAccumulator::Applies(kFeatureRate));
   EXPECT_TRUE(SourceRatePopAccumulator::Applies(60.0));
+}
+
+// Each joint's largest pop, from every span of every length the definition (pop.h)
+// allows: written over the whole clip in double precision, without the accumulator's ring
+// or its skipping of spans that cannot beat a joint's best.
+std::array<PopSpan, kNumCanonicalJoints> ExhaustivePops(const std::vector<CanonicalFrame>& frames) {
+  std::array<PopSpan, kNumCanonicalJoints> best{};
+  const int n_frames = static_cast<int>(frames.size());
+  for (int j = 0; j < kNumCanonicalJoints; ++j) {
+    std::vector<Eigen::Vector3d> d;
+    for (const auto& f : frames) d.push_back(f.local[j].normalized() * TPoseDirection(j));
+    for (int first = 1; first < n_frames; ++first)
+      for (int n = 1; n <= PopAccumulator::kMaxSpan && first + n < n_frames; ++n) {
+        const int a = first - 1, b = first + n;
+        const bool before = a >= 2, after = b + 2 < n_frames;
+        if (!before && !after) continue;
+        double least = 1e300;
+        for (int k = 1; k <= n; ++k) {
+          const Eigen::Vector3d& u = d[a + k];
+          least = std::min({least, (u - d[a] - (d[b] - d[a]) * (static_cast<double>(k) / (n + 1))).norm(),
+                            (u - d[a]).norm(), (u - d[b]).norm()});
+        }
+        double acceleration = 0;
+        if (before) acceleration = (d[a] - 2 * d[a - 1] + d[a - 2]).norm();
+        if (after) acceleration = std::max(acceleration, (d[b + 2] - 2 * d[b + 1] + d[b]).norm());
+        const double excess =
+            (least - PopAccumulator::kCurvatureAllowance * (n + 1) * (n + 1) / 8.0 * acceleration) * kRadToDeg;
+        if (excess > best[j].excess_deg) best[j] = PopSpan{excess, first, n};
+      }
+  }
+  return best;
+}
+
+// The accumulator, which skips the spans that cannot beat a joint's best so far, finds
+// every joint's best span of the exhaustive search: on a 120-Hz walk (small steps, where
+// most spans are skipped) with pops of 2 to 40 degrees on five joints, and on the walk alone.
+TEST(PopTest, EveryJointsLargestPopIsTheExhaustiveSearchs) {
+  const auto walk = CanonicalFramesOf(SyntheticWalk(5, 900, 120.0));
+  auto popped = Popped(walk, kLRadius, 100, 1, 40, Eigen::Vector3d::UnitZ());
+  popped = Popped(popped, kRFemur, 300, 3, 12, Eigen::Vector3d::UnitX());
+  popped = Popped(popped, kHead, 500, 5, 6, Eigen::Vector3d::UnitZ());
+  popped = Popped(popped, kLTibia, 650, 2, 2, Eigen::Vector3d::UnitX());
+  popped = Popped(popped, kRHumerus, 896, 2, 20, Eigen::Vector3d::UnitY());  // near the end: no after-acceleration
+  for (const std::vector<CanonicalFrame>* frames : std::vector<const std::vector<CanonicalFrame>*>{&walk, &popped}) {
+    PopAccumulator accumulated;
+    for (const auto& f : *frames) accumulated.Add(f);
+    const Pop got = accumulated.Get();
+    const auto want = ExhaustivePops(*frames);
+    for (int j = 0; j < kNumCanonicalJoints; ++j) {
+      SCOPED_TRACE(CanonicalJointName(j));
+      EXPECT_NEAR(got.joints[j].excess_deg, want[j].excess_deg, 1e-3);
+      EXPECT_EQ(got.joints[j].frame, want[j].frame);
+      EXPECT_EQ(got.joints[j].frames, want[j].frames);
+    }
+    if (frames == &popped) {
+      EXPECT_GT(want[kLRadius].excess_deg, 30.0);
+    }
+  }
 }
 
 TEST(PopTest, EachJointIsJudgedAgainstItsOwnCalibration) {
