@@ -227,7 +227,7 @@ std::array<PopSpan, kNumCanonicalJoints> ExhaustivePops(const std::vector<Canoni
 // The accumulator, which skips the spans that cannot beat a joint's best so far, finds
 // every joint's best span of the exhaustive search: on a 120-Hz walk (small steps, where
 // most spans are skipped) with pops of 2 to 40 degrees on five joints, and on the walk alone.
-TEST(PopTest, EveryJointsLargestPopIsTheExhaustiveSearchs) {
+TEST(PopTest, EveryJointsLargestPopIsWhatAnExhaustiveSearchFinds) {
   const auto walk = CanonicalFramesOf(SyntheticWalk(5, 900, 120.0));
   auto popped = Popped(walk, kLRadius, 100, 1, 40, Eigen::Vector3d::UnitZ());
   popped = Popped(popped, kRFemur, 300, 3, 12, Eigen::Vector3d::UnitX());
