@@ -303,9 +303,10 @@ BENCHMARK(BM_ClipStatistic)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 // A 120-Hz clip (100 s, a file's frames) scored whole by the embedded CMU model:
 // binding, resampling to 30 Hz, the members and every clip statistic. Arg 0 as the model
-// file says (the pop test at the source rate too: a second pass of the retargeter over
-// every 120-Hz frame, and the pop test over them), 1 with the source-rate pop test off:
-// what it costs, measured in the same run. Items: 120-Hz frames.
+// file says (the pop test at the source rate too: the retargeter runs over every 120-Hz
+// frame, which are then resampled, and the pop test reads them), 1 with the source-rate pop
+// test off (the motion resampled, then 30-Hz frames retargeted): what it costs, measured in
+// the same run. Items: 120-Hz frames.
 void BM_ScoreMotionAt120Hz(benchmark::State& state) {
   std::shared_ptr<const Ensemble> ensemble = EmbeddedCmuEnsemble();
   if (state.range(0) == 1) {
