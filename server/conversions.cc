@@ -159,6 +159,9 @@ void FillResponse(const Ensemble& e, const ClipScore& s, const v1::ScoreOptions&
   out->set_pop_frame(s.pop_frame);
   out->set_pop_frames(s.pop_frames);
   if (s.pop_joint >= 0) out->set_pop_joint(std::string(CanonicalJointName(s.pop_joint)));
+  out->set_dynamics_z(s.dynamics_z);
+  if (s.dynamics_member >= 0) out->set_dynamics_member(e.members()[s.dynamics_member].name);
+  out->set_dynamics_frame(s.dynamics_frame);
   out->set_decided_by(s.decided_by);
   out->set_place(s.place);
   out->set_place_frame(s.place_frame);

@@ -21,6 +21,16 @@ inline Result<v1::ModelBundle> TrainTinyBundle(const TrainingData& data, const s
   return TrainBundle(data, o);
 }
 
+// A calibration as files before the dynamics test (session 26) wrote it: what the tests
+// of older files' scores clear, as the test is newer than theirs.
+inline void ClearDynamicsCalibration(v1::Calibration* c) {
+  c->clear_dynamics_member();
+  c->clear_dynamics_mean();
+  c->clear_dynamics_stddev();
+  c->clear_dynamics_clip_mean();
+  c->clear_dynamics_clip_stddev();
+}
+
 // The HMM ensemble (or single full-feature HMM) the clip-statistic tests (dip, splice)
 // judge synthetic walks with: 4 states, 3 EM iterations, version 1; enough to know a walk
 // from a cut between walks.

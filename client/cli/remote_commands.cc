@@ -79,6 +79,10 @@ void PrintScoreTable(const std::string& file, const v1::ScoreSequenceResponse& r
   if (!r.pop_joint().empty())
     fmt::print("  largest pop {:.1f} deg in {} at {:.2f} s (frame {}, {} frame(s)), pop z {:.2f}\n", r.pop(), r.pop_joint(),
                r.pop_frame() / 30.0, r.pop_frame(), r.pop_frames(), r.pop_z());
+  // Where the past predicts the next frame worst (the dynamics test).
+  if (!r.dynamics_member().empty())
+    fmt::print("  least predictable frame in {} at {:.2f} s (frame {}), dynamics z {:.2f}\n", r.dynamics_member(),
+               r.dynamics_frame() / 30.0, r.dynamics_frame(), r.dynamics_z());
   if (r.flagged_size()) {
     fmt::print("  flagged:");
     for (const auto& f : r.flagged()) fmt::print(" {}", f);

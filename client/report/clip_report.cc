@@ -242,6 +242,8 @@ json ScoreJson(const v1::ScoreSequenceResponse& r) {
           {"burst_frame", r.burst_frame()},
           {"pop", r.pop()},               {"pop_z", r.pop_z()},
           {"pop_joint", r.pop_joint()},   {"pop_frame", r.pop_frame()},
+          {"dynamics_z", r.dynamics_z()}, {"dynamics_member", r.dynamics_member()},
+          {"dynamics_frame", r.dynamics_frame()},
           {"decided_by", r.decided_by()}, {"place", r.place()},
           {"place_frame", r.place_frame()},
           {"flagged", flagged},           {"members", members},

@@ -87,11 +87,11 @@ struct ClipResult {
   bool ok = false;
   std::string error;
   double score = 0, sequence = 0, window_z = 0, tempo_z = 0, coordination_z = 0, smoothness_z = 0, dip_z = 0;
-  double burst_z = 0, splice_z = 0, pop_z = 0;
+  double burst_z = 0, splice_z = 0, pop_z = 0, dynamics_z = 0;
   double tempo = 0, smoothness = 0, burst = 0, pop = 0;  // the raw statistics behind tempo_z, smoothness_z, burst_z, pop_z
-  std::string dip_member, burst_joint, pop_joint, decided_by, place;
+  std::string dip_member, burst_joint, pop_joint, dynamics_member, decided_by, place;
   int place_frame = -1;
-  int dip_frame = -1, burst_frame = -1, pop_frame = -1, pop_frames = 0;
+  int dip_frame = -1, burst_frame = -1, pop_frame = -1, pop_frames = 0, dynamics_frame = -1;
   std::string coordination_joint;
   int coordination_frame = -1;
   std::vector<double> members;
@@ -175,7 +175,7 @@ int main(int argc, char** argv) {
   report["categories"] = categories;
   nlohmann::json methods = nlohmann::json::array();
   std::ofstream csv(fs::path(out) / "scores.csv");
-  csv << "method,path,label,category,score,sequence_score,window_z,tempo_z,coordination_z,smoothness_z,dip_z,burst_z,splice_z,pop,pop_z,coordination_joint,coordination_frame,dip_member,dip_frame,burst_joint,burst_frame,pop_joint,pop_frame,natural_at_eer,flagged\n";
+  csv << "method,path,label,category,score,sequence_score,window_z,tempo_z,coordination_z,smoothness_z,dip_z,burst_z,splice_z,pop,pop_z,coordination_joint,coordination_frame,dip_member,dip_frame,burst_joint,burst_frame,pop_joint,pop_frame,natural_at_eer,flagged,dynamics_z,dynamics_member,dynamics_frame,decided_by\n";
   nlohmann::json clips_json = nlohmann::json::array();
 
   for (const auto& model_path : models) {
@@ -220,6 +220,9 @@ int main(int argc, char** argv) {
           if (s->pop_joint >= 0) r.pop_joint = std::string(natmo::CanonicalJointName(s->pop_joint));
           r.pop_frame = s->pop_frame;
           r.pop_frames = s->pop_frames;
+          r.dynamics_z = s->dynamics_z;
+          if (s->dynamics_member >= 0) r.dynamics_member = ens.members()[s->dynamics_member].name;
+          r.dynamics_frame = s->dynamics_frame;
           r.decided_by = s->decided_by;
           r.place = s->place;
           r.place_frame = s->place_frame;
@@ -339,14 +342,15 @@ int main(int argc, char** argv) {
         const size_t i = index[k];
         std::string flagged;
         for (const auto& f : results[i].flagged) flagged += (flagged.empty() ? "" : ";") + f;
-        csv << fmt::format("{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{},{},{},{},{},{},{},{},{},{}\n",
+        csv << fmt::format("{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{},{},{},{},{},{},{},{},{},{},{:.6f},{},{},{}\n",
                            name, entries[i].path, entries[i].natural ? "natural" : "unnatural", entries[i].category,
                            scores[k], results[i].sequence, results[i].window_z, results[i].tempo_z,
                            results[i].coordination_z, results[i].smoothness_z, results[i].dip_z, results[i].burst_z,
                            results[i].splice_z, results[i].pop, results[i].pop_z, results[i].coordination_joint,
                            results[i].coordination_frame, results[i].dip_member, results[i].dip_frame,
                            results[i].burst_joint, results[i].burst_frame, results[i].pop_joint, results[i].pop_frame,
-                           scores[k] >= roc.eer_threshold ? 1 : 0, variant == 0 ? flagged : "");
+                           scores[k] >= roc.eer_threshold ? 1 : 0, variant == 0 ? flagged : "", results[i].dynamics_z,
+                           results[i].dynamics_member, results[i].dynamics_frame, results[i].decided_by);
         if (variant == 0)
           clips_json.push_back({{"method", name}, {"path", entries[i].path}, {"label", entries[i].natural ? "natural" : "unnatural"},
                                 {"category", entries[i].category}, {"score", results[i].score},
@@ -361,6 +365,8 @@ int main(int argc, char** argv) {
                                 {"pop", results[i].pop}, {"pop_z", results[i].pop_z},
                                 {"pop_joint", results[i].pop_joint}, {"pop_frame", results[i].pop_frame},
                                 {"pop_frames", results[i].pop_frames},
+                                {"dynamics_z", results[i].dynamics_z}, {"dynamics_member", results[i].dynamics_member},
+                                {"dynamics_frame", results[i].dynamics_frame},
                                 {"decided_by", results[i].decided_by}, {"place", results[i].place},
                                 {"place_frame", results[i].place_frame},
                                 {"worst_frame", results[i].worst_frame},

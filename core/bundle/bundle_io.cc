@@ -361,6 +361,32 @@ Result<std::shared_ptr<const Ensemble>> BuildEnsemble(const v1::ModelBundle& b, 
       cal.pop.clip_stddev = c.pop_clip_stddev();
       cal.pop.source_rate = c.pop_source_rate();
     }
+    if (c.dynamics_member_size() > 0 || c.dynamics_mean_size() > 0 || c.dynamics_stddev_size() > 0) {
+      if (c.dynamics_mean_size() != c.dynamics_member_size() || c.dynamics_stddev_size() != c.dynamics_member_size())
+        return DataLoss(fmt::format("{}: dynamics calibration has {} members, {} means and {} spreads", source,
+                                    c.dynamics_member_size(), c.dynamics_mean_size(), c.dynamics_stddev_size()));
+      std::vector<bool> seen(members.size(), false);
+      for (int j = 0; j < c.dynamics_member_size(); ++j) {
+        const int i = c.dynamics_member(j);
+        if (i < 0 || i >= static_cast<int>(members.size()) || seen[static_cast<size_t>(i)])
+          return DataLoss(fmt::format("{}: dynamics calibration entry {} names member {} ({} members, each once)", source,
+                                      j, i, members.size()));
+        seen[static_cast<size_t>(i)] = true;
+        const Member& m = members[static_cast<size_t>(i)];
+        if (m.model && !m.model->has_dynamics_gain())
+          return DataLoss(fmt::format("{}: dynamics calibration names member {} ({}), whose model family has no dynamics gain",
+                                      source, i, m.name));
+        if (!IsMeanAndSpread(c.dynamics_mean(j), c.dynamics_stddev(j)))
+          return DataLoss(fmt::format("{}: dynamics calibration of member {} ({}) is invalid", source, i, m.name));
+      }
+      if (!IsMeanAndSpread(c.dynamics_clip_mean(), c.dynamics_clip_stddev()))
+        return DataLoss(source + ": dynamics calibration's clip statistics are invalid");
+      cal.dynamics_members.assign(c.dynamics_member().begin(), c.dynamics_member().end());
+      cal.dynamics_mean.assign(c.dynamics_mean().begin(), c.dynamics_mean().end());
+      cal.dynamics_stddev.assign(c.dynamics_stddev().begin(), c.dynamics_stddev().end());
+      cal.dynamics_clip_mean = c.dynamics_clip_mean();
+      cal.dynamics_clip_stddev = c.dynamics_clip_stddev();
+    }
     if (c.has_tempo_model()) {
       TempoModel& t = info.calibration.tempo;
       NATMO_ASSIGN_OR_RETURN(t.centroids, FromProto(c.tempo_model().centroids(), source + ": tempo model centroids"));

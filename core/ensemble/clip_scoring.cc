@@ -80,6 +80,15 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
     }
   }
   for (int t = 0; t < static_cast<int>(t_len); ++t) minima.AddFrame(t, counts[t], out.frame_score[t]);
+  // Every member's lowest gain (the trainer calibrates the test from them), not only the tested ones'.
+  if (sequence.frame_gain.rows() == t_len)
+    for (Eigen::Index i = 0; i < nm; ++i) {
+      if (!members[i].active || !members[i].model || !members[i].model->has_dynamics_gain()) continue;
+      for (Eigen::Index t = 0; t < t_len; ++t)
+        minima.AddGain(static_cast<size_t>(i), static_cast<int>(t),
+                       WindowMinima::GainCounts(static_cast<int>(t), PieceStart(splits, static_cast<int>(t))),
+                       sequence.frame_gain(t, i));
+    }
   ClipScore totals = SummarizeTotals(ensemble, std::move(sequence), std::move(splits), stats, minima);
   totals.windowed = std::move(out.windowed);
   totals.frame_score = std::move(out.frame_score);
@@ -123,7 +132,7 @@ void NamePlace(const Ensemble& ensemble, const SequenceScore& sequence, const Wi
   const std::pair<const char*, double> tests[] = {
       {"sequence", sequence.score}, {"window", out->window_z},        {"tempo", out->tempo_z},
       {"coordination", out->coordination_z}, {"smoothness", out->smoothness_z}, {"dip", out->dip_z},
-      {"splice", out->splice_z}, {"pop", out->pop_z}};
+      {"splice", out->splice_z}, {"pop", out->pop_z}, {"dynamics", out->dynamics_z}};
   const auto* decider = &tests[0];
   for (const auto& t : tests)
     if (t.second < decider->second) decider = &t;
@@ -132,6 +141,8 @@ void NamePlace(const Ensemble& ensemble, const SequenceScore& sequence, const Wi
   int member = -1, joint = -1, frame = -1;
   if (d == "dip") {
     member = out->dip_member, frame = out->dip_frame;
+  } else if (d == "dynamics") {
+    member = out->dynamics_member, frame = out->dynamics_frame;
   } else if (d == "splice") {
     joint = out->burst_joint, frame = out->burst_frame;
   } else if (d == "pop") {
@@ -184,6 +195,9 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
     const double level = (ms.per_frame - members[i].norm.window_mean) / members[i].norm.window_stddev;
     out.member_dip[i] = worst - level;
   }
+  out.member_gain.assign(members.size(), std::numeric_limits<double>::infinity());
+  for (size_t i = 0; i < members.size() && i < windows.members(); ++i)
+    if (members[i].active && std::isfinite(sequence.members[i].normalized)) out.member_gain[i] = windows.lowest_gain(i);
   for (size_t i = 0; i < members.size(); ++i)
     if (members[i].active && sequence.members[i].normalized < ensemble.info().threshold)
       out.flagged.push_back(static_cast<int>(i));
@@ -258,12 +272,33 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
         out.pop_frames = stats.pop.joints[joint].frames;
       }
     }
+    if (cal.dynamics()) {
+      // As the dip test: the verdict takes the lowest member z, the place the lowest of the
+      // limbs' unless only the full-body member scored.
+      double lowest = std::numeric_limits<double>::infinity(), place_z = lowest;
+      int any_member = -1;
+      for (size_t j = 0; j < cal.dynamics_members.size(); ++j) {
+        const auto i = static_cast<size_t>(cal.dynamics_members[j]);
+        if (i >= members.size() || !std::isfinite(out.member_gain[i])) continue;  // off, or no frame counted
+        const double z = (out.member_gain[i] - cal.dynamics_mean[j]) / cal.dynamics_stddev[j];
+        if (z < lowest) lowest = z, any_member = static_cast<int>(i);
+        if (z < place_z && ReadsAPlace(members[i])) place_z = z, out.dynamics_member = static_cast<int>(i);
+      }
+      if (out.dynamics_member < 0) out.dynamics_member = any_member;
+      if (out.dynamics_member >= 0) {
+        out.dynamics_z = (lowest - cal.dynamics_clip_mean) / cal.dynamics_clip_stddev;
+        out.dynamics_frame = windows.gain_frame(static_cast<size_t>(out.dynamics_member));
+      }
+    }
     out.score = std::min({out.score, out.window_z, out.tempo_z, out.coordination_z, out.smoothness_z, out.dip_z,
-                          out.splice_z, out.pop_z});
+                          out.splice_z, out.pop_z, out.dynamics_z});
     // A member that dips is localized like one whose sequence score is low.
     if (out.dip_member >= 0 && out.dip_z < ensemble.info().threshold &&
         std::find(out.flagged.begin(), out.flagged.end(), out.dip_member) == out.flagged.end())
       out.flagged.push_back(out.dip_member);
+    if (out.dynamics_member >= 0 && out.dynamics_z < ensemble.info().threshold &&
+        std::find(out.flagged.begin(), out.flagged.end(), out.dynamics_member) == out.flagged.end())
+      out.flagged.push_back(out.dynamics_member);
     // A joint out of coordination, or the joint that bursts most in a splice, is localized
     // like a member: its joint group is flagged.
     const auto flag_joint = [&](int joint) {
@@ -480,13 +515,15 @@ Status StreamScorer::ScoreFrame(const CanonicalFrame* prev, const CanonicalFrame
   }
   const size_t nm = ensemble_->members().size();
   member_ll_.resize(nm);
-  for (size_t i = 0; i < nm; ++i) member_ll_[i] = StepMember(i, p);
-  Finalize(p, member_ll_.data());
+  member_gain_.resize(nm);
+  for (size_t i = 0; i < nm; ++i) member_ll_[i] = StepMember(i, p, &member_gain_[i]);
+  Finalize(p, member_ll_.data(), member_gain_.data());
   return Status::Ok();
 }
 
-double StreamScorer::StepMember(size_t i, const Pending& p) {
+double StreamScorer::StepMember(size_t i, const Pending& p, double* gain) {
   const Member& m = ensemble_->members()[i];
+  *gain = 0.0;
   if (!states_[i]) return 0.0;
   if (p.restart) states_[i] = m.model->NewStream();
   for (size_t c = 0; c < m.columns.size(); ++c) selected_[i][static_cast<Eigen::Index>(c)] = p.row[m.columns[c]];
@@ -496,10 +533,11 @@ double StreamScorer::StepMember(size_t i, const Pending& p) {
     x = &projected_[i];
   }
   const double ll = m.model->Step(states_[i].get(), *x);
+  *gain = m.model->LastGain(*states_[i]);
   return std::isfinite(ll) ? ll : -1e300;
 }
 
-void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
+void StreamScorer::Finalize(const Pending& p, const double* member_ll, const double* member_gain) {
   const auto& members = ensemble_->members();
   const Eigen::Index nm = static_cast<Eigen::Index>(members.size());
   const int t = scored_;
@@ -534,6 +572,9 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll) {
     r.running_score = std::min(r.running_score, Normalize(m.norm, cumulative_[i], t + 1));
   }
   windows_.AddFrame(t, counts, r.score);
+  const bool gain_counts = WindowMinima::GainCounts(t, PieceStart(splits_, t));
+  for (Eigen::Index i = 0; i < nm; ++i)
+    if (states_[i] && members[i].model->has_dynamics_gain()) windows_.AddGain(static_cast<size_t>(i), t, gain_counts, member_gain[i]);
   ++scored_;
   p.ready->push_back(std::move(r));
 }
@@ -543,9 +584,10 @@ void StreamBatch::Run(ForkJoinPool* pool) {
   const size_t nm = members.size();
   // entries x members, row-major. Per thread, not per batch: a daemon's batches live for
   // one message each, and a run then allocates nothing once the buffers fit.
-  thread_local std::vector<double> entry_ll;
+  thread_local std::vector<double> entry_ll, entry_gain;
   thread_local std::vector<size_t> wave_end;
   entry_ll.assign(entries_.size() * nm, 0.0);
+  entry_gain.assign(entries_.size() * nm, 0.0);
   // Waves, the same for every member: a wave holds each stream at most once (a stream's
   // later frame waits for the next wave, so every filter still steps its frames in order).
   // A scorer's wave_ == wave_id: it has a frame in the current wave. Ids are unique across
@@ -566,18 +608,22 @@ void StreamBatch::Run(ForkJoinPool* pool) {
   // This thread's buffers by name: inside the task, on a worker, the names would be the
   // worker's own thread_locals.
   double* const ll = entry_ll.data();
+  double* const gain = entry_gain.data();
   const std::vector<size_t>& waves = wave_end;
-  const auto member_task = [this, &order, ll, &waves](int k) { StepMember(order[static_cast<size_t>(k)], ll, waves); };
+  const auto member_task = [this, &order, ll, gain, &waves](int k) {
+    StepMember(order[static_cast<size_t>(k)], ll, gain, waves);
+  };
   if (pool && entries_.size() >= kParallelEntries) {
     pool->Run(static_cast<int>(order.size()), member_task);
   } else {
     for (size_t k = 0; k < order.size(); ++k) member_task(static_cast<int>(k));
   }
-  for (size_t e = 0; e < entries_.size(); ++e) entries_[e].scorer->Finalize(entries_[e].pending, entry_ll.data() + e * nm);
+  for (size_t e = 0; e < entries_.size(); ++e)
+    entries_[e].scorer->Finalize(entries_[e].pending, entry_ll.data() + e * nm, entry_gain.data() + e * nm);
   entries_.clear();
 }
 
-void StreamBatch::StepMember(size_t i, double* entry_ll, const std::vector<size_t>& wave_end) {
+void StreamBatch::StepMember(size_t i, double* entry_ll, double* entry_gain, const std::vector<size_t>& wave_end) {
   const Member& m = ensemble_->members()[i];
   const size_t nm = ensemble_->members().size();
   // A thread's buffers, kept across runs (an Eigen matrix reallocates at each new size,
@@ -611,6 +657,8 @@ void StreamBatch::StepMember(size_t i, double* entry_ll, const std::vector<size_
     if (m.pca.is_identity()) m.model->StepBatch(states.data(), selected, ll);
     else m.model->StepBatch(states.data(), projected, ll);
     for (size_t w = 0; w < wave.size(); ++w) entry_ll[wave[w] * nm + i] = std::isfinite(ll[w]) ? ll[w] : -1e300;
+    if (m.model->has_dynamics_gain())
+      for (size_t w = 0; w < wave.size(); ++w) entry_gain[wave[w] * nm + i] = m.model->LastGain(*states[w]);
   }
 }
 

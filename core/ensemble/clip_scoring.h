@@ -71,8 +71,20 @@ struct ClipScore {
   int pop_joint = -1;
   int pop_frame = -1;
   int pop_frames = 0;
+  // The dynamics test: each tested member's lowest dynamics gain on one frame
+  // (SequenceModel::LogLikelihoodAndGain: how much worse the frame is predicted from its
+  // past than from the model's poses alone), as a z-score of the member's on the
+  // calibration clips; the lowest of them z-scored against the calibration clips'
+  // (dynamics_z). A splice, a glitch or a pop sends the filter to states the next frame is
+  // not in; a new pose that follows from the last does not. dynamics_member names the
+  // member (limbs before the whole body), dynamics_frame the frame. Models with the test only.
+  std::vector<double> member_gain;  // per member: its lowest gain (+inf: off or no gain)
+  double dynamics_z = 0.0;
+  int dynamics_member = -1;
+  int dynamics_frame = -1;
   // What looks wrong, in one place: the statistic whose z decided the verdict's score
-  // ("sequence", "window", "tempo", "coordination", "smoothness", "dip", "splice", "pop"), the
+  // ("sequence", "window", "tempo", "coordination", "smoothness", "dip", "splice", "pop",
+  // "dynamics"), the
   // joint or limb it names (a member's name, or a canonical joint's) and the frame (30 Hz;
   // -1 for tempo and smoothness, whole-clip statistics). Members that read a joint or a
   // limb are named before full-body ones: "all" says nothing a user can act on. A model
@@ -146,7 +158,11 @@ class WindowScoreMinimum {
 class WindowMinima {
  public:
   WindowMinima(int window, size_t members)
-      : window_(window), frame_(window), members_(members, WindowScoreMinimum(window)) {}
+      : window_(window),
+        frame_(window),
+        members_(members, WindowScoreMinimum(window)),
+        lowest_gain_(members, std::numeric_limits<double>::infinity()),
+        gain_frame_(members, -1) {}
   // Whether frame t counts (CountsTowardWindowScore): asked once a frame, for every member.
   bool Counts(int t, int piece_start) const { return CountsTowardWindowScore(t, piece_start, window_); }
   void AddFrame(int t, bool counts, double frame_score) { frame_.Add(t, counts, frame_score); }
@@ -154,11 +170,21 @@ class WindowMinima {
   double window_score() const { return frame_.Get(); }
   const WindowScoreMinimum& member(size_t i) const { return members_[i]; }
   size_t members() const { return members_.size(); }
+  // The dynamics test's minima: member i's lowest gain over frames past its piece's
+  // start-up (GainCounts: a filter that restarted has no past to predict from) and where.
+  static bool GainCounts(int t, int piece_start) { return t >= piece_start + kStartupFrames; }
+  void AddGain(size_t i, int t, bool counts, double gain) {
+    if (counts && std::isfinite(gain) && gain < lowest_gain_[i]) lowest_gain_[i] = gain, gain_frame_[i] = t;
+  }
+  double lowest_gain(size_t i) const { return lowest_gain_[i]; }
+  int gain_frame(size_t i) const { return gain_frame_[i]; }
 
  private:
   int window_;
   WindowScoreMinimum frame_;
   std::vector<WindowScoreMinimum> members_;
+  std::vector<double> lowest_gain_;
+  std::vector<int> gain_frame_;
 };
 
 // How a clip's rig reaches `ensemble`'s features: retargeted onto the canonical body
@@ -310,10 +336,10 @@ class StreamScorer {
   Status Resampled(const CanonicalFrame& f, std::vector<FrameResult>* ready, StreamBatch* batch);
   Status ScoreFrame(const CanonicalFrame* prev, const CanonicalFrame& cur, const CanonicalFrame* next,
                     std::vector<FrameResult>* ready, StreamBatch* batch);
-  // Member i's log-likelihood of a pending frame (its filter advances).
-  double StepMember(size_t i, const Pending& p);
-  // Appends the frame's result from its members' log-likelihoods.
-  void Finalize(const Pending& p, const double* member_ll);
+  // Member i's log-likelihood of a pending frame (its filter advances) and its dynamics gain.
+  double StepMember(size_t i, const Pending& p, double* gain);
+  // Appends the frame's result from its members' log-likelihoods and dynamics gains.
+  void Finalize(const Pending& p, const double* member_ll, const double* member_gain);
 
   std::shared_ptr<const Ensemble> ensemble_;
   double input_rate_;
@@ -340,7 +366,7 @@ class StreamScorer {
   WindowMinima windows_{1, 0};  // set to the ensemble's largest window and its members
   // Scratch, sized once.
   std::vector<Eigen::VectorXd> selected_, projected_;
-  std::vector<double> member_ll_;
+  std::vector<double> member_ll_, member_gain_;
 };
 
 // Frames of many streams over one ensemble, scored together member by member: each
@@ -375,8 +401,8 @@ class StreamBatch {
     StreamScorer::Pending pending;
   };
   // Member i's steps over every wave (wave_end: each wave's end in entries_), into its
-  // column of entry_ll (entries x members).
-  void StepMember(size_t i, double* entry_ll, const std::vector<size_t>& wave_end);
+  // column of entry_ll and entry_gain (entries x members).
+  void StepMember(size_t i, double* entry_ll, double* entry_gain, const std::vector<size_t>& wave_end);
 
   std::shared_ptr<const Ensemble> ensemble_;
   std::vector<Entry> entries_;

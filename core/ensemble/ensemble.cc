@@ -33,7 +33,8 @@ Result<SequenceScore> ScoreFeatures(const Ensemble& ensemble, const FeatureSeque
   if (features.num_frames <= 0) return InvalidArgument("no frames to score");
   out.members.resize(members.size());
   out.frame_log_likelihood = Eigen::MatrixXd::Zero(features.num_frames, static_cast<Eigen::Index>(members.size()));
-  Eigen::VectorXd per_frame;
+  out.frame_gain = Eigen::MatrixXd::Zero(features.num_frames, static_cast<Eigen::Index>(members.size()));
+  Eigen::VectorXd per_frame, gain;
   for (size_t i = 0; i < members.size(); ++i) {
     const Member& m = members[i];
     MemberScore& ms = out.members[i];
@@ -44,7 +45,12 @@ Result<SequenceScore> ScoreFeatures(const Ensemble& ensemble, const FeatureSeque
     if (cancel && cancel()) return Cancelled("scoring cancelled");
     for (const FeaturePiece& piece : features.pieces) {
       const Eigen::MatrixXd x = m.pca.Project(SelectColumns(piece.data, m.columns));
-      ms.log_likelihood += m.model->LogLikelihood(x, &per_frame);
+      if (m.model->has_dynamics_gain()) {
+        ms.log_likelihood += m.model->LogLikelihoodAndGain(x, &per_frame, &gain);
+        out.frame_gain.col(static_cast<Eigen::Index>(i)).segment(piece.start_frame, gain.size()) = gain;
+      } else {
+        ms.log_likelihood += m.model->LogLikelihood(x, &per_frame);
+      }
       out.frame_log_likelihood.col(static_cast<Eigen::Index>(i)).segment(piece.start_frame, per_frame.size()) =
           per_frame;
     }

@@ -66,6 +66,14 @@ struct Calibration {
   double burst_mean = 0.0, burst_stddev = 1.0;
   // The pop test (ClipScore::pop_z). Empty: off (files before it).
   PopModel pop;
+  // The dynamics test (ClipScore::dynamics_z): the members it reads (HMMs of a limb or the
+  // whole body), each one's lowest dynamics gain over the calibration clips, trimmed mean
+  // and spread (parallel to dynamics_members), then the clip statistic's (the lowest member
+  // z). Empty: no dynamics test (files before it).
+  std::vector<int> dynamics_members;
+  std::vector<double> dynamics_mean, dynamics_stddev;
+  double dynamics_clip_mean = 0.0, dynamics_clip_stddev = 1.0;
+  bool dynamics() const { return !dynamics_members.empty(); }
 };
 
 struct EnsembleInfo {
@@ -115,6 +123,9 @@ struct SequenceScore {
   std::vector<MemberScore> members;  // one per member (inactive: normalized = +inf)
   // Per-frame log p(x_t | past) for each member: frames x members (inactive: 0).
   Eigen::MatrixXd frame_log_likelihood;
+  // Per-frame dynamics gain (SequenceModel::LogLikelihoodAndGain) of each member that has
+  // one: frames x members (others: 0).
+  Eigen::MatrixXd frame_gain;
 };
 
 // Optional cooperative cancellation (a call its client cancelled, a deadline passed):

@@ -1,5 +1,6 @@
 #include "core/models/hmm.h"
 
+#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -47,6 +48,21 @@ HmmModel::HmmModel(HmmParams p) : p_(std::move(p)) {
   initial_f_.head(k) = p_.initial.cast<float>();
   transition_f_ = p_.transition.cast<float>();
   BuildSparseTransition();
+  // The stationary distribution: pi (A - I) = 0 with sum(pi) = 1, one LU (the trainer's
+  // floored transitions make the chain ergodic, so it is unique); rounding's negatives to 0.
+  {
+    Eigen::MatrixXd m = p_.transition.transpose() - Eigen::MatrixXd::Identity(k, k);
+    m.row(k - 1).setOnes();
+    Eigen::VectorXd rhs = Eigen::VectorXd::Zero(k);
+    rhs[k - 1] = 1.0;
+    stationary_ = m.partialPivLu().solve(rhs).cwiseMax(0.0);
+    const double total = stationary_.sum();
+    if (std::isfinite(total) && total > 0) stationary_ /= total;
+    else stationary_ = Eigen::VectorXd::Constant(k, 1.0 / static_cast<double>(k));
+    stationary_f_ = Eigen::VectorXf::Zero(padded);
+    stationary_f_.head(k) = stationary_.cast<float>();
+    log_stationary_ = stationary_.array().max(1e-300).log();
+  }
   // log N(x; mu_k, diag var_k) = const_k + lin_k . x + quad_k . x^2
   const Eigen::MatrixXd quad = -0.5 * inv_var;
   const Eigen::MatrixXd lin = p_.means.cwiseProduct(inv_var);
@@ -334,9 +350,21 @@ double HmmModel::Forward(const Eigen::MatrixXd& log_b, Eigen::MatrixXd* alpha, E
   return total;
 }
 
+double HmmModel::RelativeStationaryLog(const float* b, double m, const Eigen::Ref<const Eigen::VectorXd>& log_b) const {
+  const double dot = Eigen::Map<const Eigen::VectorXf>(b, stationary_f_.size()).dot(stationary_f_);
+  if (UsableNormalizer(dot)) return std::log(dot);
+  return LogSumExp(log_b + log_stationary_) - m;
+}
+
 double HmmModel::LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::VectorXd* per_frame) const {
+  return LogLikelihoodAndGain(x, per_frame, nullptr);
+}
+
+double HmmModel::LogLikelihoodAndGain(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::VectorXd* per_frame,
+                                      Eigen::VectorXd* gain) const {
   const Eigen::Index k = p_.num_states(), t_len = x.rows(), padded = initial_f_.size();
   per_frame->resize(t_len);
+  if (gain) gain->resize(t_len);
   Eigen::VectorXf alpha(padded), next(padded), b = Eigen::VectorXf::Zero(padded);
   Eigen::VectorXd scratch(k), max_log_b;
   Eigen::MatrixXd log_b;
@@ -362,6 +390,7 @@ double HmmModel::LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen
       const double lc = std::isfinite(m) ? FilterRelative(prev, rel_b.col(i).data(), m, log_b.col(i), &next, &scratch)
                                          : ScoreStep(prev, log_b.col(i), &next, &b, &scratch);
       (*per_frame)[t0 + i] = lc;
+      if (gain) (*gain)[t0 + i] = std::isfinite(m) ? lc - m - RelativeStationaryLog(rel_b.col(i).data(), m, log_b.col(i)) : 0.0;
       total += lc;
       std::swap(alpha, next);
     }
@@ -374,6 +403,7 @@ struct HmmStream final : StreamState {
   // StepBatch's gather reads these two, together at the object's start.
   bool started = false;
   Eigen::VectorXf alpha;  // the filter, padded (the padding stays 0)
+  double gain = 0.0;      // the last frame's dynamics gain
   // What one stream's own step needs besides (Step, or StepBatch's fallback for a frame
   // whose emissions underflow), made on first use. A daemon's streams step in batches:
   // made up front, these ~1.5 KB would have spread the filters StepBatch gathers over
@@ -408,10 +438,14 @@ double HmmModel::Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd
   auto& w = s->Own(initial_f_.size(), p_.num_states(), dims());
   LogEmissionsRow(x, &w.terms, &w.log_b);
   const double lc = ScoreStep(s->started ? &s->alpha : nullptr, w.log_b, &w.next, &w.b, &w.scratch);
+  const double m = w.log_b.maxCoeff();
+  s->gain = std::isfinite(m) ? lc - m - RelativeStationaryLog(w.b.data(), m, w.log_b) : 0.0;
   std::swap(s->alpha, w.next);
   s->started = true;
   return lc;
 }
+
+double HmmModel::LastGain(const StreamState& state) const { return static_cast<const HmmStream&>(state).gain; }
 
 namespace {
 // One next state's sparse part of the transitions: the previous states `from[0..n)` with
@@ -584,10 +618,14 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
       if (std::isfinite(m) && c > 1e-30 && std::isfinite(c)) {
         s->alpha.head(k) = group.col(r - r0) * static_cast<float>(1.0 / c);
         ll[r] = std::log(c) + m;
+        // b's row is the stream's relative emissions (K, unpadded: the dot reads K).
+        const double dot = b.row(r).dot(stationary_f_.head(k).transpose());
+        s->gain = std::log(c) - (UsableNormalizer(dot) ? std::log(dot) : LogSumExp(log_b.row(r).transpose() + log_stationary_) - m);
       } else {  // underflow or an infinite emission: this stream alone, as Step runs it
         auto& own = s->Own(initial_f_.size(), k, d);
         own.log_b = log_b.row(r).transpose();
         ll[r] = ScoreStep(s->started ? &s->alpha : nullptr, own.log_b, &own.next, &own.b, &own.scratch);
+        s->gain = std::isfinite(m) ? ll[r] - m - RelativeStationaryLog(own.b.data(), m, own.log_b) : 0.0;
         std::swap(s->alpha, own.next);
       }
       s->started = true;

@@ -33,6 +33,13 @@ class HmmModel final : public SequenceModel {
   int dims() const override { return static_cast<int>(p_.means.cols()); }
   int64_t num_parameters() const override;
   double LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::VectorXd* per_frame) const override;
+  // The gain's pbar: the stationary distribution of the transitions (`stationary()`) over
+  // the states' Gaussians. Scoring adds one K-vector dot product a frame.
+  bool has_dynamics_gain() const override { return true; }
+  double LogLikelihoodAndGain(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::VectorXd* per_frame,
+                              Eigen::VectorXd* gain) const override;
+  double LastGain(const StreamState& state) const override;
+  const Eigen::VectorXd& stationary() const { return stationary_; }
   std::unique_ptr<StreamState> NewStream() const override;
   double Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd>& x) const override;
   // Emissions of every row in one product (as LogLikelihood computes them), the started
@@ -72,7 +79,13 @@ class HmmModel final : public SequenceModel {
   void BuildSparseTransition();
   // Scoring's transition product A^T alpha, dense or as a floor plus a sparse part.
   void Predict(const Eigen::VectorXf& alpha_prev, Eigen::VectorXf* out) const;
+  // log pbar(x) - m from the relative emissions b = exp(log_b - m) (padded, 0 past K):
+  // log(stationary . b), in log space where that underflows.
+  double RelativeStationaryLog(const float* b, double m, const Eigen::Ref<const Eigen::VectorXd>& log_b) const;
   HmmParams p_;
+  Eigen::VectorXd stationary_;      // K: pi = pi A, sums to 1
+  Eigen::VectorXf stationary_f_;    // padded (0 past K), for scoring
+  Eigen::VectorXd log_stationary_;  // for the log-space fallback
   Eigen::MatrixXf transition_t_f_;  // A^T in float, for scoring
   Eigen::MatrixXf transition_f_;    // A in float: a batch's product, streams as rows
   // Baum-Welch leaves most transitions at the trainer's floor (85% of a 60-state member's,

@@ -35,11 +35,29 @@ class SequenceModel {
   // `per_frame` (size T) as log p(x_t | x_1..t-1) so that the sum is the total. For SLDS
   // "p" is the best switching path's (approximate Viterbi) score. O(T * cost per frame).
   virtual double LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::VectorXd* per_frame) const = 0;
+  // The dynamics gain of each frame: log p(x_t | x_1..t-1) - log pbar(x_t), pbar the
+  // model's density of a frame without its past (an HMM's stationary mixture of its
+  // states): how much the past helped predict the frame. Natural motion is predicted by
+  // its past; at a splice or a glitch the past predicts states the frame is not in,
+  // though the frame itself may be a plausible pose. False (and `gain` untouched) for a
+  // family without one. Otherwise LogLikelihood's value and `per_frame`, and `gain` (T).
+  virtual bool has_dynamics_gain() const { return false; }
+  virtual double LogLikelihoodAndGain(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::VectorXd* per_frame,
+                                      Eigen::VectorXd* gain) const {
+    (void)gain;
+    return LogLikelihood(x, per_frame);
+  }
 
   // Streaming: a fresh state for one piece, then one call per frame returning the same
   // log p(x_t | x_1..t-1) that LogLikelihood writes. No allocation per Step.
   virtual std::unique_ptr<StreamState> NewStream() const = 0;
   virtual double Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd>& x) const = 0;
+  // The dynamics gain of the frame the state last stepped (Step or StepBatch); 0 for a
+  // family without one (has_dynamics_gain).
+  virtual double LastGain(const StreamState& state) const {
+    (void)state;
+    return 0.0;
+  }
   // Many streams, one frame each: ll[b] = Step(states[b], x.row(b)) for distinct states, to
   // rounding. The default loops Step; a family whose per-frame work is dense arithmetic
   // (HMM emissions) does it for all rows at once, reading its parameters once.

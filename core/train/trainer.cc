@@ -576,6 +576,55 @@ Result<v1::ModelBundle> RefitOnAllClips(TrainingData data, const TrainOptions& o
   return refit;
 }
 
+namespace {
+// The dynamics test reads the members whose model has a dynamics gain and whose group
+// spans joints: a limb or the whole body (or the single full-feature model). On
+// natmo-testset's Bandai-Namco set and the CMU test set (development: testset2 is held
+// out), those seven did better than all 26 members, and the one frame better than 3-,
+// 5- and 10-frame windows (docs/RESULTS.md, session 26).
+bool ReadsDynamics(const Member& m) {
+  return m.active && m.model && m.model->has_dynamics_gain() &&
+         (m.group_id < 0 || FeatureGroups()[m.group_id].kind == GroupKind::kLimb ||
+          FeatureGroups()[m.group_id].kind == GroupKind::kFullBody);
+}
+
+Status CalibrateDynamicsTest(const Ensemble& plain, const std::vector<std::vector<double>>& member_gains,
+                             v1::Calibration* cal) {
+  const auto& members = plain.members();
+  std::vector<int> tested;
+  for (size_t i = 0; i < members.size(); ++i) {
+    if (!ReadsDynamics(members[i])) continue;
+    std::vector<double> gains;
+    for (const auto& clip : member_gains)
+      if (i < clip.size() && std::isfinite(clip[i])) gains.push_back(clip[i]);
+    if (gains.size() < 2) continue;  // no clip to calibrate on
+    double sd = 0;
+    const double mean = TrimmedMeanStd(gains, 0.05, &sd);
+    // A tenth of a nat: calibration clips that all agree would make any dip a verdict.
+    cal->add_dynamics_member(static_cast<int>(i));
+    cal->add_dynamics_mean(mean);
+    cal->add_dynamics_stddev(std::max(sd, 0.1));
+    tested.push_back(static_cast<int>(i));
+  }
+  if (tested.empty()) return Status::Ok();
+  // The clip statistic, the lowest member z, on the scale of the other tests (as the dip test's).
+  std::vector<double> lowest;
+  for (const auto& clip : member_gains) {
+    double low = std::numeric_limits<double>::infinity();
+    for (size_t j = 0; j < tested.size(); ++j) {
+      const auto i = static_cast<size_t>(tested[j]);
+      if (i < clip.size() && std::isfinite(clip[i]))
+        low = std::min(low, (clip[i] - cal->dynamics_mean(static_cast<int>(j))) / cal->dynamics_stddev(static_cast<int>(j)));
+    }
+    if (std::isfinite(low)) lowest.push_back(low);
+  }
+  double sd = 1.0;
+  cal->set_dynamics_clip_mean(lowest.empty() ? 0.0 : TrimmedMeanStd(lowest, 0.05, &sd));
+  cal->set_dynamics_clip_stddev(lowest.empty() ? 1.0 : std::max(sd, 0.1));
+  return Status::Ok();
+}
+}  // namespace
+
 Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::ModelBundle* bundle) {
   // First fit the tempo model and calibrate natmo's extra scores on the training clips,
   // then set the threshold on the combined score they produce.
@@ -603,6 +652,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   std::vector<Burst> bursts;
   std::vector<Pop> pops;
   std::vector<std::vector<double>> member_dips;  // per clip, per member (+inf: member off)
+  std::vector<std::vector<double>> member_gains;  // per clip, per member: lowest dynamics gain (+inf: none)
   // Per calibration clip, each joint's worst window: the joints' spreads come from all
   // clips, then each clip's statistic from its own windows (no second pass).
   std::vector<CoordinationAccumulator::Worst> worst_windows;
@@ -616,6 +666,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
     const ClipScore summary = Summarize(*plain, std::move(s), clip.features.splits, {});
     windows.push_back(summary.window_score);
     member_dips.push_back(summary.member_dip);
+    member_gains.push_back(summary.member_gain);
     tempos.push_back(accumulated.tempo().Statistic());
     smoothness.push_back(accumulated.tempo().Smoothness());
     bursts.push_back(accumulated.burst().Get());
@@ -679,6 +730,7 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   double csd_dip = 1.0;
   cal->set_dip_clip_mean(lowest.empty() ? 0.0 : TrimmedMeanStd(lowest, 0.05, &csd_dip));
   cal->set_dip_clip_stddev(lowest.empty() ? 1.0 : std::max(csd_dip, 0.1));
+  NATMO_RETURN_IF_ERROR(CalibrateDynamicsTest(*plain, member_gains, cal));
   // A share of joints: a spread under 0.05 (one joint in 18 is 0.056) would make one more
   // joint over its level a verdict.
   std::vector<double> burst_statistics;

@@ -143,6 +143,7 @@ TEST_F(DipTest, FilesFromBeforeItScoreAsTheyDid) {
   old.mutable_calibration()->clear_dip_clip_stddev();
   old.mutable_calibration()->clear_burst_mean();  // the splice test came after, and needs the dip
   old.mutable_calibration()->clear_burst_stddev();
+  natmo::testing::ClearDynamicsCalibration(old.mutable_calibration());  // and the dynamics test
   auto e = BuildEnsemble(old, "old.natmo");
   ASSERT_TRUE(e.ok()) << e.status().ToString();
   EXPECT_FALSE((*e)->info().calibration.dip());

@@ -196,6 +196,7 @@ TEST_F(PopVerdictTest, FilesFromBeforeItScoreAsTheyDid) {
   old.mutable_calibration()->clear_pop_joint_stddev();
   old.mutable_calibration()->clear_pop_clip_mean();
   old.mutable_calibration()->clear_pop_clip_stddev();
+  natmo::testing::ClearDynamicsCalibration(old.mutable_calibration());  // newer than the pop test
   const auto e = Build(old);
   ASSERT_TRUE(e);
   EXPECT_TRUE(e->info().calibration.pop.empty());

@@ -22,17 +22,7 @@ using natmo::testing::CanonicalFramesOf;
 using natmo::testing::WithWhiteJitter;
 using natmo::testing::SyntheticWalk;
 
-class SpliceTest : public natmo::testing::WalkEnsembleSuite {
- protected:
-  // Two of the training walks (seeds 5 and 6, as WriteSyntheticClips wrote them), the first
-  // cut into the second at frame `at`: motion the model knows on both sides of the cut.
-  static std::vector<CanonicalFrame> Spliced(int at) {
-    auto a = Walk();
-    const auto b = CanonicalFramesOf(SyntheticWalk(6, 157));
-    std::copy(b.begin() + at, b.begin() + static_cast<std::ptrdiff_t>(a.size()), a.begin() + at);
-    return a;
-  }
-};
+class SpliceTest : public natmo::testing::WalkEnsembleSuite {};
 
 TEST_F(SpliceTest, ACutBetweenWalksFallsUnderTheThresholdAtTheCut) {
   const auto e = Build(*bundle_);
@@ -149,6 +139,7 @@ TEST_F(SpliceTest, FilesFromBeforeItScoreAsTheyDid) {
   v1::ModelBundle old = *bundle_;
   old.mutable_calibration()->clear_burst_mean();
   old.mutable_calibration()->clear_burst_stddev();
+  natmo::testing::ClearDynamicsCalibration(old.mutable_calibration());  // newer than the splice test
   const auto e = Build(old);
   ASSERT_TRUE(e);
   EXPECT_FALSE(e->info().calibration.burst);

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <memory>
 #include <string>
 #include <vector>
@@ -53,6 +54,14 @@ class WalkEnsembleSuite : public ::testing::Test {
   }
   // Training walk seed 5, as WriteSyntheticClips wrote it: motion the model knows.
   static std::vector<CanonicalFrame> Walk() { return CanonicalFramesOf(SyntheticWalk(5, 150)); }
+  // Two of the training walks (seeds 5 and 6), the first cut into the second at frame `at`:
+  // motion the model knows on both sides of the cut (the splice and dynamics tests).
+  static std::vector<CanonicalFrame> Spliced(int at) {
+    auto a = Walk();
+    const auto b = CanonicalFramesOf(SyntheticWalk(6, 157));
+    std::copy(b.begin() + at, b.begin() + static_cast<std::ptrdiff_t>(a.size()), a.begin() + at);
+    return a;
+  }
   static inline TempDir* dir_ = nullptr;
   static inline v1::ModelBundle* bundle_ = nullptr;
 };

@@ -171,6 +171,71 @@ TEST(HmmTest, SparseTransitionsScoreAsTheDenseDoubleRecursion) {
   }
 }
 
+// The dynamics gain is log p(x_t | past) - log sum_k pi_k N(x_t; k), pi the stationary
+// distribution (pi A = pi), computed here from scratch in double: offline, one stream
+// stepping (Step) and batches of streams (StepBatch, 60 states: dense; 180: sparse) all
+// give it, on sampled sequences and on a frame far from every state (the log-space path).
+TEST(HmmTest, DynamicsGainIsThePredictionOverTheStationaryMixture) {
+  for (const int k : {3, 60, 180}) {
+    const HmmParams p = k == 3 ? TinyHmm() : FlooredHmm(k, 6, 5);
+    const HmmModel model(p);
+    ASSERT_TRUE(model.has_dynamics_gain());
+    const Eigen::VectorXd& pi = model.stationary();
+    EXPECT_NEAR(pi.sum(), 1.0, 1e-12);
+    EXPECT_LT((pi.transpose() * p.transition - pi.transpose()).cwiseAbs().maxCoeff(), 1e-12) << k;
+    Sequences seqs = SampleHmm(p, 4, 40, 3);
+    seqs[2].row(25).setConstant(60.0);  // far from every state: float underflows
+    std::vector<std::unique_ptr<StreamState>> one, many;
+    for (size_t s = 0; s < seqs.size(); ++s) one.push_back(model.NewStream()), many.push_back(model.NewStream());
+    std::vector<Eigen::VectorXd> offline(seqs.size());
+    for (size_t s = 0; s < seqs.size(); ++s) {
+      Eigen::VectorXd per_frame, plain;
+      const double total = model.LogLikelihoodAndGain(seqs[s], &per_frame, &offline[s]);
+      EXPECT_DOUBLE_EQ(total, model.LogLikelihood(seqs[s], &plain)) << "the gain changes no log-likelihood";
+      ASSERT_EQ(offline[s].size(), seqs[s].rows());
+      Eigen::MatrixXd log_b, alpha;
+      Eigen::VectorXd log_c;
+      model.LogEmissions(seqs[s], &log_b);
+      model.Forward(log_b, &alpha, &log_c);
+      for (Eigen::Index t = 0; t < log_c.size(); ++t) {
+        Eigen::VectorXd terms = log_b.col(t) + pi.array().log().matrix();
+        const double mx = terms.maxCoeff();
+        const double want = log_c[t] - (mx + std::log((terms.array() - mx).exp().sum()));
+        const double tol = 1e-4 * std::max(1.0, std::abs(want));
+        EXPECT_NEAR(offline[s][t], want, tol) << k << " states, sequence " << s << " frame " << t;
+        EXPECT_NEAR(model.Step(one[s].get(), seqs[s].row(t).transpose()), log_c[t], 1e-4 * std::max(1.0, std::abs(log_c[t])));
+        EXPECT_NEAR(model.LastGain(*one[s]), want, tol) << k << " states, streamed, sequence " << s << " frame " << t;
+      }
+    }
+    for (Eigen::Index t = 0; t < 40; ++t) {
+      std::vector<StreamState*> in;
+      Eigen::MatrixXd x(static_cast<Eigen::Index>(seqs.size()), p.means.cols());
+      for (size_t s = 0; s < seqs.size(); ++s) in.push_back(many[s].get()), x.row(static_cast<Eigen::Index>(s)) = seqs[s].row(t);
+      std::vector<double> ll(in.size());
+      model.StepBatch(in.data(), x, ll.data());
+      for (size_t s = 0; s < seqs.size(); ++s)
+        EXPECT_NEAR(model.LastGain(*many[s]), offline[s][t], 1e-4 * std::max(1.0, std::abs(offline[s][t])))
+            << k << " states, batched, sequence " << s << " frame " << t;
+    }
+  }
+  // A splice: the second half of a sequence from another state's neighbourhood, which the
+  // first half's last state rarely reaches; the gain falls at the splice, and only there.
+  HmmParams p = TinyHmm();
+  p.transition << 0.98, 0.019, 0.001, 0.001, 0.98, 0.019, 0.019, 0.001, 0.98;
+  const HmmModel model(p);
+  Eigen::MatrixXd x(40, 2);
+  for (int t = 0; t < 40; ++t) x.row(t) = t < 20 ? p.means.row(0) : p.means.row(2);  // state 0 -> 2: 0.001
+  Eigen::VectorXd per_frame, gain;
+  model.LogLikelihoodAndGain(x, &per_frame, &gain);
+  Eigen::Index lowest;
+  gain.tail(38).minCoeff(&lowest);
+  EXPECT_EQ(lowest + 2, 20) << "the lowest gain past the start is the spliced frame";
+  EXPECT_LT(gain[20], -3.0);
+  EXPECT_GT(gain[30], 0.0) << "the past predicts a frame like the one before";
+  // Families without a gain say so.
+  EXPECT_FALSE(NaiveBayesModel(NaiveBayesParams{}).has_dynamics_gain());
+}
+
 // Matches fitted states to true ones by nearest mean.
 std::vector<int> MatchStates(const Eigen::MatrixXd& truth, const Eigen::MatrixXd& fitted) {
   std::vector<int> m(truth.rows());

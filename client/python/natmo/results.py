@@ -83,6 +83,9 @@ class ScoreResult:
     pop_z: float
     pop_joint: str
     pop_frame: int
+    dynamics_z: float
+    dynamics_member: str
+    dynamics_frame: int
     decided_by: str
     place: str
     place_frame: int
@@ -180,6 +183,7 @@ def score_result(r: pb.ScoreSequenceResponse) -> ScoreResult:
         smoothness_z=r.smoothness_z, dip_z=r.dip_z, dip_member=r.dip_member, dip_frame=r.dip_frame,
         burst_z=r.burst_z, splice_z=r.splice_z, burst_joint=r.burst_joint, burst_frame=r.burst_frame,
         pop=r.pop, pop_z=r.pop_z, pop_joint=r.pop_joint, pop_frame=r.pop_frame,
+        dynamics_z=r.dynamics_z, dynamics_member=r.dynamics_member, dynamics_frame=r.dynamics_frame,
         decided_by=r.decided_by, place=r.place, place_frame=r.place_frame, raw=r)
 
 

@@ -60,6 +60,8 @@
                      fmt(R.burst_frame / 30) + ' s)' : '') +
     (R.pop_joint ? ', pop z ' + fmt(R.pop_z) + ' (' + fmt(R.pop) + ' deg, ' + R.pop_joint + ' at ' +
                    fmt(R.pop_frame / 30) + ' s)' : '') +
+    (R.dynamics_member ? ', dynamics z ' + fmt(R.dynamics_z) + ' (' + R.dynamics_member + ' at ' +
+                         fmt(R.dynamics_frame / 30) + ' s)' : '') +
     ', coordination z ' + fmt(R.coordination_z) +
     (R.coordination_joint ? ' (' + R.coordination_joint + ' from ' + fmt(R.coordination_frame / 30) + ' s)' : '') +
     '; worst member ' + R.worst_member + '; ' + T + ' frames at ' + D.fps + ' Hz';
