@@ -81,14 +81,16 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
   }
   for (int t = 0; t < static_cast<int>(t_len); ++t) minima.AddFrame(t, counts[t], out.frame_score[t]);
   // Every member's lowest gain (the trainer calibrates the test from them), not only the tested ones'.
-  if (sequence.frame_gain.rows() == t_len)
+  if (sequence.frame_gain.rows() == t_len) {
+    std::vector<char> gain_counts(t_len);
+    for (Eigen::Index t = 0; t < t_len; ++t)
+      gain_counts[t] = WindowMinima::GainCounts(static_cast<int>(t), PieceStart(splits, static_cast<int>(t)));
     for (Eigen::Index i = 0; i < nm; ++i) {
       if (!members[i].active || !members[i].model || !members[i].model->has_dynamics_gain()) continue;
       for (Eigen::Index t = 0; t < t_len; ++t)
-        minima.AddGain(static_cast<size_t>(i), static_cast<int>(t),
-                       WindowMinima::GainCounts(static_cast<int>(t), PieceStart(splits, static_cast<int>(t))),
-                       sequence.frame_gain(t, i));
+        minima.AddGain(static_cast<size_t>(i), static_cast<int>(t), gain_counts[t], sequence.frame_gain(t, i));
     }
+  }
   ClipScore totals = SummarizeTotals(ensemble, std::move(sequence), std::move(splits), stats, minima);
   totals.windowed = std::move(out.windowed);
   totals.frame_score = std::move(out.frame_score);

@@ -369,6 +369,7 @@ double HmmModel::LogLikelihoodAndGain(const Eigen::Ref<const Eigen::MatrixXd>& x
   Eigen::VectorXd scratch(k), max_log_b;
   Eigen::MatrixXd log_b;
   Eigen::MatrixXf rel_b;
+  Eigen::VectorXf stationary_dots;
   // Emissions by GEMM in blocks of frames (bounded scratch for long clips), and their
   // relative values exp(log_b - max) for the whole block in one vectorized pass (per
   // frame on a short vector, that work cost as much as a 60-state member's transitions).
@@ -384,13 +385,18 @@ double HmmModel::LogLikelihoodAndGain(const Eigen::Ref<const Eigen::MatrixXd>& x
     rel_b.bottomRows(padded - k).setZero();  // defined values for exp to read
     ClampedExp(rel_b.data(), rel_b.data(), rel_b.size());
     rel_b.bottomRows(padded - k).setZero();  // the padding states: probability 0
+    // The gains' stationary mixtures for the whole block in one product.
+    if (gain) stationary_dots.noalias() = rel_b.transpose() * stationary_f_;
     for (Eigen::Index i = 0; i < n; ++i) {
       const Eigen::VectorXf* prev = t0 + i == 0 ? nullptr : &alpha;
       const double m = max_log_b[i];
       const double lc = std::isfinite(m) ? FilterRelative(prev, rel_b.col(i).data(), m, log_b.col(i), &next, &scratch)
                                          : ScoreStep(prev, log_b.col(i), &next, &b, &scratch);
       (*per_frame)[t0 + i] = lc;
-      if (gain) (*gain)[t0 + i] = std::isfinite(m) ? lc - m - RelativeStationaryLog(rel_b.col(i).data(), m, log_b.col(i)) : 0.0;
+      if (gain)
+        (*gain)[t0 + i] = !std::isfinite(m)                     ? 0.0
+                          : UsableNormalizer(stationary_dots[i]) ? lc - m - std::log(stationary_dots[i])
+                                                                 : lc - LogSumExp(log_b.col(i) + log_stationary_);
       total += lc;
       std::swap(alpha, next);
     }
@@ -524,7 +530,7 @@ void Transpose(const float* src, Eigen::Index src_stride, float* dst, Eigen::Ind
 // allocates nothing once they fit (Eigen matrices would reallocate at every new size).
 struct BatchScratch {
   ScratchVector<double> x2, log_b, max_log_b;
-  ScratchVector<float> prev, next, b, floor_mass, group, sums;
+  ScratchVector<float> prev, next, b, floor_mass, group, sums, stationary_dots;
 };
 }  // namespace
 
@@ -607,6 +613,10 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
   // Each stream's normalizer, then its filter back as a column of a group of 8.
   Eigen::Map<Eigen::VectorXf> sums(GrowTo(&w.sums, static_cast<size_t>(batch)), batch);
   sums = next.rowwise().sum();
+  // The dynamics gains' stationary mixtures, all streams in one product (a row of b at a
+  // time strides across the batch).
+  Eigen::Map<Eigen::VectorXf> stationary_dots(GrowTo(&w.stationary_dots, static_cast<size_t>(batch)), batch);
+  stationary_dots.noalias() = b * stationary_f_.head(k);
   for (Eigen::Index r0 = 0; r0 < batch; r0 += 8) {
     const Eigen::Index n = std::min<Eigen::Index>(8, batch - r0);
     // group = next_padded.middleRows(r0, 8)': all 8 rows of the padded product (rows past
@@ -618,8 +628,7 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
       if (std::isfinite(m) && c > 1e-30 && std::isfinite(c)) {
         s->alpha.head(k) = group.col(r - r0) * static_cast<float>(1.0 / c);
         ll[r] = std::log(c) + m;
-        // b's row is the stream's relative emissions (K, unpadded: the dot reads K).
-        const double dot = b.row(r).dot(stationary_f_.head(k).transpose());
+        const double dot = stationary_dots[r];
         s->gain = std::log(c) - (UsableNormalizer(dot) ? std::log(dot) : LogSumExp(log_b.row(r).transpose() + log_stationary_) - m);
       } else {  // underflow or an infinite emission: this stream alone, as Step runs it
         auto& own = s->Own(initial_f_.size(), k, d);
