@@ -580,8 +580,8 @@ namespace {
 // The dynamics test reads the members whose model has a dynamics gain and whose group
 // spans joints: a limb or the whole body (or the single full-feature model). On
 // natmo-testset's Bandai-Namco set and the CMU test set (development: testset2 is held
-// out), those seven did better than all 26 members, and the one frame better than 3-,
-// 5- and 10-frame windows (docs/RESULTS.md, session 26).
+// out), those seven did better than all 26 members or five of them, and one frame better
+// than three (windows of 5-20 frames were weaker still alone; docs/RESULTS.md, session 26).
 bool ReadsDynamics(const Member& m) {
   return m.active && m.model && m.model->has_dynamics_gain() &&
          (m.group_id < 0 || FeatureGroups()[m.group_id].kind == GroupKind::kLimb ||
