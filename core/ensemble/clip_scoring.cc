@@ -57,9 +57,12 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
   out.running_score.assign(t_len, std::numeric_limits<double>::infinity());
   Eigen::VectorXd prefix(t_len + 1);
   WindowMinima minima(LargestWindow(ensemble), members.size());
-  std::vector<char> counts(t_len);
-  for (Eigen::Index t = 0; t < t_len; ++t)
-    counts[t] = minima.Counts(static_cast<int>(t), PieceStart(splits, static_cast<int>(t)));
+  std::vector<char> counts(t_len), gain_counts(t_len);
+  for (Eigen::Index t = 0; t < t_len; ++t) {
+    const int piece_start = PieceStart(splits, static_cast<int>(t));
+    counts[t] = minima.Counts(static_cast<int>(t), piece_start);
+    gain_counts[t] = WindowMinima::GainCounts(static_cast<int>(t), piece_start);
+  }
   for (Eigen::Index i = 0; i < nm; ++i) {
     const Member& m = members[i];
     if (!m.active || !m.model) {
@@ -82,9 +85,6 @@ ClipScore Summarize(const Ensemble& ensemble, SequenceScore sequence, std::vecto
   for (int t = 0; t < static_cast<int>(t_len); ++t) minima.AddFrame(t, counts[t], out.frame_score[t]);
   // Every member's lowest gain (the trainer calibrates the test from them), not only the tested ones'.
   if (sequence.frame_gain.rows() == t_len) {
-    std::vector<char> gain_counts(t_len);
-    for (Eigen::Index t = 0; t < t_len; ++t)
-      gain_counts[t] = WindowMinima::GainCounts(static_cast<int>(t), PieceStart(splits, static_cast<int>(t)));
     for (Eigen::Index i = 0; i < nm; ++i) {
       if (!members[i].active || !members[i].model || !members[i].model->has_dynamics_gain()) continue;
       for (Eigen::Index t = 0; t < t_len; ++t)
@@ -104,6 +104,25 @@ namespace {
 // (nor is it the single full-feature model, group -1).
 bool ReadsAPlace(const Member& m) {
   return m.group_id >= 0 && FeatureGroups()[m.group_id].kind != GroupKind::kFullBody;
+}
+
+// The lowest of the members' z-scores (`z[i]`; +inf for a member off) and the member it
+// names: the lowest of those that read a joint or a limb (a full-body member reads every
+// joint), unless only full-body members scored; -1 when none did. The dip and dynamics tests.
+struct LowestMember {
+  double z = std::numeric_limits<double>::infinity();
+  int member = -1;
+};
+LowestMember LowestMemberZ(const std::vector<Member>& members, const std::vector<double>& z) {
+  LowestMember out;
+  double place_z = std::numeric_limits<double>::infinity();
+  int any_member = -1;
+  for (size_t i = 0; i < members.size() && i < z.size(); ++i) {
+    if (z[i] < out.z) out.z = z[i], any_member = static_cast<int>(i);
+    if (z[i] < place_z && ReadsAPlace(members[i])) place_z = z[i], out.member = static_cast<int>(i);
+  }
+  if (out.member < 0) out.member = any_member;
+  return out;
 }
 
 // ClipScore::decided_by, place and place_frame (the statistics' z-scores already set).
@@ -234,20 +253,13 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
       out.smoothness_z = (d > 0 && !rough_counts ? 0.0 : -std::abs(d)) / cal.smoothness_stddev;
     }
     if (cal.dip()) {
-      // The verdict takes the lowest z of all members; the place named is the lowest of the
-      // members that read a joint or a limb (a full-body member reads every joint), unless
-      // only full-body members scored.
-      out.dip_z = std::numeric_limits<double>::infinity();
-      double place_z = std::numeric_limits<double>::infinity();
-      int any_member = -1;
-      for (size_t i = 0; i < members.size() && i < cal.dip_mean.size(); ++i) {
-        const double z = (out.member_dip[i] - cal.dip_mean[i]) / cal.dip_stddev[i];
-        if (z < out.dip_z) out.dip_z = z, any_member = static_cast<int>(i);
-        if (z < place_z && ReadsAPlace(members[i])) place_z = z, out.dip_member = static_cast<int>(i);
-      }
-      if (out.dip_member < 0) out.dip_member = any_member;
+      // The verdict takes the lowest z of all members, the place the lowest of those that read one.
+      std::vector<double> z(std::min(members.size(), cal.dip_mean.size()));
+      for (size_t i = 0; i < z.size(); ++i) z[i] = (out.member_dip[i] - cal.dip_mean[i]) / cal.dip_stddev[i];
+      const LowestMember lowest = LowestMemberZ(members, z);
+      out.dip_member = lowest.member;
       if (out.dip_member >= 0) {
-        out.dip_z = (out.dip_z - cal.dip_clip_mean) / cal.dip_clip_stddev;
+        out.dip_z = (lowest.z - cal.dip_clip_mean) / cal.dip_clip_stddev;
         out.dip_frame = windows.member(static_cast<size_t>(out.dip_member)).frame();
       } else {
         out.dip_z = 0.0;  // every member off
@@ -275,39 +287,34 @@ ClipScore SummarizeTotals(const Ensemble& ensemble, SequenceScore sequence, std:
       }
     }
     if (cal.dynamics()) {
-      // As the dip test: the verdict takes the lowest member z, the place the lowest of the
-      // limbs' unless only the full-body member scored.
-      double lowest = std::numeric_limits<double>::infinity(), place_z = lowest;
-      int any_member = -1;
+      // As the dip test, over the tested members (a member off, or with no frame counted,
+      // has an infinite lowest gain).
+      std::vector<double> z(members.size(), std::numeric_limits<double>::infinity());
       for (size_t j = 0; j < cal.dynamics_members.size(); ++j) {
         const auto i = static_cast<size_t>(cal.dynamics_members[j]);
-        if (i >= members.size() || !std::isfinite(out.member_gain[i])) continue;  // off, or no frame counted
-        const double z = (out.member_gain[i] - cal.dynamics_mean[j]) / cal.dynamics_stddev[j];
-        if (z < lowest) lowest = z, any_member = static_cast<int>(i);
-        if (z < place_z && ReadsAPlace(members[i])) place_z = z, out.dynamics_member = static_cast<int>(i);
+        if (i < z.size()) z[i] = (out.member_gain[i] - cal.dynamics_mean[j]) / cal.dynamics_stddev[j];
       }
-      if (out.dynamics_member < 0) out.dynamics_member = any_member;
+      const LowestMember lowest = LowestMemberZ(members, z);
+      out.dynamics_member = lowest.member;
       if (out.dynamics_member >= 0) {
-        out.dynamics_z = (lowest - cal.dynamics_clip_mean) / cal.dynamics_clip_stddev;
+        out.dynamics_z = (lowest.z - cal.dynamics_clip_mean) / cal.dynamics_clip_stddev;
         out.dynamics_frame = windows.gain_frame(static_cast<size_t>(out.dynamics_member));
       }
     }
     out.score = std::min({out.score, out.window_z, out.tempo_z, out.coordination_z, out.smoothness_z, out.dip_z,
                           out.splice_z, out.pop_z, out.dynamics_z});
-    // A member that dips is localized like one whose sequence score is low.
-    if (out.dip_member >= 0 && out.dip_z < ensemble.info().threshold &&
-        std::find(out.flagged.begin(), out.flagged.end(), out.dip_member) == out.flagged.end())
-      out.flagged.push_back(out.dip_member);
-    if (out.dynamics_member >= 0 && out.dynamics_z < ensemble.info().threshold &&
-        std::find(out.flagged.begin(), out.flagged.end(), out.dynamics_member) == out.flagged.end())
-      out.flagged.push_back(out.dynamics_member);
+    const auto flag = [&](int i) {
+      if (std::find(out.flagged.begin(), out.flagged.end(), i) == out.flagged.end()) out.flagged.push_back(i);
+    };
+    // A member that dips, or whose frame its past does not predict, is localized like one
+    // whose sequence score is low.
+    if (out.dip_member >= 0 && out.dip_z < ensemble.info().threshold) flag(out.dip_member);
+    if (out.dynamics_member >= 0 && out.dynamics_z < ensemble.info().threshold) flag(out.dynamics_member);
     // A joint out of coordination, or the joint that bursts most in a splice, is localized
     // like a member: its joint group is flagged.
     const auto flag_joint = [&](int joint) {
       for (int i = 0; i < static_cast<int>(members.size()); ++i)
-        if (members[i].active && members[i].group_id == joint &&  // groups 0..17: the joints
-            std::find(out.flagged.begin(), out.flagged.end(), i) == out.flagged.end())
-          out.flagged.push_back(i);
+        if (members[i].active && members[i].group_id == joint) flag(i);  // groups 0..17: the joints
     };
     if (out.coordination_z < ensemble.info().threshold && out.coordination_joint >= 0) flag_joint(out.coordination_joint);
     if (out.splice_z < ensemble.info().threshold && out.burst_joint >= 0) flag_joint(out.burst_joint);
@@ -543,7 +550,8 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll, const dou
   const auto& members = ensemble_->members();
   const Eigen::Index nm = static_cast<Eigen::Index>(members.size());
   const int t = scored_;
-  const bool counts = windows_.Counts(t, PieceStart(splits_, t));
+  const int piece_start = PieceStart(splits_, t);
+  const bool counts = windows_.Counts(t, piece_start);
   // The trailing windows need the last ll_rows_ frames' log-likelihoods, nothing older.
   const auto slot = [&](int frame) { return recent_ll_.data() + static_cast<size_t>(frame % ll_rows_) * members.size(); };
   double* const ll_t = slot(t);
@@ -574,7 +582,7 @@ void StreamScorer::Finalize(const Pending& p, const double* member_ll, const dou
     r.running_score = std::min(r.running_score, Normalize(m.norm, cumulative_[i], t + 1));
   }
   windows_.AddFrame(t, counts, r.score);
-  const bool gain_counts = WindowMinima::GainCounts(t, PieceStart(splits_, t));
+  const bool gain_counts = WindowMinima::GainCounts(t, piece_start);
   for (Eigen::Index i = 0; i < nm; ++i)
     if (states_[i] && members[i].model->has_dynamics_gain()) windows_.AddGain(static_cast<size_t>(i), t, gain_counts, member_gain[i]);
   ++scored_;

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <numeric>
 #include <set>
 #include <thread>
 
@@ -588,40 +589,63 @@ bool ReadsDynamics(const Member& m) {
           FeatureGroups()[m.group_id].kind == GroupKind::kFullBody);
 }
 
-Status CalibrateDynamicsTest(const Ensemble& plain, const std::vector<std::vector<double>>& member_gains,
-                             v1::Calibration* cal) {
-  const auto& members = plain.members();
-  std::vector<int> tested;
-  for (size_t i = 0; i < members.size(); ++i) {
-    if (!ReadsDynamics(members[i])) continue;
-    std::vector<double> gains;
-    for (const auto& clip : member_gains)
-      if (i < clip.size() && std::isfinite(clip[i])) gains.push_back(clip[i]);
-    if (gains.size() < 2) continue;  // no clip to calibrate on
-    double sd = 0;
-    const double mean = TrimmedMeanStd(gains, 0.05, &sd);
-    // A tenth of a nat: calibration clips that all agree would make any dip a verdict.
-    cal->add_dynamics_member(static_cast<int>(i));
-    cal->add_dynamics_mean(mean);
-    cal->add_dynamics_stddev(std::max(sd, 0.1));
-    tested.push_back(static_cast<int>(i));
+// The dip and dynamics tests' two-level scale, from each calibration clip's value per member
+// (`per_clip[k][i]`; not finite: the member off or without one): for each member in
+// `which`, the trimmed mean and spread (floored at 0.1) of its finite values, none with
+// fewer than `min_values`; then the clip statistic's, each clip's lowest member z over the
+// members with a scale (the lowest of 26 z-scores sits near -2 on a natural clip, not 0),
+// clips with none left out. A spread under a tenth, from a handful of calibration clips
+// that agree, would make any clip's dip a verdict.
+struct MemberScale {
+  size_t member;
+  double mean, stddev;
+};
+struct TwoLevelScale {
+  std::vector<MemberScale> members;
+  double clip_mean = 0.0, clip_stddev = 1.0;
+};
+TwoLevelScale ScaleMemberStatistic(const std::vector<std::vector<double>>& per_clip, const std::vector<size_t>& which,
+                                   size_t min_values) {
+  constexpr double kMinSpread = 0.1;
+  TwoLevelScale out;
+  for (const size_t i : which) {
+    std::vector<double> values;
+    for (const auto& clip : per_clip)
+      if (i < clip.size() && std::isfinite(clip[i])) values.push_back(clip[i]);
+    if (values.empty() || values.size() < min_values) continue;
+    double sd = 1.0;
+    const double mean = TrimmedMeanStd(values, 0.05, &sd);
+    out.members.push_back({i, mean, std::max(sd, kMinSpread)});
   }
-  if (tested.empty()) return Status::Ok();
-  // The clip statistic, the lowest member z, on the scale of the other tests (as the dip test's).
   std::vector<double> lowest;
-  for (const auto& clip : member_gains) {
+  for (const auto& clip : per_clip) {
     double low = std::numeric_limits<double>::infinity();
-    for (size_t j = 0; j < tested.size(); ++j) {
-      const auto i = static_cast<size_t>(tested[j]);
-      if (i < clip.size() && std::isfinite(clip[i]))
-        low = std::min(low, (clip[i] - cal->dynamics_mean(static_cast<int>(j))) / cal->dynamics_stddev(static_cast<int>(j)));
-    }
+    for (const MemberScale& m : out.members)
+      if (m.member < clip.size() && std::isfinite(clip[m.member])) low = std::min(low, (clip[m.member] - m.mean) / m.stddev);
     if (std::isfinite(low)) lowest.push_back(low);
   }
   double sd = 1.0;
-  cal->set_dynamics_clip_mean(lowest.empty() ? 0.0 : TrimmedMeanStd(lowest, 0.05, &sd));
-  cal->set_dynamics_clip_stddev(lowest.empty() ? 1.0 : std::max(sd, 0.1));
-  return Status::Ok();
+  if (!lowest.empty()) {
+    out.clip_mean = TrimmedMeanStd(lowest, 0.05, &sd);
+    out.clip_stddev = std::max(sd, kMinSpread);
+  }
+  return out;
+}
+
+void CalibrateDynamicsTest(const Ensemble& plain, const std::vector<std::vector<double>>& member_gains,
+                           v1::Calibration* cal) {
+  std::vector<size_t> which;
+  for (size_t i = 0; i < plain.members().size(); ++i)
+    if (ReadsDynamics(plain.members()[i])) which.push_back(i);
+  const TwoLevelScale scale = ScaleMemberStatistic(member_gains, which, 2);
+  if (scale.members.empty()) return;
+  for (const MemberScale& m : scale.members) {
+    cal->add_dynamics_member(static_cast<int>(m.member));
+    cal->add_dynamics_mean(m.mean);
+    cal->add_dynamics_stddev(m.stddev);
+  }
+  cal->set_dynamics_clip_mean(scale.clip_mean);
+  cal->set_dynamics_clip_stddev(scale.clip_stddev);
 }
 }  // namespace
 
@@ -707,30 +731,17 @@ Status SetTrainingThreshold(const TrainingData& data, double quantile, v1::Model
   cal->set_tempo_stddev(std::max(tsd, 1e-6));
   cal->set_smoothness_mean(TrimmedMeanStd(smoothness, 0.05, &ssd));
   cal->set_smoothness_stddev(std::max(ssd, 1e-6));
-  // Dips are in units of a member's window spread: a spread under a tenth of that, from a
-  // handful of calibration clips, would make any clip's dip a verdict. A member no
-  // calibration clip scored (inactive) keeps a neutral entry; it never dips.
-  const size_t members = plain->members().size();
-  for (size_t i = 0; i < members; ++i) {
-    std::vector<double> d;
-    for (const auto& clip : member_dips)
-      if (std::isfinite(clip[i])) d.push_back(clip[i]);
-    double dsd = 1.0;
-    cal->add_dip_mean(d.empty() ? 0.0 : TrimmedMeanStd(d, 0.05, &dsd));
-    cal->add_dip_stddev(d.empty() ? 1.0 : std::max(dsd, 0.1));
-  }
-  // Then the clip statistic, the lowest member z, on the scale of the other tests: the
-  // lowest of 26 z-scores sits near -2 on a natural clip, not 0.
-  std::vector<double> lowest(calibration.size(), std::numeric_limits<double>::infinity());
-  for (size_t i = 0; i < members; ++i)
-    for (size_t k = 0; k < calibration.size(); ++k)
-      if (std::isfinite(member_dips[k][i]))
-        lowest[k] = std::min(lowest[k], (member_dips[k][i] - cal->dip_mean(static_cast<int>(i))) / cal->dip_stddev(static_cast<int>(i)));
-  lowest.erase(std::remove_if(lowest.begin(), lowest.end(), [](double v) { return !std::isfinite(v); }), lowest.end());
-  double csd_dip = 1.0;
-  cal->set_dip_clip_mean(lowest.empty() ? 0.0 : TrimmedMeanStd(lowest, 0.05, &csd_dip));
-  cal->set_dip_clip_stddev(lowest.empty() ? 1.0 : std::max(csd_dip, 0.1));
-  NATMO_RETURN_IF_ERROR(CalibrateDynamicsTest(*plain, member_gains, cal));
+  // Dips are in units of a member's window spread. A member no calibration clip scored
+  // (inactive) keeps a neutral entry; it never dips.
+  std::vector<size_t> every_member(plain->members().size());
+  std::iota(every_member.begin(), every_member.end(), size_t{0});
+  const TwoLevelScale dip = ScaleMemberStatistic(member_dips, every_member, 1);
+  std::vector<double> dip_mean(every_member.size(), 0.0), dip_stddev(every_member.size(), 1.0);
+  for (const MemberScale& m : dip.members) dip_mean[m.member] = m.mean, dip_stddev[m.member] = m.stddev;
+  for (size_t i = 0; i < every_member.size(); ++i) cal->add_dip_mean(dip_mean[i]), cal->add_dip_stddev(dip_stddev[i]);
+  cal->set_dip_clip_mean(dip.clip_mean);
+  cal->set_dip_clip_stddev(dip.clip_stddev);
+  CalibrateDynamicsTest(*plain, member_gains, cal);
   // A share of joints: a spread under 0.05 (one joint in 18 is 0.056) would make one more
   // joint over its level a verdict.
   std::vector<double> burst_statistics;
