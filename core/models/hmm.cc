@@ -249,10 +249,11 @@ void HmmModel::LogEmissionsRow(const Eigen::Ref<const Eigen::VectorXd>& x, Eigen
 }
 
 double HmmModel::ScoreStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
-                           Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch) const {
+                           Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch, double* gain) const {
   const double m = log_b.maxCoeff();
   if (!std::isfinite(m)) {
     *alpha = alpha_prev ? *alpha_prev : initial_f_;
+    if (gain) *gain = 0.0;
     return -std::numeric_limits<double>::infinity();
   }
   // Relative emissions in (0, 1]: float's exp (8 lanes) is as exact as the float recursion.
@@ -263,7 +264,9 @@ double HmmModel::ScoreStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<c
   b->head(k) = (log_b.array() - m).cast<float>();
   ClampedExp(b->data(), b->data(), b->size());
   b->tail(b->size() - k).setZero();
-  return FilterRelative(alpha_prev, b->data(), m, log_b, alpha, scratch);
+  const double lc = FilterRelative(alpha_prev, b->data(), m, log_b, alpha, scratch);
+  if (gain) *gain = GainOf(lc, m, b->dot(stationary_f_), log_b);
+  return lc;
 }
 
 double HmmModel::FilterRelative(const Eigen::VectorXf* alpha_prev, const float* b, double m,
@@ -350,10 +353,9 @@ double HmmModel::Forward(const Eigen::MatrixXd& log_b, Eigen::MatrixXd* alpha, E
   return total;
 }
 
-double HmmModel::RelativeStationaryLog(const float* b, double m, const Eigen::Ref<const Eigen::VectorXd>& log_b) const {
-  const double dot = Eigen::Map<const Eigen::VectorXf>(b, stationary_f_.size()).dot(stationary_f_);
-  if (UsableNormalizer(dot)) return std::log(dot);
-  return LogSumExp(log_b + log_stationary_) - m;
+double HmmModel::GainOf(double ll, double m, double stationary_dot, const Eigen::Ref<const Eigen::VectorXd>& log_b) const {
+  if (!std::isfinite(m)) return 0.0;
+  return ll - m - (UsableNormalizer(stationary_dot) ? std::log(stationary_dot) : LogSumExp(log_b + log_stationary_) - m);
 }
 
 double HmmModel::LogLikelihood(const Eigen::Ref<const Eigen::MatrixXd>& x, Eigen::VectorXd* per_frame) const {
@@ -393,10 +395,7 @@ double HmmModel::LogLikelihoodAndGain(const Eigen::Ref<const Eigen::MatrixXd>& x
       const double lc = std::isfinite(m) ? FilterRelative(prev, rel_b.col(i).data(), m, log_b.col(i), &next, &scratch)
                                          : ScoreStep(prev, log_b.col(i), &next, &b, &scratch);
       (*per_frame)[t0 + i] = lc;
-      if (gain)
-        (*gain)[t0 + i] = !std::isfinite(m)                     ? 0.0
-                          : UsableNormalizer(stationary_dots[i]) ? lc - m - std::log(stationary_dots[i])
-                                                                 : lc - LogSumExp(log_b.col(i) + log_stationary_);
+      if (gain) (*gain)[t0 + i] = GainOf(lc, m, stationary_dots[i], log_b.col(i));
       total += lc;
       std::swap(alpha, next);
     }
@@ -443,9 +442,7 @@ double HmmModel::Step(StreamState* state, const Eigen::Ref<const Eigen::VectorXd
   auto* s = static_cast<HmmStream*>(state);
   auto& w = s->Own(initial_f_.size(), p_.num_states(), dims());
   LogEmissionsRow(x, &w.terms, &w.log_b);
-  const double lc = ScoreStep(s->started ? &s->alpha : nullptr, w.log_b, &w.next, &w.b, &w.scratch);
-  const double m = w.log_b.maxCoeff();
-  s->gain = std::isfinite(m) ? lc - m - RelativeStationaryLog(w.b.data(), m, w.log_b) : 0.0;
+  const double lc = ScoreStep(s->started ? &s->alpha : nullptr, w.log_b, &w.next, &w.b, &w.scratch, &s->gain);
   std::swap(s->alpha, w.next);
   s->started = true;
   return lc;
@@ -628,13 +625,11 @@ void HmmModel::StepBatch(StreamState* const* states, const Eigen::Ref<const Eige
       if (std::isfinite(m) && c > 1e-30 && std::isfinite(c)) {
         s->alpha.head(k) = group.col(r - r0) * static_cast<float>(1.0 / c);
         ll[r] = std::log(c) + m;
-        const double dot = stationary_dots[r];
-        s->gain = std::log(c) - (UsableNormalizer(dot) ? std::log(dot) : LogSumExp(log_b.row(r).transpose() + log_stationary_) - m);
+        s->gain = GainOf(ll[r], m, stationary_dots[r], log_b.row(r).transpose());
       } else {  // underflow or an infinite emission: this stream alone, as Step runs it
         auto& own = s->Own(initial_f_.size(), k, d);
         own.log_b = log_b.row(r).transpose();
-        ll[r] = ScoreStep(s->started ? &s->alpha : nullptr, own.log_b, &own.next, &own.b, &own.scratch);
-        s->gain = std::isfinite(m) ? ll[r] - m - RelativeStationaryLog(own.b.data(), m, own.log_b) : 0.0;
+        ll[r] = ScoreStep(s->started ? &s->alpha : nullptr, own.log_b, &own.next, &own.b, &own.scratch, &s->gain);
         std::swap(s->alpha, own.next);
       }
       s->started = true;

@@ -60,9 +60,10 @@ class HmmModel final : public SequenceModel {
   double ForwardStep(const Eigen::VectorXd* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
                      Eigen::Ref<Eigen::VectorXd> alpha, Eigen::VectorXd* scratch, double* max_log_b) const;
   // The scoring step (float recursion, see above). `alpha_prev` null at t = 0; `b` and
-  // `scratch` are caller-owned K-vectors so that no step allocates.
+  // `scratch` are caller-owned K-vectors so that no step allocates. `gain`, if given, gets
+  // the frame's dynamics gain.
   double ScoreStep(const Eigen::VectorXf* alpha_prev, const Eigen::Ref<const Eigen::VectorXd>& log_b,
-                   Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch) const;
+                   Eigen::VectorXf* alpha, Eigen::VectorXf* b, Eigen::VectorXd* scratch, double* gain = nullptr) const;
   // ScoreStep after its relative emissions: `b` (padded, 0 past K) = exp(log_b - m) with m =
   // max log_b finite; alpha <- normalize((A^T alpha_prev or the initial distribution) .* b),
   // in double (then log space) where float underflows. Returns log c.
@@ -79,9 +80,10 @@ class HmmModel final : public SequenceModel {
   void BuildSparseTransition();
   // Scoring's transition product A^T alpha, dense or as a floor plus a sparse part.
   void Predict(const Eigen::VectorXf& alpha_prev, Eigen::VectorXf* out) const;
-  // log pbar(x) - m from the relative emissions b = exp(log_b - m) (padded, 0 past K):
-  // log(stationary . b), in log space where that underflows.
-  double RelativeStationaryLog(const float* b, double m, const Eigen::Ref<const Eigen::VectorXd>& log_b) const;
+  // A frame's dynamics gain from its log-likelihood `ll`, m = max log_b, and
+  // stationary . exp(log_b - m) (`stationary_dot`): ll - log pbar(x), pbar in log space
+  // where that dot underflows; 0 where no emission is finite.
+  double GainOf(double ll, double m, double stationary_dot, const Eigen::Ref<const Eigen::VectorXd>& log_b) const;
   HmmParams p_;
   Eigen::VectorXd stationary_;      // K: pi = pi A, sums to 1
   Eigen::VectorXf stationary_f_;    // padded (0 past K), for scoring
